@@ -1,0 +1,28 @@
+# Google Benchmark microbenchmarks, one binary per layer: benchmarks/<layer>/*_benchmark.cpp ->
+# lrft_<layer>_benchmarks. Comparison scripts against the reference implementations live in
+# benchmarks/compare/. Build with the `bench` preset (Release, -march=native).
+find_package(benchmark REQUIRED)
+
+set(LRFT_SHARED_DIR "${PROJECT_SOURCE_DIR}/../shared" CACHE PATH
+    "The shared data folder beside the checkout (robots, recorded actions)")
+
+file(GLOB layer_dirs LIST_DIRECTORIES true CONFIGURE_DEPENDS "${CMAKE_CURRENT_SOURCE_DIR}/*")
+foreach(dir IN LISTS layer_dirs)
+  if(NOT IS_DIRECTORY "${dir}")
+    continue()
+  endif()
+  get_filename_component(layer "${dir}" NAME)
+  file(GLOB sources CONFIGURE_DEPENDS "${dir}/*_benchmark.cpp")
+  if(NOT sources)
+    continue()
+  endif()
+  add_executable(lrft_${layer}_benchmarks ${sources})
+  set_target_properties(lrft_${layer}_benchmarks PROPERTIES RUNTIME_OUTPUT_DIRECTORY "${CMAKE_BINARY_DIR}/bin")
+  target_include_directories(lrft_${layer}_benchmarks PRIVATE "${PROJECT_SOURCE_DIR}/benchmarks")
+  target_link_libraries(lrft_${layer}_benchmarks PRIVATE lrft::lrft benchmark::benchmark benchmark::benchmark_main)
+  if(TARGET lrft::ceres)
+    target_link_libraries(lrft_${layer}_benchmarks PRIVATE lrft::ceres)
+  endif()
+  target_compile_definitions(lrft_${layer}_benchmarks PRIVATE LRFT_SHARED_DIR="${LRFT_SHARED_DIR}")
+  lrft_project_target(lrft_${layer}_benchmarks)
+endforeach()

@@ -1,0 +1,28 @@
+# Options for lrft's own targets (tests, examples, benchmarks), never for lrft::lrft:
+# consumers choose their own warnings, sanitizers and architecture flags.
+#
+#   lrft_project_target(<target>)   warnings as errors, plus the preset's sanitizer / -march
+#
+# Cache variables set by the presets:
+#   LRFT_WERROR     -Werror on lrft's own targets (default preset)
+#   LRFT_SANITIZE   "address,undefined" in the asan preset
+#   LRFT_NATIVE     -march=native (bench preset only)
+
+option(LRFT_WERROR "Treat warnings as errors on lrft's own targets" OFF)
+set(LRFT_SANITIZE "" CACHE STRING "Sanitizers for lrft's own targets, e.g. address,undefined")
+option(LRFT_NATIVE "Compile lrft's own targets with -march=native" OFF)
+
+function(lrft_project_target target)
+  target_compile_options(${target} PRIVATE -Wall -Wextra -Wpedantic)
+  if(LRFT_WERROR)
+    target_compile_options(${target} PRIVATE -Werror)
+  endif()
+  if(LRFT_SANITIZE)
+    target_compile_options(${target} PRIVATE -fsanitize=${LRFT_SANITIZE} -fno-omit-frame-pointer
+                                             -fno-sanitize-recover=all)
+    target_link_options(${target} PRIVATE -fsanitize=${LRFT_SANITIZE})
+  endif()
+  if(LRFT_NATIVE)
+    target_compile_options(${target} PRIVATE -march=native)
+  endif()
+endfunction()

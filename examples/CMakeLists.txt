@@ -1,0 +1,38 @@
+# Programs a user runs: the `lrft` command line and the examples that wire the layers together.
+
+# The `lrft` command line: examples/cli/main.cpp dispatches to subcommands, each defined in its
+# own examples/cli/<name>_command.cpp that registers itself (see examples/cli/command.hpp).
+file(GLOB LRFT_CLI_SOURCES CONFIGURE_DEPENDS "${CMAKE_CURRENT_SOURCE_DIR}/cli/*.cpp")
+add_executable(lrft_cli ${LRFT_CLI_SOURCES})
+set_target_properties(lrft_cli PROPERTIES OUTPUT_NAME lrft RUNTIME_OUTPUT_DIRECTORY "${CMAKE_BINARY_DIR}/bin")
+target_include_directories(lrft_cli PRIVATE "${CMAKE_CURRENT_SOURCE_DIR}")
+target_link_libraries(lrft_cli PRIVATE lrft::lrft)
+if(TARGET lrft::ceres)
+  target_link_libraries(lrft_cli PRIVATE lrft::ceres)
+  target_compile_definitions(lrft_cli PRIVATE LRFT_CLI_WITH_CERES=1)
+endif()
+lrft_project_target(lrft_cli)
+
+# Every other folder of examples/ is one program named after it (lrft_<folder>).
+file(GLOB example_dirs LIST_DIRECTORIES true CONFIGURE_DEPENDS "${CMAKE_CURRENT_SOURCE_DIR}/*")
+foreach(dir IN LISTS example_dirs)
+  get_filename_component(name "${dir}" NAME)
+  if(NOT IS_DIRECTORY "${dir}" OR name STREQUAL "cli")
+    continue()
+  endif()
+  file(GLOB sources CONFIGURE_DEPENDS "${dir}/*.cpp")
+  if(NOT sources)
+    continue()
+  endif()
+  add_executable(lrft_${name} ${sources})
+  set_target_properties(lrft_${name} PROPERTIES RUNTIME_OUTPUT_DIRECTORY "${CMAKE_BINARY_DIR}/bin")
+  target_include_directories(lrft_${name} PRIVATE "${CMAKE_CURRENT_SOURCE_DIR}")
+  target_link_libraries(lrft_${name} PRIVATE lrft::lrft)
+  if(TARGET lrft::ceres)
+    target_link_libraries(lrft_${name} PRIVATE lrft::ceres)
+  endif()
+  lrft_project_target(lrft_${name})
+endforeach()
+
+target_compile_definitions(lrft_quickstart PRIVATE
+  LRFT_QUICKSTART_DATA="${PROJECT_SOURCE_DIR}/../shared/data/real_actions/robosuite_v1_panda/actions.npy")

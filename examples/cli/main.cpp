@@ -1,0 +1,57 @@
+// `lrft`: the command line. Subcommands register themselves (command.hpp); this file only
+// dispatches and turns exceptions into messages and exit codes.
+
+#include "cli/args.hpp"
+#include "cli/command.hpp"
+
+#include <lrft/core/errors.hpp>
+#include <lrft/core/version.hpp>
+
+#include <exception>
+#include <iostream>
+#include <string>
+#include <vector>
+
+namespace {
+
+void print_help(std::ostream& out) {
+  out << "lrft " << lrft::kVersion
+      << ": reinforcement fine-tuning of VLA policies (LifeLong-RFT)\n\n"
+         "usage: lrft <command> [options]\n\ncommands:\n";
+  for (const auto& command : lrft::cli::registry()) {
+    out << "  " << command.name << std::string(12 - std::min<std::size_t>(command.name.size(), 11), ' ')
+        << command.summary << "\n";
+  }
+  out << "\n`lrft <command> --help` describes a command's options.\n";
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  const std::vector<std::string> args(argv + 1, argv + argc);
+  if (args.empty() || args[0] == "--help" || args[0] == "-h" || args[0] == "help") {
+    print_help(args.empty() ? std::cerr : std::cout);
+    return args.empty() ? 2 : 0;
+  }
+  if (args[0] == "--version") {
+    std::cout << "lrft " << lrft::kVersion << "\n";
+    return 0;
+  }
+  for (const auto& command : lrft::cli::registry()) {
+    if (command.name != args[0]) continue;
+    try {
+      return command.run(std::span<const std::string>(args).subspan(1),
+                         lrft::cli::Io{std::cin, std::cout, std::cerr});
+    } catch (const lrft::cli::UsageError& e) {
+      std::cerr << "lrft " << args[0] << ": " << e.what() << "\n(see lrft " << args[0]
+                << " --help)\n";
+      return 2;
+    } catch (const std::exception& e) {
+      std::cerr << "lrft " << args[0] << ": error: " << e.what() << "\n";
+      return 1;
+    }
+  }
+  std::cerr << "lrft: unknown command '" << args[0] << "'\n";
+  print_help(std::cerr);
+  return 2;
+}

@@ -1,0 +1,8 @@
+#pragma once
+/// \file
+/// Everything in lrft, including the parts that need Ceres (target lrft::ceres): quantization
+/// scale tuning and inverse kinematics.
+
+#include "lrft/lrft.hpp"
+
+#include <ceres/ceres.h>

@@ -1,0 +1,232 @@
+#pragma once
+/// \file
+/// Reading and writing the JSON files lrft uses (tokenizer directories, statistics, configs)
+/// with errors that name the file and the field, and atomic writes that never leave a
+/// half-written file behind.
+
+#include "lrft/core/errors.hpp"
+
+#include <nlohmann/json.hpp>
+
+#include <cmath>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <initializer_list>
+#include <iterator>
+#include <limits>
+#include <optional>
+#include <set>
+#include <sstream>
+#include <string>
+#include <string_view>
+#include <system_error>
+#include <type_traits>
+#include <vector>
+
+namespace lrft::core {
+
+/// The whole content of a file; throws FileError when it cannot be read.
+[[nodiscard]] inline std::string read_text_file(const std::filesystem::path& path) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in) throw FileError(path.string(), "", "cannot open for reading");
+  std::string text((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  if (in.bad()) throw FileError(path.string(), "", "read error");
+  return text;
+}
+
+/// Parses JSON text; `source` names the file in errors.
+[[nodiscard]] inline nlohmann::json parse_json(std::string_view text, const std::string& source) {
+  try {
+    return nlohmann::json::parse(text.begin(), text.end());
+  } catch (const nlohmann::json::parse_error& e) {
+    throw FileError(source, "", std::string("malformed JSON: ") + e.what());
+  }
+}
+
+/// Reads and parses a JSON file; throws FileError naming the file when it cannot.
+[[nodiscard]] inline nlohmann::json read_json_file(const std::filesystem::path& path) {
+  return parse_json(read_text_file(path), path.string());
+}
+
+/// Writes `content` to `path` atomically: to a temporary file beside it, flushed, then renamed
+/// over the target, so readers see the old file or the new one and never a torn one.
+inline void write_file_atomic(const std::filesystem::path& path, std::string_view content) {
+  const std::filesystem::path tmp = path.string() + ".tmp";
+  {
+    std::ofstream out(tmp, std::ios::binary | std::ios::trunc);
+    if (!out) throw FileError(path.string(), "", "cannot open for writing");
+    out.write(content.data(), static_cast<std::streamsize>(content.size()));
+    out.flush();
+    if (!out) throw FileError(path.string(), "", "write error");
+  }
+  std::error_code ec;
+  std::filesystem::rename(tmp, path, ec);
+  if (ec) {
+    std::filesystem::remove(tmp, ec);
+    throw FileError(path.string(), "", "cannot replace the file: " + ec.message());
+  }
+}
+
+/// Writes JSON to `path` atomically, indented by `indent` spaces (-1: one line).
+inline void write_json_file(const std::filesystem::path& path, const nlohmann::json& value,
+                            int indent = 2) {
+  write_file_atomic(path, value.dump(indent) + "\n");
+}
+
+/// A short rendering of a JSON value for error messages.
+[[nodiscard]] inline std::string describe_json(const nlohmann::json& value) {
+  std::string text = value.dump();
+  if (text.size() > 60) text = text.substr(0, 57) + "...";
+  return std::string(value.type_name()) + " " + text;
+}
+
+/// Reads the fields of one JSON object with errors naming the file and the field path.
+///
+///     JsonObjectReader r(json, "reward.json");
+///     double alpha = r.get("alpha", 5.0);        // optional, with default
+///     auto dims = r.required<std::vector<int>>("pose_dims");
+///     r.reject_unknown();                        // any key not read is an error
+class JsonObjectReader {
+ public:
+  /// Views `object` (which must be a JSON object) from `file`, at field path `path`.
+  JsonObjectReader(const nlohmann::json& object, std::string file, std::string path = "")
+      : object_(object), file_(std::move(file)), path_(std::move(path)) {
+    if (!object_.is_object()) {
+      throw FileError(file_, path_, "expected a JSON object, got " + describe_json(object_));
+    }
+  }
+
+  /// The full path of field `key` ("model.vocab").
+  [[nodiscard]] std::string field_path(std::string_view key) const {
+    return path_.empty() ? std::string(key) : path_ + "." + std::string(key);
+  }
+  /// The file named in errors.
+  [[nodiscard]] const std::string& file() const noexcept { return file_; }
+
+  /// Whether the object has `key` (null counts as present).
+  [[nodiscard]] bool contains(std::string_view key) const { return object_.contains(key); }
+
+  /// The raw JSON of a required field.
+  [[nodiscard]] const nlohmann::json& at(std::string_view key) {
+    read_.emplace(key);
+    const auto it = object_.find(key);
+    if (it == object_.end()) throw FileError(file_, field_path(key), "missing");
+    return *it;
+  }
+
+  /// A required field converted to T.
+  template <typename T>
+  [[nodiscard]] T required(std::string_view key) {
+    return convert<T>(at(key), field_path(key));
+  }
+
+  /// An optional field converted to T, or `fallback` when absent.
+  template <typename T>
+  [[nodiscard]] T get(std::string_view key, T fallback) {
+    read_.emplace(key);
+    const auto it = object_.find(key);
+    if (it == object_.end()) return fallback;
+    return convert<T>(*it, field_path(key));
+  }
+
+  /// An optional field: std::nullopt when absent or null.
+  template <typename T>
+  [[nodiscard]] std::optional<T> maybe(std::string_view key) {
+    read_.emplace(key);
+    const auto it = object_.find(key);
+    if (it == object_.end() || it->is_null()) return std::nullopt;
+    return convert<T>(*it, field_path(key));
+  }
+
+  /// Marks keys as known without reading them (fields another reader handles).
+  void ignore(std::initializer_list<std::string_view> keys) {
+    for (auto key : keys) read_.emplace(key);
+  }
+
+  /// Throws FileError naming the first key that no call above asked for.
+  void reject_unknown() const {
+    for (const auto& item : object_.items()) {
+      if (read_.find(item.key()) == read_.end()) {
+        throw FileError(file_, field_path(item.key()), "unknown key");
+      }
+    }
+  }
+
+  /// Converts one JSON value to T, throwing FileError naming `field` when it does not fit.
+  /// Numbers must be finite; integers must be integral and in T's range.
+  template <typename T>
+  [[nodiscard]] T convert(const nlohmann::json& value, const std::string& field) const {
+    if constexpr (std::is_same_v<T, bool>) {
+      if (!value.is_boolean()) fail_type(field, "a boolean", value);
+      return value.get<bool>();
+    } else if constexpr (std::is_integral_v<T>) {
+      if (!value.is_number_integer()) {
+        if (value.is_number_float()) {
+          const double d = value.get<double>();
+          if (std::isfinite(d) && d == std::floor(d) && std::abs(d) < 9.0e15) {
+            return checked_integer<T>(static_cast<long long>(d), field, value);
+          }
+        }
+        fail_type(field, "an integer", value);
+      }
+      if (value.is_number_unsigned()) {
+        const auto u = value.get<unsigned long long>();
+        if (u > static_cast<unsigned long long>(std::numeric_limits<long long>::max())) {
+          fail_type(field, "an integer in range", value);
+        }
+        return checked_integer<T>(static_cast<long long>(u), field, value);
+      }
+      return checked_integer<T>(value.get<long long>(), field, value);
+    } else if constexpr (std::is_floating_point_v<T>) {
+      if (!value.is_number()) fail_type(field, "a number", value);
+      const auto d = value.get<T>();
+      if (!std::isfinite(d)) fail_type(field, "a finite number", value);
+      return d;
+    } else if constexpr (std::is_same_v<T, std::string>) {
+      if (!value.is_string()) fail_type(field, "a string", value);
+      return value.get<std::string>();
+    } else if constexpr (std::is_same_v<T, nlohmann::json>) {
+      return value;
+    } else {
+      static_assert(is_vector<T>::value, "JsonObjectReader: unsupported field type");
+      if (!value.is_array()) fail_type(field, "an array", value);
+      T out;
+      out.reserve(value.size());
+      for (std::size_t i = 0; i < value.size(); ++i) {
+        out.push_back(convert<typename T::value_type>(value[i],
+                                                      field + "[" + std::to_string(i) + "]"));
+      }
+      return out;
+    }
+  }
+
+ private:
+  template <typename T>
+  struct is_vector : std::false_type {};
+  template <typename U, typename A>
+  struct is_vector<std::vector<U, A>> : std::true_type {};
+
+  [[noreturn]] void fail_type(const std::string& field, std::string_view expected,
+                              const nlohmann::json& value) const {
+    throw FileError(file_, field,
+                    "expected " + std::string(expected) + ", got " + describe_json(value));
+  }
+
+  template <typename T>
+  T checked_integer(long long v, const std::string& field, const nlohmann::json& value) const {
+    if (v < static_cast<long long>(std::numeric_limits<T>::min()) ||
+        (v > 0 && static_cast<unsigned long long>(v) >
+                      static_cast<unsigned long long>(std::numeric_limits<T>::max()))) {
+      fail_type(field, "an integer in range", value);
+    }
+    return static_cast<T>(v);
+  }
+
+  const nlohmann::json& object_;
+  std::string file_;
+  std::string path_;
+  std::set<std::string, std::less<>> read_;
+};
+
+}  // namespace lrft::core

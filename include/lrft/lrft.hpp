@@ -1,0 +1,5 @@
+#pragma once
+/// \file
+/// Everything in lrft that needs no Ceres (lrft::lrft). The Ceres parts are in lrft/ceres.hpp.
+
+#include "lrft/core.hpp"

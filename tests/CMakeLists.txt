@@ -1,0 +1,129 @@
+# lrft's tests. The tree mirrors include/lrft: tests/<layer>/<thing>_test.cpp. Every layer
+# folder becomes one GoogleTest binary per kind of test, found by file name:
+#   <thing>_test.cpp             lrft_<layer>_tests            label <layer>
+#   <thing>_reference_test.cpp   lrft_<layer>_reference_tests  label <layer>-reference
+#   <thing>_slow_test.cpp        lrft_<layer>_slow_tests       label <layer>-slow
+# Reference tests compare against the real reference implementations (scipy/numpy through
+# /usr/bin/python3, Hugging Face tokenizers from npm); slow tests are left out of the default
+# run of scripts/test (scripts/test --slow runs them).
+
+find_package(GTest REQUIRED)
+include(GoogleTest)
+
+set(LRFT_TEST_SOURCE_DIR "${CMAKE_CURRENT_SOURCE_DIR}")
+set(LRFT_SHARED_DIR "${PROJECT_SOURCE_DIR}/../shared" CACHE PATH
+    "The shared data folder beside the checkout (robots, recorded actions)")
+set(LRFT_PYTHON "/usr/bin/python3" CACHE FILEPATH "The Python with numpy and scipy for reference tests")
+
+# Hugging Face tokenizers (the npm package, the official binding of the Rust library) for the
+# tokenizer's differential tests, installed into the build tree from tests/reference/package.json.
+set(LRFT_NODE_DIR "${CMAKE_BINARY_DIR}/reference-node")
+find_program(LRFT_NODE node)
+find_program(LRFT_NPM npm)
+if(NOT EXISTS "${LRFT_NODE_DIR}/node_modules/tokenizers/package.json")
+  if(LRFT_NPM)
+    message(STATUS "lrft: installing the npm package 'tokenizers' into ${LRFT_NODE_DIR}")
+    file(MAKE_DIRECTORY "${LRFT_NODE_DIR}")
+    file(COPY "${CMAKE_CURRENT_SOURCE_DIR}/reference/package.json" DESTINATION "${LRFT_NODE_DIR}")
+    execute_process(COMMAND "${LRFT_NPM}" install --no-audit --no-fund --silent
+                    WORKING_DIRECTORY "${LRFT_NODE_DIR}" RESULT_VARIABLE npm_result)
+    if(NOT npm_result EQUAL 0)
+      message(WARNING "lrft: npm install failed; the tokenizer's reference tests will fail")
+    endif()
+  else()
+    message(WARNING "lrft: npm not found; the tokenizer's reference tests will fail")
+  endif()
+endif()
+
+function(lrft_add_test_binary name layer kind sources)
+  add_executable(${name} ${sources})
+  target_link_libraries(${name} PRIVATE lrft::lrft GTest::gtest GTest::gmock GTest::gtest_main)
+  if(TARGET lrft::ceres)
+    target_link_libraries(${name} PRIVATE lrft::ceres)
+  endif()
+  target_include_directories(${name} PRIVATE "${PROJECT_SOURCE_DIR}/tests")
+  target_compile_definitions(${name} PRIVATE
+    LRFT_TEST_SOURCE_DIR="${LRFT_TEST_SOURCE_DIR}"
+    LRFT_SHARED_DIR="${LRFT_SHARED_DIR}"
+    LRFT_PYTHON="${LRFT_PYTHON}"
+    LRFT_NODE="${LRFT_NODE}"
+    LRFT_NODE_MODULES="${LRFT_NODE_DIR}/node_modules"
+    LRFT_BINARY_DIR="${CMAKE_BINARY_DIR}")
+  lrft_project_target(${name})
+  # One label per binary (gtest_discover_tests cannot carry a list): the layer, or
+  # <layer>-<kind>, so that `ctest -L tokenizer` selects a whole layer and `-L reference` or
+  # `-LE slow` a kind.
+  set(label ${layer})
+  if(NOT kind STREQUAL "unit")
+    set(label ${layer}-${kind})
+  endif()
+  gtest_discover_tests(${name}
+    WORKING_DIRECTORY "${CMAKE_CURRENT_BINARY_DIR}"
+    TEST_PREFIX "${layer}/"
+    PROPERTIES LABELS "${label}"
+    DISCOVERY_TIMEOUT 120)
+endfunction()
+
+file(GLOB layer_dirs LIST_DIRECTORIES true CONFIGURE_DEPENDS "${CMAKE_CURRENT_SOURCE_DIR}/*")
+foreach(dir IN LISTS layer_dirs)
+  if(NOT IS_DIRECTORY "${dir}")
+    continue()
+  endif()
+  get_filename_component(layer "${dir}" NAME)
+  file(GLOB_RECURSE all_tests CONFIGURE_DEPENDS "${dir}/*_test.cpp")
+  set(unit_tests "")
+  set(reference_tests "")
+  set(slow_tests "")
+  foreach(source IN LISTS all_tests)
+    if(source MATCHES "_reference_test\\.cpp$")
+      list(APPEND reference_tests "${source}")
+    elseif(source MATCHES "_slow_test\\.cpp$")
+      list(APPEND slow_tests "${source}")
+    else()
+      list(APPEND unit_tests "${source}")
+    endif()
+  endforeach()
+  if(unit_tests)
+    lrft_add_test_binary(lrft_${layer}_tests ${layer} unit "${unit_tests}")
+  endif()
+  if(reference_tests)
+    lrft_add_test_binary(lrft_${layer}_reference_tests ${layer} reference "${reference_tests}")
+  endif()
+  if(slow_tests)
+    lrft_add_test_binary(lrft_${layer}_slow_tests ${layer} slow "${slow_tests}")
+  endif()
+endforeach()
+
+# Compile-time checks: concept conformance (types that must and must not model each concept).
+file(GLOB static_checks CONFIGURE_DEPENDS "${CMAKE_CURRENT_SOURCE_DIR}/static/*.cpp")
+if(static_checks)
+  add_library(lrft_static_checks OBJECT ${static_checks})
+  target_link_libraries(lrft_static_checks PRIVATE lrft::lrft)
+  lrft_project_target(lrft_static_checks)
+endif()
+
+# One-definition-rule check: the whole library included in two translation units of one program.
+add_executable(lrft_odr_test odr/first.cpp odr/second.cpp odr/main.cpp)
+target_link_libraries(lrft_odr_test PRIVATE lrft::lrft)
+if(TARGET lrft::ceres)
+  target_link_libraries(lrft_odr_test PRIVATE lrft::ceres)
+  target_compile_definitions(lrft_odr_test PRIVATE LRFT_ODR_WITH_CERES=1)
+endif()
+lrft_project_target(lrft_odr_test)
+add_test(NAME odr.two_translation_units COMMAND lrft_odr_test)
+set_tests_properties(odr.two_translation_units PROPERTIES LABELS "packaging")
+
+# Consumers: a tiny project built against lrft installed, added as a subdirectory, and fetched
+# with FetchContent; each is configured, built and run from scratch. Not under sanitizers.
+if(NOT LRFT_SANITIZE)
+  foreach(mode IN ITEMS install subdirectory fetchcontent)
+    add_test(NAME packaging.consume_${mode}
+      COMMAND "${CMAKE_COMMAND}"
+        -DLRFT_SOURCE_DIR=${PROJECT_SOURCE_DIR}
+        -DMODE=${mode}
+        -DWORK_DIR=${CMAKE_CURRENT_BINARY_DIR}/consumers/${mode}
+        -DCMAKE_GENERATOR=${CMAKE_GENERATOR}
+        -P "${CMAKE_CURRENT_SOURCE_DIR}/packaging/run_consumer.cmake")
+    set_tests_properties(packaging.consume_${mode} PROPERTIES LABELS "packaging" TIMEOUT 600)
+  endforeach()
+endif()
