@@ -41,7 +41,7 @@ function(lrft_add_test_binary name layer kind sources)
   if(TARGET lrft::ceres)
     target_link_libraries(${name} PRIVATE lrft::ceres)
   endif()
-  target_include_directories(${name} PRIVATE "${PROJECT_SOURCE_DIR}/tests")
+  target_include_directories(${name} PRIVATE "${PROJECT_SOURCE_DIR}/tests" "${PROJECT_SOURCE_DIR}/examples")
   target_compile_definitions(${name} PRIVATE
     LRFT_TEST_SOURCE_DIR="${LRFT_TEST_SOURCE_DIR}"
     LRFT_SHARED_DIR="${LRFT_SHARED_DIR}"
