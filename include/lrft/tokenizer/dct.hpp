@@ -1,0 +1,141 @@
+#pragma once
+/// \file
+/// The orthonormal DCT-II and its inverse (DCT-III) along the time axis (the columns) of an
+/// H x D action chunk, equal to scipy.fft.dct(x, type=2, norm="ortho", axis=0) and
+/// scipy.fft.idct(x, type=2, norm="ortho", axis=0), the transforms FAST applies.
+///
+///     X[k][d] = s_k * sum_{n=0}^{H-1} x[n][d] * cos(pi * k * (2n + 1) / (2H)),
+///     s_0 = sqrt(1 / H), s_k = sqrt(2 / H) for k > 0;
+///     x[n][d] = sum_{k=0}^{H-1} s_k * X[k][d] * cos(pi * k * (2n + 1) / (2H)).
+///
+/// Both are products with a precomputed H x H orthonormal basis C (dct: C x, idct: C^T x),
+/// built once per H and scalar type, shared by all threads, and never reallocated.
+
+#include "lrft/core/errors.hpp"
+#include "lrft/core/types.hpp"
+
+#include <Eigen/Core>
+
+#include <array>
+#include <atomic>
+#include <cmath>
+#include <cstdint>
+#include <map>
+#include <memory>
+#include <mutex>
+#include <string>
+
+namespace lrft::tokenizer {
+
+namespace detail {
+
+/// The DCT-II orthonormal basis entry C(k, n) = s_k cos(pi k (2n+1) / (2H)), computed in long
+/// double with the angle reduced exactly (k (2n+1) mod 4H) before the cosine.
+inline long double dct_basis_entry(std::int64_t k, std::int64_t n, std::int64_t h) {
+  const std::int64_t period = 4 * h;
+  const std::int64_t m = (k * (2 * n + 1)) % period;
+  constexpr long double pi = 3.141592653589793238462643383279502884L;
+  const long double angle = pi * static_cast<long double>(m) / static_cast<long double>(2 * h);
+  const long double s = k == 0 ? std::sqrt(1.0L / static_cast<long double>(h))
+                               : std::sqrt(2.0L / static_cast<long double>(h));
+  return s * std::cos(angle);
+}
+
+/// The H x H basis (rows: frequencies, columns: time steps) for Scalar, cached per H.
+/// H <= kDirect: a lock-free table of pointers filled once; larger H: a map under a mutex.
+template <typename Scalar>
+class DctBasisCache {
+ public:
+  using Matrix = Eigen::Matrix<Scalar, Eigen::Dynamic, Eigen::Dynamic>;
+  static constexpr std::int64_t kDirect = 128;
+
+  static const Matrix& get(std::int64_t h) {
+    static DctBasisCache cache;
+    return cache.lookup(h);
+  }
+
+ private:
+  const Matrix& lookup(std::int64_t h) {
+    if (h <= kDirect) {
+      const Matrix* found = direct_[static_cast<std::size_t>(h)].load(std::memory_order_acquire);
+      if (found != nullptr) return *found;
+    }
+    const std::lock_guard lock(mutex_);
+    auto& slot = built_[h];
+    if (!slot) {
+      slot = std::make_unique<Matrix>(h, h);
+      for (std::int64_t k = 0; k < h; ++k) {
+        for (std::int64_t n = 0; n < h; ++n) {
+          (*slot)(k, n) = Scalar(static_cast<double>(dct_basis_entry(k, n, h)));
+        }
+      }
+      if (h <= kDirect) direct_[static_cast<std::size_t>(h)].store(slot.get(), std::memory_order_release);
+    }
+    return *slot;
+  }
+
+  std::array<std::atomic<const Matrix*>, kDirect + 1> direct_{};
+  std::mutex mutex_;
+  std::map<std::int64_t, std::unique_ptr<Matrix>> built_;
+};
+
+template <typename S>
+void check_dct_shapes(const Eigen::Ref<const core::Chunk<S>>& in, const Eigen::Ref<core::Chunk<S>>& out,
+                      const char* what) {
+  if (in.rows() <= 0 || in.cols() <= 0) {
+    throw core::InvalidArgument(std::string(what) + ": chunk of shape " + std::to_string(in.rows()) +
+                                " x " + std::to_string(in.cols()) + " (H and D must be positive)");
+  }
+  if (out.rows() != in.rows() || out.cols() != in.cols()) {
+    throw core::InvalidArgument(std::string(what) + ": output of shape " + std::to_string(out.rows()) +
+                                " x " + std::to_string(out.cols()) + " for input " +
+                                std::to_string(in.rows()) + " x " + std::to_string(in.cols()));
+  }
+  if (in.data() == out.data()) {
+    throw core::InvalidArgument(std::string(what) + ": input and output must not alias");
+  }
+}
+
+}  // namespace detail
+
+/// The orthonormal DCT-II basis for horizon `h` (row k = frequency k), cached; h must be > 0.
+template <typename Scalar = double>
+[[nodiscard]] const Eigen::Matrix<Scalar, Eigen::Dynamic, Eigen::Dynamic>& dct_basis(core::Index h) {
+  if (h <= 0) throw core::InvalidArgument("dct_basis: horizon must be positive, got " + std::to_string(h));
+  return detail::DctBasisCache<Scalar>::get(static_cast<std::int64_t>(h));
+}
+
+/// out = DCT-II(in) along columns, orthonormal (scipy.fft.dct(in, norm="ortho", axis=0)).
+/// `out` must have in's shape and not alias it; throws InvalidArgument otherwise. Allocates
+/// nothing once the basis for this H exists.
+template <typename S>
+void dct_ortho(const Eigen::Ref<const core::Chunk<S>>& in, Eigen::Ref<core::Chunk<S>> out) {
+  detail::check_dct_shapes<S>(in, out, "dct_ortho");
+  out.noalias() = dct_basis<S>(in.rows()).lazyProduct(in);
+}
+
+/// out = DCT-III(in) along columns, orthonormal: the inverse of dct_ortho
+/// (scipy.fft.idct(in, norm="ortho", axis=0)). Same preconditions as dct_ortho.
+template <typename S>
+void idct_ortho(const Eigen::Ref<const core::Chunk<S>>& in, Eigen::Ref<core::Chunk<S>> out) {
+  detail::check_dct_shapes<S>(in, out, "idct_ortho");
+  out.noalias() = dct_basis<S>(in.rows()).transpose().lazyProduct(in);
+}
+
+/// DCT-II of a chunk, returned by value (allocates the result).
+template <typename S>
+[[nodiscard]] core::Chunk<S> dct_ortho(const Eigen::Ref<const core::Chunk<S>>& in) {
+  core::Chunk<S> out(in.rows(), in.cols());
+  dct_ortho<S>(in, out);
+  return out;
+}
+
+/// DCT-III (inverse DCT-II) of a chunk, returned by value (allocates the result).
+template <typename S>
+[[nodiscard]] core::Chunk<S> idct_ortho(const Eigen::Ref<const core::Chunk<S>>& in) {
+  core::Chunk<S> out(in.rows(), in.cols());
+  idct_ortho<S>(in, out);
+  return out;
+}
+
+}  // namespace lrft::tokenizer
