@@ -4,5 +4,6 @@
 /// scale tuning and inverse kinematics.
 
 #include "lrft/lrft.hpp"
+#include "lrft/tokenizer/scale_fit.hpp"
 
 #include <ceres/ceres.h>
