@@ -1,0 +1,398 @@
+#pragma once
+/// \file
+/// The GRPO loss of a padded batch of N completions by T tokens and its analytic gradient
+/// J_loss_logp = d loss / d logp for every token, so that any framework can backpropagate it.
+///
+/// Per token (TRL GRPOTrainer._compute_loss; verl compute_policy_loss and kl_penalty):
+///
+///     ratio    = exp(logp - old_logp)                     (importance "token"), or one ratio per
+///                exp(sum_t m_t (logp_t - old_t))          completion ("sequence"), or
+///                exp(sum_t m_t (logp_t - old_t) / len)    ("sequence_mean", TRL's GSPO "sequence")
+///     clipped  = clamp(ratio, 1 - clip_low, 1 + clip_high)
+///     l_t      = -min(ratio * A, clipped * A) + kl_coef * KL_t
+///     KL_t     = k1: logp - ref | k2: 0.5 (logp - ref)^2 | k3: exp(ref - logp) - (ref - logp) - 1
+///                | low_var_kl: k3 of clamp(ref - logp, -20, 20), clamped to [-10, 10] | abs: |logp - ref|
+///
+/// aggregated with the padding mask m (loss_type, TRL's names):
+///
+///     grpo     mean_i ( sum_t m_it l_it / max(1, len_i) )
+///     bnpo     sum_it m_it l_it / max(1, sum_it m_it)
+///     dr_grpo  sum_it m_it l_it / (N * max_len)            max_len defaults to T
+///     dapo     sum_it m_it l_it / num_items_in_batch        defaults to max(1, sum_it m_it)
+///
+/// Padded positions (m = 0) are never read for their values, so they may hold anything.
+
+#include "lrft/core/errors.hpp"
+#include "lrft/core/result.hpp"
+#include "lrft/core/types.hpp"
+#include "lrft/rl/grpo_options.hpp"
+
+#include <Eigen/Core>
+
+#include <algorithm>
+#include <cmath>
+#include <optional>
+#include <span>
+#include <string>
+#include <type_traits>
+
+namespace lrft::rl {
+
+/// A batch of per-token values: one row per completion, one column per token position.
+template <typename Scalar>
+using TokenMatrix = Eigen::Matrix<Scalar, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
+
+/// A read-only view of a TokenMatrix (an Eigen::Map of a framework's buffer works).
+template <typename Scalar>
+using TokenMatrixRef = Eigen::Ref<const TokenMatrix<Scalar>>;
+
+/// The inputs of the GRPO loss for N completions padded to T tokens.
+template <typename Scalar>
+struct GrpoBatch {
+  TokenMatrixRef<Scalar> logp;      ///< N x T log-probs under the policy being optimized.
+  TokenMatrixRef<Scalar> old_logp;  ///< N x T log-probs under the policy that sampled.
+  TokenMatrixRef<Scalar> ref_logp;  ///< N x T log-probs under the frozen reference; 0 x 0 when kl_coef is 0.
+  TokenMatrixRef<Scalar> mask;      ///< N x T, 1 for completion tokens and 0 for padding.
+  std::span<const Scalar> advantages;  ///< N advantages, one per completion.
+  /// dapo's normalizer (TRL's num_items_in_batch): the token count of the whole generation
+  /// batch when this call sees a micro-batch of it; default the mask's sum.
+  std::optional<Scalar> num_items_in_batch = std::nullopt;
+};
+
+/// The loss and what a trainer logs about it.
+template <typename Scalar>
+struct GrpoLoss {
+  Scalar loss = 0;           ///< The aggregated loss (clipped surrogate plus kl_coef * KL).
+  Scalar policy_loss = 0;    ///< The clipped-surrogate part of `loss`.
+  Scalar kl = 0;             ///< Mean KL estimator over completion tokens (0 without ref_logp).
+  Scalar clip_fraction = 0;  ///< Share of tokens (sequences, for sequence ratios) whose gradient the clip stops.
+  core::Index tokens = 0;    ///< Number of completion tokens (mask sum).
+};
+
+namespace detail {
+
+enum class KlKind { none, k1, k2, k3, low_var_kl, abs };
+
+inline constexpr core::Index kLossTile = 128;
+
+template <typename Scalar>
+using LossTileArray = Eigen::Array<Scalar, Eigen::Dynamic, 1, Eigen::ColMajor, kLossTile, 1>;
+template <typename Scalar>
+using ConstSegment = Eigen::Map<const Eigen::Array<Scalar, Eigen::Dynamic, 1>>;
+template <typename Scalar>
+using Segment = Eigen::Map<Eigen::Array<Scalar, Eigen::Dynamic, 1>>;
+
+/// The KL estimator k and its derivative dk / dlogp on one tile; diff = ref - logp.
+template <KlKind Kind, typename Scalar>
+void kl_tile(const LossTileArray<Scalar>& diff, LossTileArray<Scalar>& k, LossTileArray<Scalar>& dk) {
+  if constexpr (Kind == KlKind::k1) {
+    k = -diff;
+    dk.setOnes(diff.size());
+  } else if constexpr (Kind == KlKind::k2) {
+    k = Scalar(0.5) * diff.square();
+    dk = -diff;
+  } else if constexpr (Kind == KlKind::k3) {
+    const LossTileArray<Scalar> e = diff.exp();
+    k = e - diff - Scalar(1);
+    dk = Scalar(1) - e;
+  } else if constexpr (Kind == KlKind::low_var_kl) {
+    const LossTileArray<Scalar> c = diff.max(Scalar(-20)).min(Scalar(20));
+    const LossTileArray<Scalar> e = c.exp();
+    const LossTileArray<Scalar> raw = e - c - Scalar(1);
+    k = raw.max(Scalar(-10)).min(Scalar(10));
+    dk = (diff.abs() <= Scalar(20) && raw.abs() <= Scalar(10)).select(Scalar(1) - e, Scalar(0));
+  } else if constexpr (Kind == KlKind::abs) {
+    k = diff.abs();
+    dk = -diff.sign();
+  }
+}
+
+struct LossSums {
+  double loss = 0;
+  double policy = 0;
+  double kl = 0;
+  double clipped = 0;
+};
+
+/// Finds the first non-finite value at a completion token of row i; returns the failure.
+template <typename Scalar>
+core::Result<void> locate_non_finite(const GrpoBatch<Scalar>& b, core::Index i, bool with_ref) {
+  const core::Index t_count = b.logp.cols();
+  for (core::Index t = 0; t < t_count; ++t) {
+    if (b.mask(i, t) == Scalar(0)) continue;
+    auto check = [&](const char* name, Scalar v) -> core::Result<void> {
+      if (std::isfinite(v)) return core::ok();
+      return core::fail(core::Errc::non_finite, std::string(name) + "[" + std::to_string(i) + "][" +
+                                                    std::to_string(t) + "] = " + std::to_string(v) +
+                                                    " is not finite");
+    };
+    if (auto r = check("logp", b.logp(i, t)); !r) return r;
+    if (auto r = check("old_logp", b.old_logp(i, t)); !r) return r;
+    if (with_ref) {
+      if (auto r = check("ref_logp", b.ref_logp(i, t)); !r) return r;
+    }
+  }
+  return core::ok();
+}
+
+/// One completion (row i) of the loss: adds to `sums`, writes the row of the gradient when
+/// `grad` is not null. `w` is the weight of each of its tokens in the aggregation.
+template <KlKind Kind, bool kSequence, typename Scalar>
+core::Result<void> loss_row(const GrpoBatch<Scalar>& b, core::Index i, Scalar w, Scalar len,
+                            const GrpoOptions& o, bool mean_ratio, Scalar* grad, LossSums& sums) {
+  const core::Index t_count = b.logp.cols();
+  const Scalar adv = b.advantages[static_cast<std::size_t>(i)];
+  const Scalar lo = Scalar(1) - static_cast<Scalar>(o.clip_low);
+  const Scalar hi = Scalar(1) + static_cast<Scalar>(o.clip_high);
+  const Scalar beta = static_cast<Scalar>(o.kl_coef);
+  const Scalar* lp_row = b.logp.row(i).data();
+  const Scalar* old_row = b.old_logp.row(i).data();
+  const Scalar* ref_row = Kind == KlKind::none ? nullptr : b.ref_logp.row(i).data();
+  const Scalar* m_row = b.mask.row(i).data();
+
+  // Input check: x - x is 0 for every finite x and NaN otherwise.
+  {
+    Scalar check = 0;
+    for (core::Index t0 = 0; t0 < t_count; t0 += kLossTile) {
+      const core::Index n = std::min(kLossTile, t_count - t0);
+      const ConstSegment<Scalar> lp(lp_row + t0, n), old(old_row + t0, n), m(m_row + t0, n);
+      if constexpr (Kind == KlKind::none) {
+        check += (m != Scalar(0)).select(lp - lp + old - old, Scalar(0)).sum();
+      } else {
+        const ConstSegment<Scalar> ref(ref_row + t0, n);
+        check += (m != Scalar(0)).select(lp - lp + old - old + ref - ref, Scalar(0)).sum();
+      }
+    }
+    if (!(check == Scalar(0))) {
+      if (auto r = locate_non_finite(b, i, Kind != KlKind::none); !r) return r;
+    }
+  }
+
+  // Sequence ratios: one log-ratio per completion.
+  Scalar seq_dpg = 0;  // d(-min(ratio A, clipped A)) / d log-ratio
+  Scalar seq_scale = 0;
+  if constexpr (kSequence) {
+    Scalar log_ratio = 0;
+    for (core::Index t0 = 0; t0 < t_count; t0 += kLossTile) {
+      const core::Index n = std::min(kLossTile, t_count - t0);
+      const ConstSegment<Scalar> lp(lp_row + t0, n), old(old_row + t0, n), m(m_row + t0, n);
+      log_ratio += (m != Scalar(0)).select(lp - old, Scalar(0)).sum();
+    }
+    const Scalar per_token = mean_ratio ? Scalar(1) / std::max(Scalar(1), len) : Scalar(1);
+    log_ratio *= per_token;
+    const Scalar ratio = std::exp(log_ratio);
+    Scalar pg = 0;
+    bool clipped = false;
+    if (adv > Scalar(0)) {
+      pg = -adv * std::min(ratio, hi);
+      clipped = ratio > hi;
+      seq_dpg = clipped ? Scalar(0) : -adv * ratio;
+    } else if (adv < Scalar(0)) {
+      pg = -adv * std::max(ratio, lo);
+      clipped = ratio < lo;
+      seq_dpg = clipped ? Scalar(0) : -adv * ratio;
+    }
+    const Scalar seq_weight = w * len;  // the sequence term appears once per token
+    sums.loss += static_cast<double>(seq_weight * pg);
+    sums.policy += static_cast<double>(seq_weight * pg);
+    sums.clipped += clipped ? 1.0 : 0.0;
+    seq_scale = seq_weight * seq_dpg * per_token;
+  }
+
+  LossTileArray<Scalar> ratio, pg, dpg, diff, k, dk;
+  for (core::Index t0 = 0; t0 < t_count; t0 += kLossTile) {
+    const core::Index n = std::min(kLossTile, t_count - t0);
+    const ConstSegment<Scalar> lp(lp_row + t0, n), old(old_row + t0, n), m(m_row + t0, n);
+    const auto on = (m != Scalar(0));
+    if constexpr (!kSequence) {
+      ratio = (lp - old).exp();
+      if (adv > Scalar(0)) {
+        pg = -adv * ratio.min(hi);
+        dpg = (ratio <= hi).select(-adv * ratio, Scalar(0));
+        sums.clipped += static_cast<double>((on && ratio > hi).count());
+      } else if (adv < Scalar(0)) {
+        pg = -adv * ratio.max(lo);
+        dpg = (ratio >= lo).select(-adv * ratio, Scalar(0));
+        sums.clipped += static_cast<double>((on && ratio < lo).count());
+      } else {
+        pg.setZero(n);
+        dpg.setZero(n);
+      }
+      const Scalar pg_sum = on.select(pg, Scalar(0)).sum();
+      sums.loss += static_cast<double>(w * pg_sum);
+      sums.policy += static_cast<double>(w * pg_sum);
+    }
+    if constexpr (Kind != KlKind::none) {
+      const ConstSegment<Scalar> ref(ref_row + t0, n);
+      diff = ref - lp;
+      kl_tile<Kind>(diff, k, dk);
+      const Scalar k_sum = on.select(k, Scalar(0)).sum();
+      sums.kl += static_cast<double>(k_sum);
+      sums.loss += static_cast<double>(w * beta * k_sum);
+    }
+    if (grad != nullptr) {
+      Segment<Scalar> g(grad + t0, n);
+      if constexpr (kSequence) {
+        if constexpr (Kind == KlKind::none) {
+          g = on.select(LossTileArray<Scalar>::Constant(n, seq_scale), Scalar(0));
+        } else {
+          g = on.select(seq_scale + (w * beta) * dk, Scalar(0));
+        }
+      } else {
+        if constexpr (Kind == KlKind::none) {
+          g = on.select(w * dpg, Scalar(0));
+        } else {
+          g = on.select(w * (dpg + beta * dk), Scalar(0));
+        }
+      }
+    }
+  }
+  return core::ok();
+}
+
+template <KlKind Kind, bool kSequence, typename Scalar>
+core::Result<GrpoLoss<Scalar>> loss_rows(const GrpoBatch<Scalar>& b, const GrpoOptions& o,
+                                         Scalar* grad, core::Index grad_stride, Scalar total,
+                                         core::Index max_len) {
+  const core::Index rows = b.logp.rows();
+  const auto n_rows = static_cast<Scalar>(rows);
+  Scalar constant_weight = 0;
+  switch (o.loss_type) {
+    case LossType::grpo: break;
+    case LossType::bnpo: constant_weight = Scalar(1) / std::max(Scalar(1), total); break;
+    case LossType::dr_grpo: constant_weight = Scalar(1) / (n_rows * static_cast<Scalar>(max_len)); break;
+    case LossType::dapo:
+      constant_weight = Scalar(1) / b.num_items_in_batch.value_or(std::max(Scalar(1), total));
+      break;
+  }
+  LossSums sums;
+  for (core::Index i = 0; i < rows; ++i) {
+    const Scalar len = b.mask.row(i).sum();
+    const Scalar w = o.loss_type == LossType::grpo ? Scalar(1) / (n_rows * std::max(Scalar(1), len))
+                                                   : constant_weight;
+    auto done = loss_row<Kind, kSequence>(b, i, w, len, o,
+                                          o.importance == ImportanceLevel::sequence_mean,
+                                          grad == nullptr ? nullptr : grad + i * grad_stride, sums);
+    if (!done) return core::fail(done.error().code, done.error().message);
+  }
+  GrpoLoss<Scalar> out;
+  out.loss = static_cast<Scalar>(sums.loss);
+  out.policy_loss = static_cast<Scalar>(sums.policy);
+  out.tokens = static_cast<core::Index>(total);
+  out.kl = static_cast<Scalar>(sums.kl / std::max(1.0, static_cast<double>(total)));
+  out.clip_fraction = static_cast<Scalar>(
+      kSequence ? sums.clipped / static_cast<double>(rows)
+                : sums.clipped / std::max(1.0, static_cast<double>(total)));
+  return out;
+}
+
+template <KlKind Kind, typename Scalar>
+core::Result<GrpoLoss<Scalar>> loss_dispatch_importance(const GrpoBatch<Scalar>& b, const GrpoOptions& o,
+                                                        Scalar* grad, core::Index stride, Scalar total,
+                                                        core::Index max_len) {
+  if (o.importance == ImportanceLevel::token) return loss_rows<Kind, false>(b, o, grad, stride, total, max_len);
+  return loss_rows<Kind, true>(b, o, grad, stride, total, max_len);
+}
+
+template <typename Scalar>
+core::Result<GrpoLoss<Scalar>> grpo_loss_impl(const GrpoBatch<Scalar>& b, const GrpoOptions& o,
+                                              Scalar* grad, core::Index grad_stride) {
+  o.validate();
+  const core::Index rows = b.logp.rows();
+  const core::Index cols = b.logp.cols();
+  auto shape = [](const char* name, const TokenMatrixRef<Scalar>& m) {
+    return std::string(name) + " is " + std::to_string(m.rows()) + " x " + std::to_string(m.cols());
+  };
+  if (rows == 0 || cols == 0) {
+    throw core::InvalidArgument("grpo_loss: empty batch (" + shape("logp", b.logp) + ")");
+  }
+  const auto same = [&](const TokenMatrixRef<Scalar>& m) { return m.rows() == rows && m.cols() == cols; };
+  if (!same(b.old_logp)) throw core::InvalidArgument("grpo_loss: " + shape("old_logp", b.old_logp) + ", " + shape("logp", b.logp));
+  if (!same(b.mask)) throw core::InvalidArgument("grpo_loss: " + shape("mask", b.mask) + ", " + shape("logp", b.logp));
+  const bool has_ref = b.ref_logp.size() != 0;
+  if (has_ref && !same(b.ref_logp)) {
+    throw core::InvalidArgument("grpo_loss: " + shape("ref_logp", b.ref_logp) + ", " + shape("logp", b.logp));
+  }
+  if (!has_ref && o.kl_coef != 0.0) {
+    throw core::InvalidArgument("grpo_loss: kl_coef is " + std::to_string(o.kl_coef) +
+                                " but no ref_logp was given");
+  }
+  if (b.advantages.size() != static_cast<std::size_t>(rows)) {
+    throw core::InvalidArgument("grpo_loss: " + std::to_string(b.advantages.size()) +
+                                " advantages for " + std::to_string(rows) + " completions");
+  }
+  for (std::size_t i = 0; i < b.advantages.size(); ++i) {
+    if (!std::isfinite(b.advantages[i])) {
+      return core::fail(core::Errc::non_finite, "advantages[" + std::to_string(i) + "] = " +
+                                                    std::to_string(b.advantages[i]) + " is not finite");
+    }
+  }
+  // The mask: 0 or 1 everywhere; its total and longest row.
+  Scalar total = 0;
+  Scalar longest = 0;
+  for (core::Index i = 0; i < rows; ++i) {
+    const auto row = b.mask.row(i).array();
+    if (((row != Scalar(0)) && (row != Scalar(1))).any()) {
+      for (core::Index t = 0; t < cols; ++t) {
+        const Scalar v = b.mask(i, t);
+        if (v != Scalar(0) && v != Scalar(1)) {
+          throw core::InvalidArgument("grpo_loss: mask[" + std::to_string(i) + "][" + std::to_string(t) +
+                                      "] = " + std::to_string(v) + " is neither 0 nor 1");
+        }
+      }
+    }
+    const Scalar len = row.sum();
+    total += len;
+    longest = std::max(longest, len);
+  }
+  const core::Index max_len = o.max_len.value_or(cols);
+  if (o.loss_type == LossType::dr_grpo && static_cast<Scalar>(max_len) < longest) {
+    throw core::InvalidArgument("grpo_loss: max_len " + std::to_string(max_len) +
+                                " is shorter than the longest completion (" +
+                                std::to_string(static_cast<long long>(longest)) + " tokens)");
+  }
+  if (b.num_items_in_batch && !(*b.num_items_in_batch > Scalar(0) && std::isfinite(*b.num_items_in_batch))) {
+    throw core::InvalidArgument("grpo_loss: num_items_in_batch must be positive and finite");
+  }
+  if (!has_ref) return loss_dispatch_importance<KlKind::none>(b, o, grad, grad_stride, total, max_len);
+  switch (o.kl) {
+    case KlEstimator::k1: return loss_dispatch_importance<KlKind::k1>(b, o, grad, grad_stride, total, max_len);
+    case KlEstimator::k2: return loss_dispatch_importance<KlKind::k2>(b, o, grad, grad_stride, total, max_len);
+    case KlEstimator::k3: return loss_dispatch_importance<KlKind::k3>(b, o, grad, grad_stride, total, max_len);
+    case KlEstimator::low_var_kl:
+      return loss_dispatch_importance<KlKind::low_var_kl>(b, o, grad, grad_stride, total, max_len);
+    case KlEstimator::abs: return loss_dispatch_importance<KlKind::abs>(b, o, grad, grad_stride, total, max_len);
+  }
+  return loss_dispatch_importance<KlKind::k3>(b, o, grad, grad_stride, total, max_len);
+}
+
+}  // namespace detail
+
+/// The GRPO loss of `batch` under `options` (the formulas at the top of this header).
+///
+/// Throws core::InvalidArgument when shapes disagree (old_logp, ref_logp or mask not N x T,
+/// not N advantages), on an empty batch, a mask value other than 0 or 1, kl_coef > 0 without
+/// ref_logp, options out of range, or a max_len shorter than a completion; fails with
+/// Errc::non_finite naming the array, row and token when a log-prob at a completion token or an
+/// advantage is NaN or infinite. Allocates nothing; safe to call from many threads.
+template <typename Scalar>
+core::Result<GrpoLoss<Scalar>> grpo_loss(const GrpoBatch<Scalar>& batch, const GrpoOptions& options = {}) {
+  return detail::grpo_loss_impl(batch, options, static_cast<Scalar*>(nullptr), 0);
+}
+
+/// The GRPO loss and, in `J_loss_logp` (N x T, same shape as batch.logp), d loss / d logp of
+/// every token (0 at padding). Same errors as the overload without gradient, plus
+/// core::InvalidArgument when J_loss_logp has another shape; on failure J_loss_logp holds
+/// unspecified values.
+template <typename Scalar>
+core::Result<GrpoLoss<Scalar>> grpo_loss(const GrpoBatch<Scalar>& batch, const GrpoOptions& options,
+                                         std::type_identity_t<Eigen::Ref<TokenMatrix<Scalar>>> J_loss_logp) {
+  if (J_loss_logp.rows() != batch.logp.rows() || J_loss_logp.cols() != batch.logp.cols()) {
+    throw core::InvalidArgument("grpo_loss: J_loss_logp is " + std::to_string(J_loss_logp.rows()) + " x " +
+                                std::to_string(J_loss_logp.cols()) + ", logp is " +
+                                std::to_string(batch.logp.rows()) + " x " + std::to_string(batch.logp.cols()));
+  }
+  return detail::grpo_loss_impl(batch, options, J_loss_logp.data(), J_loss_logp.outerStride());
+}
+
+}  // namespace lrft::rl
