@@ -1,0 +1,75 @@
+#pragma once
+/// \file
+/// CTAR, the continuous trajectory alignment reward: how close the decoded chunk is to the
+/// target chunk, step by step (LifeLong-RFT; DESIGN.md "The method in one page"):
+///
+///     CTAR = (1/H) sum_t [ beta * exp(-alpha * d_t) + (1 - beta) * g_t ]
+///     d_t  = sum_{j in pose} |pred_tj - target_tj| / |pose|          (0 when pose is empty)
+///     g_t  = 1 if every gripper dimension has the target's state, else 0 (1 when there is none)
+///     state(x) = x > gripper_threshold
+///
+/// on normalized chunks; H is the target's horizon. With several gripper dimensions all must
+/// agree (the indicator of the paper applied to the gripper vector).
+
+#include "lrft/core/errors.hpp"
+#include "lrft/core/types.hpp"
+
+#include <cmath>
+#include <span>
+#include <string>
+
+namespace lrft::reward {
+
+/// The dimensions CTAR reads, resolved for one action dimension D.
+struct CtarDims {
+  std::span<const core::Index> pose;     ///< Pose dimensions (empty with default_pose: use 0 .. D-2).
+  std::span<const core::Index> gripper;  ///< Gripper dimensions (empty with default_gripper: use D-1).
+  bool default_pose = true;              ///< Every dimension but the last.
+  bool default_gripper = true;           ///< The last dimension.
+};
+
+/// The parameters of CTAR.
+struct CtarParams {
+  double alpha = 5.0;              ///< Decay of the pose term with the mean L1 distance.
+  double beta = 0.8;               ///< Weight of the pose term; 1 - beta weighs the gripper term.
+  double gripper_threshold = 0.0;  ///< Gripper state = value > threshold (normalized units).
+};
+
+/// CTAR of `pred` against `target` (both H x D, normalized); `dims` must lie in [0, D) (the
+/// caller validates them, see ProcessReward). Throws core::InvalidArgument when the shapes differ.
+template <typename Scalar = double, typename PredDerived, typename TargetDerived>
+[[nodiscard]] Scalar ctar(const Eigen::MatrixBase<PredDerived>& pred, const Eigen::MatrixBase<TargetDerived>& target,
+                          const CtarDims& dims, const CtarParams& params) {
+  const core::Index h = target.rows();
+  const core::Index d = target.cols();
+  if (pred.rows() != h || pred.cols() != d || h == 0 || d == 0) {
+    throw core::InvalidArgument("ctar: prediction is " + std::to_string(pred.rows()) + " x " +
+                                std::to_string(pred.cols()) + ", target " + std::to_string(h) + " x " +
+                                std::to_string(d));
+  }
+  const Scalar alpha = static_cast<Scalar>(params.alpha);
+  const Scalar beta = static_cast<Scalar>(params.beta);
+  const Scalar threshold = static_cast<Scalar>(params.gripper_threshold);
+  const core::Index pose_count = dims.default_pose ? d - 1 : static_cast<core::Index>(dims.pose.size());
+  Scalar sum = 0;
+  for (core::Index t = 0; t < h; ++t) {
+    Scalar l1 = 0;
+    for (core::Index k = 0; k < pose_count; ++k) {
+      const core::Index j = dims.default_pose ? k : dims.pose[static_cast<std::size_t>(k)];
+      l1 += std::abs(static_cast<Scalar>(pred(t, j)) - static_cast<Scalar>(target(t, j)));
+    }
+    const Scalar dist = pose_count > 0 ? l1 / static_cast<Scalar>(pose_count) : Scalar(0);
+    bool same = true;
+    if (dims.default_gripper) {
+      same = (static_cast<Scalar>(pred(t, d - 1)) > threshold) == (static_cast<Scalar>(target(t, d - 1)) > threshold);
+    } else {
+      for (const core::Index j : dims.gripper) {
+        same = same && ((static_cast<Scalar>(pred(t, j)) > threshold) == (static_cast<Scalar>(target(t, j)) > threshold));
+      }
+    }
+    sum += beta * std::exp(-alpha * dist) + (Scalar(1) - beta) * (same ? Scalar(1) : Scalar(0));
+  }
+  return sum / static_cast<Scalar>(h);
+}
+
+}  // namespace lrft::reward
