@@ -1,0 +1,586 @@
+#pragma once
+/// \file
+/// A byte-level BPE tokenizer with Hugging Face tokenizers' semantics (as FAST runs it): no
+/// normalizer, the ByteLevel pre-tokenizer, the BPE model, the ByteLevel decoder; loaded from
+/// and saved to tokenizer.json.
+///
+/// Encoding reproduces tokenizers/src/models/bpe/{model,word}.rs (tokenizers 0.23): every
+/// pre-token's byte-level characters become symbols (a character missing from the vocabulary
+/// becomes the unk token when there is one, its "<0xXX>" tokens with byte_fallback, and is
+/// dropped silently otherwise); then merges are applied lowest rank first from a priority
+/// queue keyed (rank, position), so equal pairs merge left to right, and a queued merge is
+/// applied only while the pair at its position still produces the same token.
+
+#include "lrft/core/errors.hpp"
+#include "lrft/core/json_io.hpp"
+#include "lrft/core/result.hpp"
+#include "lrft/core/types.hpp"
+#include "lrft/tokenizer/byte_level.hpp"
+#include "lrft/tokenizer/detail/pair_map.hpp"
+#include "lrft/tokenizer/detail/utf8.hpp"
+
+#include <nlohmann/json.hpp>
+
+#include <algorithm>
+#include <array>
+#include <cstddef>
+#include <cstdint>
+#include <filesystem>
+#include <functional>
+#include <limits>
+#include <optional>
+#include <span>
+#include <string>
+#include <string_view>
+#include <unordered_map>
+#include <utility>
+#include <vector>
+
+namespace lrft::tokenizer {
+
+/// Options of the BPE model and the pipeline around it, as tokenizer.json spells them.
+struct BpeModelOptions {
+  ByteLevelOptions byte_level = {};         ///< The ByteLevel pre-tokenizer's options.
+  std::optional<std::string> unk_token;     ///< model.unk_token (must be in the vocabulary).
+  bool fuse_unk = false;                    ///< model.fuse_unk: consecutive unknowns give one unk.
+  bool byte_fallback = false;               ///< model.byte_fallback: unknowns as "<0xXX>" tokens.
+  bool ignore_merges = false;               ///< model.ignore_merges: a word in the vocabulary is one token.
+  bool byte_level_post_processor = false;   ///< post_processor ByteLevel (offsets only) rather than null.
+};
+
+/// A byte-level BPE tokenizer as Hugging Face tokenizers runs it for FAST: (no normalizer),
+/// ByteLevel pre-tokenizer, BPE model, ByteLevel decoder.
+///
+/// All const members are safe to call from many threads at once, each with its own Scratch.
+class BpeTokenizer {
+ public:
+  /// One symbol of the word being merged (word.rs's Symbol).
+  struct Symbol {
+    std::uint32_t id;    ///< Token id.
+    std::int32_t prev;   ///< Index of the previous live symbol, -1 at the start.
+    std::int32_t next;   ///< Index of the next live symbol, -1 at the end.
+    std::uint32_t len;   ///< Bytes covered; 0 marks a symbol merged into its left neighbour.
+  };
+  /// One queued merge (word.rs's Merge): the queue pops the lowest (rank, pos) first.
+  struct QueuedMerge {
+    std::uint32_t rank;    ///< The merge's rank.
+    std::uint32_t pos;     ///< Index of the left symbol.
+    std::uint32_t new_id;  ///< The token the merge produces.
+  };
+
+  /// Reusable per-thread buffers, default-constructible; reuse one to encode without allocating.
+  struct Scratch {
+    std::vector<char32_t> code_points;  ///< The decoded text.
+    std::vector<Symbol> symbols;        ///< The word being merged.
+    std::vector<QueuedMerge> queue;     ///< The merge priority queue (a binary heap).
+    std::string word;                   ///< A pre-token in byte-level characters (ignore_merges).
+  };
+
+  /// An empty tokenizer (no vocabulary); every encode gives no ids.
+  BpeTokenizer() { finish(); }
+
+  /// Builds a tokenizer from tokenizer.json content; `source` names the file in errors.
+  /// Throws core::FileError(source, field, message) for anything malformed or unsupported.
+  [[nodiscard]] static BpeTokenizer from_json(const nlohmann::json& tokenizer_json, const std::string& source) {
+    return parse(tokenizer_json, source);
+  }
+
+  /// Loads a tokenizer.json file; throws core::FileError naming the file and field.
+  [[nodiscard]] static BpeTokenizer load(const std::filesystem::path& tokenizer_json_file) {
+    return from_json(core::read_json_file(tokenizer_json_file), tokenizer_json_file.string());
+  }
+
+  /// Builds a tokenizer from a vocabulary (token of id i at index i) and merges in rank order.
+  /// Throws core::InvalidArgument when they disagree (as from_json would throw FileError).
+  [[nodiscard]] static BpeTokenizer from_vocab_and_merges(
+      std::vector<std::string> vocab, std::span<const std::pair<std::string, std::string>> merges,
+      const BpeModelOptions& options = {}) {
+    const auto error = [](const std::string& field, const std::string& message) {
+      throw core::InvalidArgument("BpeTokenizer: " + field + ": " + message);
+    };
+    BpeTokenizer t;
+    t.tokens_ = std::move(vocab);
+    t.options_ = options;
+    t.index_vocab(error, "vocab");
+    for (std::size_t i = 0; i < merges.size(); ++i) {
+      t.add_merge(merges[i].first, merges[i].second, error, "merges[" + std::to_string(i) + "]");
+    }
+    t.finish_options(error);
+    t.finish();
+    return t;
+  }
+
+  /// The tokenizer as a Hugging Face tokenizer.json document, loadable by Hugging Face.
+  [[nodiscard]] nlohmann::json to_json() const {
+    using nlohmann::json;
+    const auto byte_level = [&] {
+      return json{{"type", "ByteLevel"},
+                  {"add_prefix_space", options_.byte_level.add_prefix_space},
+                  {"trim_offsets", options_.byte_level.trim_offsets},
+                  {"use_regex", options_.byte_level.use_regex}};
+    };
+    json vocab = json::object();
+    for (std::size_t i = 0; i < tokens_.size(); ++i) vocab[tokens_[i]] = i;
+    json merges = json::array();
+    for (const MergeRule& m : merges_) merges.push_back(json::array({tokens_[m.left], tokens_[m.right]}));
+    json model{{"type", "BPE"},
+               {"dropout", nullptr},
+               {"unk_token", options_.unk_token ? json(*options_.unk_token) : json(nullptr)},
+               {"continuing_subword_prefix", nullptr},
+               {"end_of_word_suffix", nullptr},
+               {"fuse_unk", options_.fuse_unk},
+               {"byte_fallback", options_.byte_fallback},
+               {"ignore_merges", options_.ignore_merges},
+               {"vocab", std::move(vocab)},
+               {"merges", std::move(merges)}};
+    return json{{"version", "1.0"},
+                {"truncation", nullptr},
+                {"padding", nullptr},
+                {"added_tokens", json::array()},
+                {"normalizer", nullptr},
+                {"pre_tokenizer", byte_level()},
+                {"post_processor", options_.byte_level_post_processor ? byte_level() : json(nullptr)},
+                {"decoder", byte_level()},
+                {"model", std::move(model)}};
+  }
+
+  /// Writes to_json() to a file atomically.
+  void save(const std::filesystem::path& tokenizer_json_file) const {
+    core::write_json_file(tokenizer_json_file, to_json());
+  }
+
+  /// The number of tokens (ids are 0 .. vocab_size() - 1).
+  [[nodiscard]] std::size_t vocab_size() const noexcept { return tokens_.size(); }
+
+  /// The id of a token, or nullopt.
+  [[nodiscard]] std::optional<core::TokenId> token_to_id(std::string_view token) const {
+    const auto it = vocab_.find(token);
+    if (it == vocab_.end()) return std::nullopt;
+    return it->second;
+  }
+
+  /// The token of an id; precondition: id < vocab_size().
+  [[nodiscard]] const std::string& id_to_token(core::TokenId id) const {
+    LRFT_ASSERT(id >= 0 && static_cast<std::size_t>(id) < tokens_.size(), "id_to_token: id out of range");
+    return tokens_[static_cast<std::size_t>(id)];
+  }
+
+  /// Every token, index = id.
+  [[nodiscard]] const std::vector<std::string>& vocab() const noexcept { return tokens_; }
+
+  /// The merges in rank order, as token pairs (a pair listed twice keeps its later rank).
+  [[nodiscard]] std::vector<std::pair<std::string, std::string>> merges() const {
+    std::vector<std::pair<std::string, std::string>> out;
+    out.reserve(merges_.size());
+    for (const MergeRule& m : merges_) out.emplace_back(tokens_[m.left], tokens_[m.right]);
+    return out;
+  }
+
+  /// The model and pipeline options.
+  [[nodiscard]] const BpeModelOptions& options() const noexcept { return options_; }
+
+  /// Encodes UTF-8 text exactly as Hugging Face does (invalid UTF-8 reads as U+FFFD, as a
+  /// JavaScript or Python string reaching Hugging Face would); clears `out` first; no
+  /// allocation in the steady state when `scratch` is reused.
+  void encode(std::string_view utf8_text, core::TokenIds& out, Scratch& scratch) const {
+    out.clear();
+    auto& cps = scratch.code_points;
+    cps.clear();
+    if (utf8_text.empty()) return;
+    if (options_.byte_level.add_prefix_space && utf8_text.front() != ' ') cps.push_back(U' ');
+    detail::decode_utf8(utf8_text, cps);
+    const std::span<const char32_t> all(cps);
+    split_gpt2(all, options_.byte_level.use_regex, [&](std::size_t begin, std::size_t end) {
+      encode_word(all.subspan(begin, end - begin), out, scratch);
+    });
+  }
+
+  /// Encodes UTF-8 text with fresh buffers.
+  [[nodiscard]] core::TokenIds encode(std::string_view utf8_text) const {
+    core::TokenIds out;
+    Scratch scratch;
+    encode(utf8_text, out, scratch);
+    return out;
+  }
+
+  /// The ByteLevel decoder's bytes BEFORE Hugging Face's from_utf8_lossy: each token's
+  /// characters mapped back to bytes (a token with a character outside the byte alphabet
+  /// contributes its own UTF-8 bytes, as HF does). Clears `bytes` first. Fails with
+  /// Errc::id_out_of_range naming the position and id. No allocation in steady state.
+  core::Result<void> decode_bytes(core::TokenSpan ids, std::string& bytes) const {
+    bytes.clear();
+    const auto size = static_cast<std::int64_t>(tokens_.size());
+    for (std::size_t k = 0; k < ids.size(); ++k) {
+      const core::TokenId id = ids[k];
+      if (id < 0 || id >= size) {
+        return core::fail(core::Errc::id_out_of_range,
+                          "token id " + std::to_string(id) + " at position " + std::to_string(k) +
+                              " is outside the vocabulary [0, " + std::to_string(size) + ")");
+      }
+      const auto i = static_cast<std::size_t>(id);
+      bytes.append(decoded_, decoded_offsets_[i], decoded_offsets_[i + 1] - decoded_offsets_[i]);
+    }
+    return core::ok();
+  }
+
+  /// Decodes ids to text as Hugging Face's decode(ids) does: decode_bytes, then invalid UTF-8
+  /// replaced by U+FFFD (from_utf8_lossy).
+  [[nodiscard]] core::Result<std::string> decode(core::TokenSpan ids) const {
+    std::string bytes;
+    if (auto r = decode_bytes(ids, bytes); !r) return core::Failure{r.error()};
+    std::string text;
+    text.reserve(bytes.size());
+    std::size_t pos = 0;
+    while (pos < bytes.size()) detail::append_utf8(detail::decode_utf8_at(bytes, pos), text);
+    return text;
+  }
+
+ private:
+  struct MergeRule {
+    std::uint32_t left;
+    std::uint32_t right;
+    std::uint32_t result;
+  };
+  struct StringHash {
+    using is_transparent = void;
+    std::size_t operator()(std::string_view s) const noexcept { return std::hash<std::string_view>{}(s); }
+  };
+  using ErrorFn = std::function<void(const std::string& field, const std::string& message)>;
+
+  // --- encoding -------------------------------------------------------------------------
+
+  void push_symbol(std::vector<Symbol>& symbols, std::uint32_t id, std::uint32_t len) const {
+    const auto index = static_cast<std::int32_t>(symbols.size());
+    if (!symbols.empty()) symbols.back().next = index;
+    symbols.push_back(Symbol{id, index - 1, -1, len});
+  }
+
+  void encode_word(std::span<const char32_t> cps, core::TokenIds& out, Scratch& scratch) const {
+    if (options_.ignore_merges) {
+      scratch.word.clear();
+      append_byte_level(cps, scratch.word);
+      if (const auto it = vocab_.find(std::string_view(scratch.word)); it != vocab_.end()) {
+        out.push_back(it->second);
+        return;
+      }
+    }
+    auto& symbols = scratch.symbols;
+    symbols.clear();
+    // A pending unknown (model.rs's `unk`): its id and byte count, flushed before the next
+    // known character or at the end.
+    bool pending = false;
+    std::uint32_t pending_len = 0;
+    char buf[4];
+    for (char32_t cp : cps) {
+      const std::size_t n = detail::encode_utf8(cp, buf);
+      for (std::size_t k = 0; k < n; ++k) {
+        const auto b = static_cast<std::uint8_t>(buf[k]);
+        const core::TokenId id = byte_ids_[b];
+        if (id >= 0) {
+          if (pending) push_symbol(symbols, static_cast<std::uint32_t>(*unk_id_), pending_len);
+          pending = false;
+          push_symbol(symbols, static_cast<std::uint32_t>(id), 1);
+          continue;
+        }
+        if (options_.byte_fallback && fallback_count_[b] > 0) {
+          for (std::uint8_t f = 0; f < fallback_count_[b]; ++f) {
+            push_symbol(symbols, static_cast<std::uint32_t>(fallback_ids_[b][f]), 1);
+          }
+          continue;
+        }
+        if (!unk_id_) continue;  // no unk token: the character is dropped silently
+        if (pending && options_.fuse_unk) {
+          ++pending_len;
+        } else {
+          if (pending) push_symbol(symbols, static_cast<std::uint32_t>(*unk_id_), pending_len);
+          pending = true;
+          pending_len = 1;
+        }
+      }
+    }
+    if (pending) push_symbol(symbols, static_cast<std::uint32_t>(*unk_id_), pending_len);
+    merge_all(symbols, scratch.queue);
+    for (const Symbol& s : symbols) {
+      if (s.len != 0) out.push_back(static_cast<core::TokenId>(s.id));
+    }
+  }
+
+  // word.rs merge_all without dropout: a min-queue on (rank, pos).
+  void merge_all(std::vector<Symbol>& symbols, std::vector<QueuedMerge>& queue) const {
+    const auto later = [](const QueuedMerge& a, const QueuedMerge& b) {
+      return a.rank != b.rank ? a.rank > b.rank : a.pos > b.pos;
+    };
+    queue.clear();
+    for (std::size_t i = 0; i + 1 < symbols.size(); ++i) {
+      if (const auto* m = pairs_.find(symbols[i].id, symbols[i + 1].id)) {
+        queue.push_back(QueuedMerge{m->rank, static_cast<std::uint32_t>(i), m->id});
+      }
+    }
+    std::make_heap(queue.begin(), queue.end(), later);
+    const auto push = [&](QueuedMerge m) {
+      queue.push_back(m);
+      std::push_heap(queue.begin(), queue.end(), later);
+    };
+    while (!queue.empty()) {
+      std::pop_heap(queue.begin(), queue.end(), later);
+      const QueuedMerge top = queue.back();
+      queue.pop_back();
+      Symbol& left = symbols[top.pos];
+      if (left.len == 0 || left.next == -1) continue;
+      const auto right_pos = static_cast<std::size_t>(left.next);
+      const Symbol right = symbols[right_pos];
+      const auto* current = pairs_.find(left.id, right.id);
+      if (current == nullptr || current->id != top.new_id) continue;  // an expired entry
+      left.id = top.new_id;
+      left.len += right.len;
+      left.next = right.next;
+      symbols[right_pos].len = 0;
+      if (right.next >= 0) symbols[static_cast<std::size_t>(right.next)].prev = static_cast<std::int32_t>(top.pos);
+      const Symbol merged = symbols[top.pos];
+      if (merged.prev >= 0) {
+        const auto prev = static_cast<std::size_t>(merged.prev);
+        if (const auto* m = pairs_.find(symbols[prev].id, merged.id)) {
+          push(QueuedMerge{m->rank, static_cast<std::uint32_t>(prev), m->id});
+        }
+      }
+      if (merged.next >= 0) {
+        if (const auto* m = pairs_.find(merged.id, symbols[static_cast<std::size_t>(merged.next)].id)) {
+          push(QueuedMerge{m->rank, top.pos, m->id});
+        }
+      }
+    }
+  }
+
+  // --- building -------------------------------------------------------------------------
+
+  // Indexes tokens_ into vocab_; duplicate tokens are an error.
+  void index_vocab(const ErrorFn& error, const std::string& field) {
+    if (tokens_.size() > static_cast<std::size_t>(std::numeric_limits<core::TokenId>::max())) {
+      error(field, "too many tokens");
+    }
+    vocab_.clear();
+    vocab_.reserve(tokens_.size());
+    for (std::size_t i = 0; i < tokens_.size(); ++i) {
+      if (!vocab_.emplace(tokens_[i], static_cast<core::TokenId>(i)).second) {
+        error(field, "token \"" + tokens_[i] + "\" appears twice");
+      }
+    }
+  }
+
+  // Adds one merge (rank = number of merges so far, as model.rs enumerates them).
+  void add_merge(const std::string& left, const std::string& right, const ErrorFn& error,
+                 const std::string& field) {
+    const auto a = token_to_id(left);
+    if (!a) error(field, "merge part \"" + left + "\" is not in the vocabulary");
+    const auto b = token_to_id(right);
+    if (!b) error(field, "merge part \"" + right + "\" is not in the vocabulary");
+    const auto c = token_to_id(left + right);
+    if (!c) error(field, "merge result \"" + left + right + "\" is not in the vocabulary");
+    raw_merges_.push_back(MergeRule{static_cast<std::uint32_t>(*a), static_cast<std::uint32_t>(*b),
+                                    static_cast<std::uint32_t>(*c)});
+  }
+
+  void finish_options(const ErrorFn& error) {
+    unk_id_.reset();
+    if (options_.unk_token) {
+      unk_id_ = token_to_id(*options_.unk_token);
+      if (!unk_id_) error("model.unk_token", "\"" + *options_.unk_token + "\" is not in the vocabulary");
+    }
+  }
+
+  // Builds the merge map (a pair listed twice keeps its later rank and result, as collecting
+  // into model.rs's HashMap does), the byte tables and the decoder's bytes.
+  void finish() {
+    pairs_.reset(raw_merges_.size());
+    for (std::size_t i = 0; i < raw_merges_.size(); ++i) {
+      const MergeRule& m = raw_merges_[i];
+      pairs_.insert_or_assign(m.left, m.right, detail::MergeValue{static_cast<std::uint32_t>(i), m.result});
+    }
+    merges_.clear();
+    for (std::size_t i = 0; i < raw_merges_.size(); ++i) {
+      const MergeRule& m = raw_merges_[i];
+      if (pairs_.find(m.left, m.right)->rank == i) merges_.push_back(m);
+    }
+    // Renumber so that ranks are the positions in merges_ (same relative order).
+    pairs_.reset(merges_.size());
+    for (std::size_t i = 0; i < merges_.size(); ++i) {
+      pairs_.insert_or_assign(merges_[i].left, merges_[i].right,
+                              detail::MergeValue{static_cast<std::uint32_t>(i), merges_[i].result});
+    }
+    raw_merges_ = merges_;
+    std::string text;
+    for (int b = 0; b < 256; ++b) {
+      text.clear();
+      detail::append_utf8(byte_to_char(static_cast<std::uint8_t>(b)), text);
+      const auto id = token_to_id(text);
+      byte_ids_[static_cast<std::size_t>(b)] = id ? *id : -1;
+      fallback_count_[static_cast<std::size_t>(b)] = 0;
+      std::array<core::TokenId, 2> ids{};
+      bool all = true;
+      for (std::size_t k = 0; k < text.size(); ++k) {
+        static constexpr char kHex[] = "0123456789ABCDEF";
+        const auto v = static_cast<std::uint8_t>(text[k]);
+        const std::string code = std::string("<0x") + kHex[v >> 4] + kHex[v & 15] + ">";
+        const auto f = token_to_id(code);
+        if (!f) {
+          all = false;
+          break;
+        }
+        ids[k] = *f;
+      }
+      if (all) {
+        fallback_ids_[static_cast<std::size_t>(b)] = ids;
+        fallback_count_[static_cast<std::size_t>(b)] = static_cast<std::uint8_t>(text.size());
+      }
+    }
+    decoded_.clear();
+    decoded_offsets_.assign(1, 0);
+    for (const std::string& token : tokens_) {
+      append_byte_level_decoded(token, decoded_);
+      decoded_offsets_.push_back(decoded_.size());
+    }
+  }
+
+  // --- tokenizer.json -------------------------------------------------------------------
+
+  static void expect_null_or_absent(core::JsonObjectReader& r, std::string_view key, std::string_view what) {
+    if (r.contains(key) && !r.at(key).is_null()) {
+      throw core::FileError(r.file(), r.field_path(key), std::string(what) + " is not supported (expected null)");
+    }
+    r.ignore({key});
+  }
+
+  static std::string type_of(core::JsonObjectReader& r) { return r.required<std::string>("type"); }
+
+  static ByteLevelOptions parse_byte_level(core::JsonObjectReader& r) {
+    ByteLevelOptions o;
+    o.add_prefix_space = r.required<bool>("add_prefix_space");
+    o.trim_offsets = r.required<bool>("trim_offsets");
+    o.use_regex = r.get<bool>("use_regex", true);
+    return o;
+  }
+
+  static ByteLevelOptions parse_pre_tokenizer(const nlohmann::json& value, const std::string& file) {
+    if (value.is_null()) throw core::FileError(file, "pre_tokenizer", "missing: a ByteLevel pre-tokenizer is required");
+    core::JsonObjectReader r(value, file, "pre_tokenizer");
+    const std::string type = type_of(r);
+    if (type == "ByteLevel") return parse_byte_level(r);
+    if (type == "Sequence") {
+      const auto& list = r.at("pretokenizers");
+      if (!list.is_array() || list.size() != 1) {
+        throw core::FileError(file, "pre_tokenizer.pretokenizers",
+                              "only a Sequence of exactly one ByteLevel pre-tokenizer is supported");
+      }
+      core::JsonObjectReader inner(list[0], file, "pre_tokenizer.pretokenizers[0]");
+      const std::string inner_type = type_of(inner);
+      if (inner_type != "ByteLevel") {
+        throw core::FileError(file, "pre_tokenizer.pretokenizers[0].type",
+                              "unsupported pre-tokenizer \"" + inner_type + "\" (only ByteLevel)");
+      }
+      return parse_byte_level(inner);
+    }
+    throw core::FileError(file, "pre_tokenizer.type", "unsupported pre-tokenizer \"" + type + "\" (only ByteLevel)");
+  }
+
+  static BpeTokenizer parse(const nlohmann::json& doc, const std::string& file) {
+    core::JsonObjectReader top(doc, file);
+    BpeTokenizer t;
+    const auto error = [&file](const std::string& field, const std::string& message) {
+      throw core::FileError(file, field, message);
+    };
+    if (top.contains("version")) (void)top.required<std::string>("version");
+    expect_null_or_absent(top, "truncation", "truncation");
+    expect_null_or_absent(top, "padding", "padding");
+    expect_null_or_absent(top, "normalizer", "a normalizer");
+    if (top.contains("added_tokens")) {
+      const auto& added = top.at("added_tokens");
+      if (!added.is_array()) error("added_tokens", "expected an array, got " + core::describe_json(added));
+      if (!added.empty()) error("added_tokens", "added tokens are not supported (expected [])");
+    }
+    if (!top.contains("pre_tokenizer")) error("pre_tokenizer", "missing");
+    t.options_.byte_level = parse_pre_tokenizer(top.at("pre_tokenizer"), file);
+    if (top.contains("post_processor") && !top.at("post_processor").is_null()) {
+      core::JsonObjectReader post(top.at("post_processor"), file, "post_processor");
+      const std::string type = type_of(post);
+      if (type != "ByteLevel") error("post_processor.type", "unsupported post-processor \"" + type + "\" (only ByteLevel or null)");
+      t.options_.byte_level_post_processor = true;
+    }
+    if (!top.contains("decoder") || top.at("decoder").is_null()) error("decoder", "missing: a ByteLevel decoder is required");
+    {
+      core::JsonObjectReader dec(top.at("decoder"), file, "decoder");
+      const std::string type = type_of(dec);
+      if (type != "ByteLevel") error("decoder.type", "unsupported decoder \"" + type + "\" (only ByteLevel)");
+    }
+    core::JsonObjectReader model(top.at("model"), file, "model");
+    const std::string type = type_of(model);
+    if (type != "BPE") error("model.type", "unsupported model \"" + type + "\" (only BPE)");
+    if (const auto dropout = model.maybe<double>("dropout"); dropout && *dropout != 0.0) {
+      error("model.dropout", "dropout " + std::to_string(*dropout) + " makes encoding random; only null or 0 is supported");
+    }
+    t.options_.unk_token = model.maybe<std::string>("unk_token");
+    for (const char* key : {"continuing_subword_prefix", "end_of_word_suffix"}) {
+      if (const auto v = model.maybe<std::string>(key); v && !v->empty()) {
+        error(std::string("model.") + key, "\"" + *v + "\" is not supported (only null or \"\")");
+      }
+    }
+    t.options_.fuse_unk = model.get<bool>("fuse_unk", false);
+    t.options_.byte_fallback = model.get<bool>("byte_fallback", false);
+    t.options_.ignore_merges = model.get<bool>("ignore_merges", false);
+
+    const auto& vocab = model.at("vocab");
+    if (!vocab.is_object()) error("model.vocab", "expected an object, got " + core::describe_json(vocab));
+    t.tokens_.assign(vocab.size(), std::string());
+    std::vector<bool> seen(vocab.size(), false);
+    for (const auto& item : vocab.items()) {
+      const std::string field = "model.vocab[\"" + item.key() + "\"]";
+      const auto id = model.convert<std::int64_t>(item.value(), field);
+      if (id < 0 || static_cast<std::uint64_t>(id) >= vocab.size()) {
+        error(field, "id " + std::to_string(id) + " is outside [0, " + std::to_string(vocab.size()) +
+                         "): ids must be dense");
+      }
+      const auto i = static_cast<std::size_t>(id);
+      if (seen[i]) error(field, "id " + std::to_string(id) + " is used twice (by \"" + t.tokens_[i] + "\")");
+      seen[i] = true;
+      t.tokens_[i] = item.key();
+    }
+    t.index_vocab(error, "model.vocab");
+
+    const auto& merges = model.at("merges");
+    if (!merges.is_array()) error("model.merges", "expected an array, got " + core::describe_json(merges));
+    for (std::size_t i = 0; i < merges.size(); ++i) {
+      const std::string field = "model.merges[" + std::to_string(i) + "]";
+      const auto& m = merges[i];
+      if (m.is_string()) {
+        const auto& line = m.get_ref<const std::string&>();
+        if (line.rfind("#version", 0) == 0) continue;
+        const auto space = line.find(' ');
+        if (space == std::string::npos || line.find(' ', space + 1) != std::string::npos) {
+          error(field, "expected \"left right\" with exactly one space, got \"" + line + "\"");
+        }
+        t.add_merge(line.substr(0, space), line.substr(space + 1), error, field);
+      } else if (m.is_array() && m.size() == 2 && m[0].is_string() && m[1].is_string()) {
+        t.add_merge(m[0].get<std::string>(), m[1].get<std::string>(), error, field);
+      } else {
+        error(field, "expected \"left right\" or [\"left\", \"right\"], got " + core::describe_json(m));
+      }
+    }
+    t.finish_options(error);
+    t.finish();
+    return t;
+  }
+
+  std::vector<std::string> tokens_;
+  std::unordered_map<std::string, core::TokenId, StringHash, std::equal_to<>> vocab_;
+  std::vector<MergeRule> raw_merges_;
+  std::vector<MergeRule> merges_;
+  detail::PairMap pairs_;
+  BpeModelOptions options_;
+  std::optional<core::TokenId> unk_id_;
+  std::array<core::TokenId, 256> byte_ids_{};
+  std::array<std::array<core::TokenId, 2>, 256> fallback_ids_{};
+  std::array<std::uint8_t, 256> fallback_count_{};
+  std::string decoded_;
+  std::vector<std::size_t> decoded_offsets_;
+};
+
+}  // namespace lrft::tokenizer

@@ -1,0 +1,75 @@
+#pragma once
+/// \file
+/// An open-addressing hash map from a pair of token ids to a merge's (rank, result id), the
+/// BPE encoder's hot lookup (Hugging Face keeps the same map as a HashMap<Pair, (u32, u32)>).
+
+#include <cstddef>
+#include <cstdint>
+#include <vector>
+
+namespace lrft::tokenizer::detail {
+
+/// A merge rule's rank and the id of the token it produces.
+struct MergeValue {
+  std::uint32_t rank = 0;  ///< Position of the merge in the merges list (lower merges first).
+  std::uint32_t id = 0;    ///< The merged token's id.
+};
+
+/// Linear-probing map (a, b) -> MergeValue with a fixed capacity chosen up front.
+class PairMap {
+ public:
+  /// Empties the map and sizes it for `count` entries (load factor at most 1/2).
+  void reset(std::size_t count) {
+    std::size_t capacity = 16;
+    bits_ = 4;
+    while (capacity < 2 * count) {
+      capacity *= 2;
+      ++bits_;
+    }
+    keys_.assign(capacity, kEmpty);
+    values_.assign(capacity, MergeValue{});
+    size_ = 0;
+  }
+
+  /// Inserts or overwrites the value of (a, b); at most `count` distinct keys (see reset).
+  void insert_or_assign(std::uint32_t a, std::uint32_t b, MergeValue value) {
+    const std::uint64_t k = key(a, b);
+    std::size_t slot = home(k);
+    while (keys_[slot] != kEmpty && keys_[slot] != k) slot = (slot + 1) & (keys_.size() - 1);
+    if (keys_[slot] == kEmpty) ++size_;
+    keys_[slot] = k;
+    values_[slot] = value;
+  }
+
+  /// The value of (a, b), or nullptr.
+  [[nodiscard]] const MergeValue* find(std::uint32_t a, std::uint32_t b) const noexcept {
+    if (keys_.empty()) return nullptr;
+    const std::uint64_t k = key(a, b);
+    std::size_t slot = home(k);
+    while (true) {
+      const std::uint64_t found = keys_[slot];
+      if (found == k) return &values_[slot];
+      if (found == kEmpty) return nullptr;
+      slot = (slot + 1) & (keys_.size() - 1);
+    }
+  }
+
+  /// The number of keys.
+  [[nodiscard]] std::size_t size() const noexcept { return size_; }
+
+ private:
+  static constexpr std::uint64_t kEmpty = ~std::uint64_t{0};
+  static std::uint64_t key(std::uint32_t a, std::uint32_t b) noexcept {
+    return (std::uint64_t{a} << 32) | b;
+  }
+  [[nodiscard]] std::size_t home(std::uint64_t k) const noexcept {
+    return static_cast<std::size_t>((k * 0x9E3779B97F4A7C15ull) >> (64 - bits_));
+  }
+
+  std::vector<std::uint64_t> keys_;
+  std::vector<MergeValue> values_;
+  std::size_t size_ = 0;
+  unsigned bits_ = 4;
+};
+
+}  // namespace lrft::tokenizer::detail

@@ -1,0 +1,82 @@
+#pragma once
+// Test support for the byte-level BPE tests: FAST-like random strings and small helpers.
+
+#include <lrft/tokenizer/detail/utf8.hpp>
+
+#include <cstdint>
+#include <random>
+#include <string>
+#include <vector>
+
+namespace lrft::testing_support {
+
+/// UTF-8 of one code point.
+inline std::string utf8(char32_t cp) {
+  std::string s;
+  tokenizer::detail::append_utf8(cp, s);
+  return s;
+}
+
+/// A FAST-like text: `length` code points around `center` (the shifted zero coefficient),
+/// mostly small offsets (DCT coefficients cluster near 0), sometimes far ones in [0, span).
+inline std::string fast_like_text(std::mt19937& rng, int length, int center, int span) {
+  std::geometric_distribution<int> small(0.35);
+  std::uniform_int_distribution<int> coin(0, 99);
+  std::uniform_int_distribution<int> far(0, span - 1);
+  std::string text;
+  for (int i = 0; i < length; ++i) {
+    int cp = 0;
+    const int roll = coin(rng);
+    if (roll < 85) {
+      const int magnitude = small(rng);
+      cp = center + (coin(rng) < 50 ? magnitude : -magnitude);
+    } else {
+      cp = far(rng);
+    }
+    if (cp < 0) cp = 0;
+    text += utf8(static_cast<char32_t>(cp));
+  }
+  return text;
+}
+
+/// A random text over a mixed alphabet: ASCII letters, digits, punctuation, apostrophes and
+/// whitespace of several kinds, Latin-1, and code points up to `max_cp` (no surrogates).
+inline std::string mixed_text(std::mt19937& rng, int length, char32_t max_cp) {
+  static const char32_t kSpecial[] = {U' ', U' ', U' ', U'\n', U'\t', U'\r', U'\'', U's', U't', U'l',
+                                      U'e', U'r', U'v', U'm', U'd', U'0', U'7', U'!', U'.', 0xA0,
+                                      0x85, 0x2028, 0x3000, 0x1C, 0x0B, 0x0C};
+  std::uniform_int_distribution<int> coin(0, 99);
+  std::uniform_int_distribution<std::size_t> special(0, std::size(kSpecial) - 1);
+  std::uniform_int_distribution<std::uint32_t> any(0, static_cast<std::uint32_t>(max_cp));
+  std::uniform_int_distribution<std::uint32_t> low(0, 0x33F);
+  std::string text;
+  for (int i = 0; i < length; ++i) {
+    char32_t cp = 0;
+    const int roll = coin(rng);
+    if (roll < 45) {
+      cp = kSpecial[special(rng)];
+    } else if (roll < 85) {
+      cp = low(rng);
+    } else {
+      cp = any(rng);
+      if (cp >= 0xD800 && cp <= 0xDFFF) cp = 0xE000;
+    }
+    text += utf8(cp);
+  }
+  return text;
+}
+
+/// Splits text into lines that keep their '\n', as Hugging Face's train(files) reads them.
+inline std::vector<std::string> lines_with_ending(const std::string& text) {
+  std::vector<std::string> lines;
+  std::size_t start = 0;
+  while (start < text.size()) {
+    const std::size_t nl = text.find('\n', start);
+    const std::size_t end = nl == std::string::npos ? text.size() : nl + 1;
+    lines.push_back(text.substr(start, end - start));
+    start = end;
+  }
+  return lines;
+}
+
+}  // namespace lrft::testing_support
