@@ -1,0 +1,188 @@
+#pragma once
+/// \file
+/// One generic GRPO step over any Policy and Reward: sample G completions per prompt from the
+/// current policy, score them, compute group advantages, then optimise num_iterations times
+/// against the sampling policy (the ratio's denominator) and the frozen reference (the KL).
+
+#include "lrft/core/errors.hpp"
+#include "lrft/core/result.hpp"
+#include "lrft/core/rng.hpp"
+#include "lrft/core/types.hpp"
+#include "lrft/rl/advantages.hpp"
+#include "lrft/rl/concepts/policy.hpp"
+#include "lrft/rl/concepts/reward.hpp"
+#include "lrft/rl/grpo_loss.hpp"
+#include "lrft/rl/grpo_options.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <span>
+#include <string>
+#include <utility>
+#include <vector>
+
+namespace lrft::rl {
+
+/// Settings of one GRPO step (paper defaults: G = 8, temperature 0.8).
+struct GrpoStepOptions {
+  core::Index group_size = 8;  ///< G, completions sampled per prompt; >= 1.
+  double temperature = 0.8;    ///< Sampling (and log-prob) temperature; > 0.
+  int num_iterations = 1;      ///< Optimizer steps on each sampled batch (TRL num_iterations, mu); >= 1.
+  GrpoOptions grpo = {};       ///< Advantages and loss.
+};
+
+/// What one step did, as a trainer logs it.
+struct GrpoStepStats {
+  double mean_reward = 0;   ///< Mean total reward over the B x G completions.
+  double reward_std = 0;    ///< Mean over groups of the group's sample std of the reward.
+  std::vector<std::pair<std::string, double>> terms;  ///< Mean of each reward component, by name.
+  double valid_rate = 0;    ///< Share of completions the reward judged valid.
+  double kl = 0;            ///< Mean token KL to the reference (first iteration).
+  double clip_fraction = 0; ///< Mean clip fraction over the iterations.
+  double loss = 0;          ///< Loss of the first iteration (before any update).
+  double mean_length = 0;   ///< Mean completion length in tokens.
+};
+
+/// One GRPO step: `prompts[b]` is scored against `targets[b]` for b < B.
+///
+/// On entry `reference` is a frozen snapshot of the policy (policy.snapshot()), prompts and
+/// targets have the same non-zero size and options are in range. On exit the policy has taken
+/// options.num_iterations optimizer steps. Throws core::InvalidArgument on broken preconditions
+/// or a policy or reward that breaks its contract (sizes); fails with the error of the first
+/// non-finite reward or log-prob, in which case the policy may have taken some of its steps.
+template <Policy P, Reward R>
+core::Result<GrpoStepStats> grpo_step(P& policy, const P& reference, const R& reward,
+                                      std::span<const typename P::Prompt> prompts,
+                                      std::span<const typename R::Target> targets, core::Rng& rng,
+                                      const GrpoStepOptions& options = {}) {
+  if (prompts.empty()) throw core::InvalidArgument("grpo_step: empty batch (no prompts)");
+  if (prompts.size() != targets.size()) {
+    throw core::InvalidArgument("grpo_step: " + std::to_string(prompts.size()) + " prompts but " +
+                                std::to_string(targets.size()) + " targets");
+  }
+  if (options.group_size < 1) throw core::InvalidArgument("grpo_step: group_size must be at least 1");
+  if (!(options.temperature > 0.0) || !std::isfinite(options.temperature)) {
+    throw core::InvalidArgument("grpo_step: temperature must be positive and finite");
+  }
+  if (options.num_iterations < 1) throw core::InvalidArgument("grpo_step: num_iterations must be at least 1");
+  options.grpo.validate();
+
+  const auto g = static_cast<std::size_t>(options.group_size);
+  const std::size_t n = prompts.size() * g;
+  const double temperature = options.temperature;
+
+  // 1. Sample G completions per prompt from the current policy.
+  std::vector<Completion> completions(n);
+  std::vector<core::TokenIds> ids(n);
+  std::size_t longest = 1;
+  for (std::size_t i = 0; i < n; ++i) {
+    policy.sample(prompts[i / g], temperature, rng, completions[i]);
+    if (completions[i].logp.size() != completions[i].ids.size()) {
+      throw core::InvalidArgument("grpo_step: the policy sampled " + std::to_string(completions[i].ids.size()) +
+                                  " ids with " + std::to_string(completions[i].logp.size()) + " log-probs");
+    }
+    ids[i] = completions[i].ids;
+    longest = std::max(longest, ids[i].size());
+  }
+
+  // 2. Score each group against its target.
+  std::vector<typename R::Breakdown> scores(n);
+  for (std::size_t b = 0; b < prompts.size(); ++b) {
+    reward.score_group(targets[b], std::span<const core::TokenIds>(ids).subspan(b * g, g),
+                       std::span<typename R::Breakdown>(scores).subspan(b * g, g));
+  }
+  std::vector<double> rewards(n);
+  GrpoStepStats stats;
+  const auto names = R::term_names();
+  std::vector<double> term_sums(names.size(), 0.0);
+  double valid = 0;
+  for (std::size_t i = 0; i < n; ++i) {
+    rewards[i] = static_cast<double>(scores[i].total);
+    valid += static_cast<bool>(scores[i].valid) ? 1.0 : 0.0;
+    const auto terms = scores[i].terms();
+    if (terms.size() != names.size()) {
+      throw core::InvalidArgument("grpo_step: the reward returned " + std::to_string(terms.size()) +
+                                  " terms for " + std::to_string(names.size()) + " names");
+    }
+    for (std::size_t k = 0; k < names.size(); ++k) term_sums[k] += static_cast<double>(terms[k]);
+  }
+
+  // 3. Group advantages.
+  std::vector<double> advantages(n);
+  if (auto done = group_advantages<double>(rewards, options.group_size, advantages, options.grpo); !done) {
+    return core::fail(done.error().code, "grpo_step: " + done.error().message);
+  }
+
+  // 4. The batch as N x T matrices: sampling log-probs, reference log-probs, mask.
+  const auto rows = static_cast<core::Index>(n);
+  const auto cols = static_cast<core::Index>(longest);
+  TokenMatrix<double> old_logp = TokenMatrix<double>::Zero(rows, cols);
+  TokenMatrix<double> mask = TokenMatrix<double>::Zero(rows, cols);
+  TokenMatrix<double> ref_logp = TokenMatrix<double>::Zero(rows, cols);
+  TokenMatrix<double> logp = TokenMatrix<double>::Zero(rows, cols);
+  TokenMatrix<double> J_loss_logp(rows, cols);
+  const bool with_ref = options.grpo.kl_coef != 0.0;
+  double length_sum = 0;
+  for (std::size_t i = 0; i < n; ++i) {
+    const auto len = static_cast<core::Index>(ids[i].size());
+    length_sum += static_cast<double>(len);
+    for (core::Index t = 0; t < len; ++t) {
+      old_logp(static_cast<core::Index>(i), t) = completions[i].logp[static_cast<std::size_t>(t)];
+      mask(static_cast<core::Index>(i), t) = 1.0;
+    }
+    if (with_ref && len > 0) {
+      reference.log_probs(prompts[i / g], ids[i], temperature,
+                          std::span<double>(ref_logp.row(static_cast<core::Index>(i)).data(), static_cast<std::size_t>(len)));
+    }
+  }
+  const TokenMatrix<double> no_ref(0, 0);
+
+  // 5. num_iterations optimizer steps.
+  double clip_sum = 0;
+  for (int it = 0; it < options.num_iterations; ++it) {
+    for (std::size_t i = 0; i < n; ++i) {
+      const auto len = ids[i].size();
+      if (len == 0) continue;
+      policy.log_probs(prompts[i / g], ids[i], temperature,
+                       std::span<double>(logp.row(static_cast<core::Index>(i)).data(), len));
+    }
+    const GrpoBatch<double> batch{logp, old_logp, with_ref ? TokenMatrixRef<double>(ref_logp) : TokenMatrixRef<double>(no_ref),
+                                  mask, advantages};
+    auto loss = grpo_loss(batch, options.grpo, J_loss_logp);
+    if (!loss) return core::fail(loss.error().code, "grpo_step: " + loss.error().message);
+    if (it == 0) {
+      stats.loss = loss->loss;
+      stats.kl = loss->kl;
+    }
+    clip_sum += loss->clip_fraction;
+    for (std::size_t i = 0; i < n; ++i) {
+      const auto len = ids[i].size();
+      if (len == 0) continue;
+      policy.backward(prompts[i / g], ids[i], temperature,
+                      std::span<const double>(J_loss_logp.row(static_cast<core::Index>(i)).data(), len));
+    }
+    policy.step();
+  }
+
+  // 6. Statistics.
+  double sum = 0;
+  for (const double r : rewards) sum += r;
+  stats.mean_reward = sum / static_cast<double>(n);
+  double std_sum = 0;
+  for (std::size_t b = 0; b < prompts.size(); ++b) {
+    double mean = 0;
+    double sd = 0;
+    detail::mean_std(rewards.data() + b * g, g, StdKind::sample, mean, sd);
+    std_sum += sd;
+  }
+  stats.reward_std = std_sum / static_cast<double>(prompts.size());
+  for (std::size_t k = 0; k < names.size(); ++k) {
+    stats.terms.emplace_back(std::string(names[k]), term_sums[k] / static_cast<double>(n));
+  }
+  stats.valid_rate = valid / static_cast<double>(n);
+  stats.clip_fraction = clip_sum / static_cast<double>(options.num_iterations);
+  stats.mean_length = length_sum / static_cast<double>(n);
+  return stats;
+}
+
+}  // namespace lrft::rl
