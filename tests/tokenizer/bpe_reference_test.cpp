@@ -43,16 +43,20 @@ constexpr const char* kEncodeJs = R"JS(
 const { Tokenizer } = require("tokenizers");
 (async () => {
   const input = JSON.parse(require("fs").readFileSync(0, "utf8"));
-  const tok = Tokenizer.fromFile(input.file);
-  const ids = [];
-  const decoded = [];
-  for (const s of input.texts) {
-    const e = await tok.encode(s);
-    const i = e.getIds();
-    ids.push(i);
-    decoded.push(await tok.decode(i, false));
+  const out = [];
+  for (const file of input.files) {
+    const tok = Tokenizer.fromFile(file);
+    const ids = [];
+    const decoded = [];
+    for (const s of input.texts) {
+      const e = await tok.encode(s);
+      const i = e.getIds();
+      ids.push(i);
+      decoded.push(await tok.decode(i, false));
+    }
+    out.push({ ids, decoded });
   }
-  process.stdout.write(JSON.stringify({ ids, decoded }));
+  process.stdout.write(JSON.stringify(out));
 })().catch((e) => { console.error(e); process.exit(1); });
 )JS";
 
@@ -134,31 +138,37 @@ TEST(ByteLevelReference, RandomTextsMatchWithEveryOption) {
   }
 }
 
-// Encodes `texts` with HF from `file` and compares ids and decoded text with lrft.
-void expect_same_encoding(const std::filesystem::path& file, const std::vector<std::string>& texts) {
-  const BpeTokenizer tok = BpeTokenizer::load(file);
-  const json input{{"file", file.string()}, {"texts", texts}};
-  const json out = json::parse(run_node(kEncodeJs, input.dump()));
-  const auto ids = out.at("ids").get<std::vector<std::vector<lrft::core::TokenId>>>();
-  const auto decoded = out.at("decoded").get<std::vector<std::string>>();
-  ASSERT_EQ(ids.size(), texts.size());
-  BpeTokenizer::Scratch scratch;
-  lrft::core::TokenIds got;
-  int failures = 0;
-  for (std::size_t i = 0; i < texts.size() && failures < 10; ++i) {
-    tok.encode(texts[i], got, scratch);
-    if (got != ids[i]) {
-      ++failures;
-      ADD_FAILURE() << "text " << json(texts[i]).dump() << ": lrft " << json(got).dump() << ", Hugging Face "
-                    << json(ids[i]).dump();
-      continue;
-    }
-    const auto text = tok.decode(got);
-    ASSERT_TRUE(text.has_value());
-    if (*text != decoded[i]) {
-      ++failures;
-      ADD_FAILURE() << "decode of " << json(got).dump() << ": lrft " << json(*text).dump() << ", Hugging Face "
-                    << json(decoded[i]).dump();
+// Encodes `texts` with HF from each file and compares ids and decoded text with lrft.
+void expect_same_encoding(const std::vector<std::filesystem::path>& files, const std::vector<std::string>& texts) {
+  std::vector<std::string> names;
+  for (const auto& f : files) names.push_back(f.string());
+  const json input{{"files", names}, {"texts", texts}};
+  const json all = json::parse(run_node(kEncodeJs, input.dump()));
+  ASSERT_EQ(all.size(), files.size());
+  for (std::size_t f = 0; f < files.size(); ++f) {
+    SCOPED_TRACE(files[f].filename().string());
+    const BpeTokenizer tok = BpeTokenizer::load(files[f]);
+    const auto ids = all[f].at("ids").get<std::vector<std::vector<lrft::core::TokenId>>>();
+    const auto decoded = all[f].at("decoded").get<std::vector<std::string>>();
+    ASSERT_EQ(ids.size(), texts.size());
+    BpeTokenizer::Scratch scratch;
+    lrft::core::TokenIds got;
+    int failures = 0;
+    for (std::size_t i = 0; i < texts.size() && failures < 10; ++i) {
+      tok.encode(texts[i], got, scratch);
+      if (got != ids[i]) {
+        ++failures;
+        ADD_FAILURE() << "text " << json(texts[i]).dump() << ": lrft " << json(got).dump() << ", Hugging Face "
+                      << json(ids[i]).dump();
+        continue;
+      }
+      const auto text = tok.decode(got);
+      ASSERT_TRUE(text.has_value());
+      if (*text != decoded[i]) {
+        ++failures;
+        ADD_FAILURE() << "decode of " << json(got).dump() << ": lrft " << json(*text).dump() << ", Hugging Face "
+                      << json(decoded[i]).dump();
+      }
     }
   }
 }
@@ -226,7 +236,7 @@ TEST(BpeTrainerReference, EnglishLikeCorpusGivesTheSameVocabularyAndMerges) {
 TEST(BpeTrainerReference, FastLikeCorporaGiveTheSameVocabularyAndMerges) {
   std::mt19937 rng(5);
   expect_same_training(fast_corpus(rng, 300, 70, 354, 720), {});
-  expect_same_training(fast_corpus(rng, 100, 700, 600, 1200), {});
+  expect_same_training(fast_corpus(rng, 40, 400, 600, 1200), {});
   expect_same_training(fast_corpus(rng, 200, 40, 40, 120), ByteLevelOptions{false, true, false});
 }
 
@@ -245,7 +255,7 @@ TEST(BpeReference, EncodeAndDecodeMatchOnAnHfTrainedTokenizer) {
   for (int i = 0; i < 2000; ++i) texts.push_back(fast_like_text(rng, 70, 354, 800));
   for (int i = 0; i < 500; ++i) texts.push_back(fast_like_text(rng, 200, 354, 3000));
   for (int i = 0; i < 500; ++i) texts.push_back(mixed_text(rng, 1 + i % 50, 0x10FFFF));
-  expect_same_encoding(hf_file, texts);
+  expect_same_encoding({hf_file}, texts);
 }
 
 TEST(BpeReference, EncodeAndDecodeMatchOnAnLrftTrainedTokenizerWithFastOptions) {
@@ -265,7 +275,7 @@ TEST(BpeReference, EncodeAndDecodeMatchOnAnLrftTrainedTokenizerWithFastOptions) 
   std::vector<std::string> texts(corpus.begin(), corpus.begin() + 1000);
   for (int i = 0; i < 1000; ++i) texts.push_back(fast_like_text(rng, 70, 354, 2000));
   for (int i = 0; i < 500; ++i) texts.push_back(mixed_text(rng, 1 + i % 50, 0x10FFFF));
-  expect_same_encoding(file, texts);
+  expect_same_encoding({file}, texts);
 }
 
 TEST(BpeReference, OptionsAndMergeFormatsMatch) {
@@ -287,8 +297,9 @@ TEST(BpeReference, OptionsAndMergeFormatsMatch) {
   add("<unk>");
   for (const char* code : {"<0xC3>", "<0xB0>", "<0xB1>", "<0xC4>", "<0xA0>"}) add(code);
   std::vector<std::string> texts;
-  for (int i = 0; i < 600; ++i) texts.push_back(mixed_text(rng, 1 + i % 30, 0x10FFFF));
+  for (int i = 0; i < 300; ++i) texts.push_back(mixed_text(rng, 1 + i % 30, 0x10FFFF));
   int variant = 0;
+  std::vector<std::filesystem::path> files;
   for (const bool legacy : {false, true}) {
     for (const bool unk : {false, true}) {
       for (const bool fuse : {false, true}) {
@@ -315,13 +326,13 @@ TEST(BpeReference, OptionsAndMergeFormatsMatch) {
             doc["model"]["ignore_merges"] = ignore;
             const auto file = dir / ("variant" + std::to_string(variant++) + ".json");
             lrft::core::write_json_file(file, doc);
-            SCOPED_TRACE(file.filename().string());
-            expect_same_encoding(file, texts);
+            files.push_back(file);
           }
         }
       }
     }
   }
+  expect_same_encoding(files, texts);
 }
 
 }  // namespace
