@@ -4,6 +4,7 @@
 
 #include "lrft/tokenizer/scale_fit.hpp"
 
+#include "cli/scale_tuning.hpp"
 #include "lrft/core/rng.hpp"
 #include "lrft/tokenizer/dct.hpp"
 
@@ -13,6 +14,8 @@
 
 #include <cmath>
 #include <numbers>
+#include <sstream>
+#include <string>
 #include <vector>
 
 namespace {
@@ -318,6 +321,96 @@ TEST(ScaleFitBadInput, TooFewChunksAndMalformedOptions) {
   bad = chunks;
   bad[7] = ActionChunk::Zero(kH, 3);
   EXPECT_THROW((void)tune_scales(bad, options), lrft::core::InvalidArgument);
+}
+
+TEST(TuneFastTokenizer, GuaranteeHoldsThroughTheTruePipeline) {
+  const auto chunks = synthetic(400, 11);
+  ScaleFitOptions options;
+  options.max_error = {0.02, 0.01, 0.015, 0.0};
+  options.max_error.back() = 1.0;  // ignored: dimension 3 is a state dimension
+  options.state_dims = {3};
+  options.token_refinements = 4;
+  lrft::tokenizer::FastFitOptions fast;
+  fast.vocab_size = 512;
+  const auto tuned = lrft::tokenizer::tune_fast_tokenizer(chunks, options, fast);
+  ASSERT_TRUE(tuned) << tuned.error().message;
+  EXPECT_EQ(tuned->tokenizer.scale(), tuned->fit.scales);
+  const auto measured = lrft::tokenizer::measure_tokenizer(tuned->tokenizer, chunks, options.state_dims);
+  EXPECT_EQ(measured.failures, 0U);
+  for (std::size_t d = 0; d < 3; ++d) {
+    EXPECT_LE(measured.dims[d].rmse, options.max_error[d]) << "dimension " << d;
+    EXPECT_EQ(measured.dims[d].rmse, tuned->fit.dims[d].error.rmse);
+  }
+  EXPECT_EQ(measured.dims[3].state_mismatches, 0U);
+  EXPECT_EQ(measured.mean_tokens, tuned->fit.mean_tokens);
+  EXPECT_GE(tuned->fit.token_evaluations, 1);
+  // The coefficient range fits the vocabulary (FastTokenizer::fit would have thrown).
+  EXPECT_LE(*tuned->tokenizer.max_token() - tuned->tokenizer.min_token(), 512);
+}
+
+TEST(TuneFastTokenizer, BudgetWithTheTrueBpe) {
+  const auto chunks = synthetic(300, 12);
+  lrft::tokenizer::FastFitOptions fast;
+  fast.vocab_size = 512;
+  const auto scalar = lrft::tokenizer::FastTokenizer::fit(chunks, fast);
+  const double scalar_tokens = lrft::tokenizer::measure_tokenizer(scalar, chunks).mean_tokens;
+  ScaleFitOptions options;
+  options.state_dims = {3};
+  options.token_budget = 0.7 * scalar_tokens;
+  const auto tuned = lrft::tokenizer::tune_fast_tokenizer(chunks, options, fast);
+  ASSERT_TRUE(tuned) << tuned.error().message;
+  const auto measured = lrft::tokenizer::measure_tokenizer(tuned->tokenizer, chunks, options.state_dims);
+  EXPECT_LE(measured.mean_tokens, *options.token_budget);
+  EXPECT_EQ(measured.dims[3].state_mismatches, 0U);
+}
+
+TEST(ScaleTuningCli, ParsesAndRejectsOptionCombinations) {
+  using lrft::cli::Args;
+  using lrft::cli::parse_scale_tuning_options;
+  using lrft::cli::UsageError;
+  auto valued = lrft::cli::scale_tuning_valued_options();
+  valued.insert("scale");
+  const auto flags = lrft::cli::scale_tuning_flag_options();
+  auto parse = [&](std::vector<std::string> argv) { return parse_scale_tuning_options(Args(argv, valued, flags)); };
+  const auto o = parse({"--tune-scales", "--max-error", "0.01,0.02", "--state-dims", "6", "--error-metric", "max-abs"});
+  EXPECT_TRUE(o.tune);
+  EXPECT_EQ(o.fit.max_error, (std::vector<double>{0.01, 0.02}));
+  EXPECT_EQ(o.fit.state_dims, (std::vector<Index>{6}));
+  EXPECT_EQ(o.fit.metric, ErrorMetric::max_abs);
+  const auto b = parse({"--tune-scales", "--token-budget", "20"});
+  EXPECT_EQ(b.fit.token_budget, 20.0);
+  EXPECT_FALSE(parse({}).tune);
+  EXPECT_THROW(parse({"--max-error", "0.01"}), UsageError);
+  EXPECT_THROW(parse({"--tune-scales"}), UsageError);
+  EXPECT_THROW(parse({"--tune-scales", "--max-error", "0.01", "--token-budget", "3"}), UsageError);
+  EXPECT_THROW(parse({"--tune-scales", "--max-error", "0.01", "--scale", "10"}), UsageError);
+  EXPECT_THROW(parse({"--tune-scales", "--max-error", "-0.01"}), UsageError);
+  EXPECT_THROW(parse({"--tune-scales", "--max-error", "0.01", "--error-metric", "l1"}), UsageError);
+  EXPECT_THROW(parse({"--tune-scales", "--max-error", "0.01", "--state-dims", "-1"}), UsageError);
+}
+
+TEST(ScaleTuningCli, ReportsTunedAndScalarSideBySide) {
+  const auto chunks = synthetic(200, 13);
+  lrft::cli::ScaleTuningOptions options;
+  options.tune = true;
+  options.compare_scalar = true;
+  options.fit.max_error = {0.02};
+  options.fit.state_dims = {3};
+  options.fit.token_refinements = 3;
+  lrft::tokenizer::FastFitOptions fast;
+  fast.vocab_size = 512;
+  std::ostringstream out;
+  const auto tokenizer = lrft::cli::tune_scales_for_fit(options, chunks, fast, out);
+  ASSERT_EQ(tokenizer.scale().size(), 4U);
+  const std::string report = out.str();
+  EXPECT_THAT(report, testing::HasSubstr("tuned scales (max RMSE per dimension"));
+  EXPECT_THAT(report, testing::HasSubstr("state, 0 flips"));
+  EXPECT_THAT(report, testing::HasSubstr("compared with scale 10"));
+  EXPECT_THAT(report, testing::HasSubstr("at scale 10's largest per-dimension RMSE"));
+  EXPECT_THAT(report, testing::HasSubstr("mean tokens / chunk:"));
+  options.fit.max_error = {1e-9};
+  std::ostringstream ignored;
+  EXPECT_THROW((void)lrft::cli::tune_scales_for_fit(options, chunks, fast, ignored), std::runtime_error);
 }
 
 }  // namespace

@@ -18,6 +18,7 @@
 #include "lrft/core/types.hpp"
 #include "lrft/tokenizer/dct.hpp"
 #include "lrft/tokenizer/detail/scale_fit_model.hpp"
+#include "lrft/tokenizer/fast.hpp"
 #include "lrft/tokenizer/quantize.hpp"
 
 #include <ceres/ceres.h>
@@ -61,6 +62,10 @@ struct ScaleFitOptions {
   double min_scale = 1e-2;
   /// The largest scale considered; errors it cannot reach are below the rounding floor.
   double max_scale = 1e3;
+  /// The largest rounded coefficient magnitude allowed, which caps each dimension's scale at
+  /// max_coefficient / max|c_d| (tune_fast_tokenizer sets it so that the alphabet fits the BPE
+  /// vocabulary); infinity: no cap.
+  double max_coefficient = std::numeric_limits<double>::infinity();
   /// kappa, the steepness of the model's logistic transition (larger: closer to hard rounding).
   double sharpness = 4.0;
   /// Fewer fitting chunks than this are refused.
@@ -71,6 +76,12 @@ struct ScaleFitOptions {
   int max_token_evaluations = 12;
   /// The most iterations of each Ceres solve.
   int max_solver_iterations = 100;
+  /// tune_fast_tokenizer in max-error mode: how many common factors 1, 1 + refinement_step, ...
+  /// on the non-state scales it tries with the true BPE (the BPE's pre-tokenizer makes tokens
+  /// depend on where min_token shifts the coefficients, which no smooth model sees); 1: none.
+  int token_refinements = 12;
+  /// The step between the common factors tried.
+  double refinement_step = 0.025;
 };
 
 /// The true quantization error of one dimension (exact rounding half to even, no clamping).
@@ -344,6 +355,10 @@ inline core::Result<ScaleFit> tune_scales(std::span<const core::ActionChunk> chu
     throw core::InvalidArgument("tune_scales: need 0 < min_scale < max_scale < infinity, got " +
                                 number(options.min_scale) + " and " + number(options.max_scale));
   }
+  if (!(options.max_coefficient > 0.0)) {
+    throw core::InvalidArgument("tune_scales: max_coefficient must be positive, got " +
+                                number(options.max_coefficient));
+  }
   if (!(options.sharpness > 0.0) || !std::isfinite(options.sharpness) || !(options.tolerance > 0.0) ||
       !std::isfinite(options.state_threshold)) {
     throw core::InvalidArgument("tune_scales: sharpness and tolerance must be positive, state_threshold finite");
@@ -416,7 +431,18 @@ inline core::Result<ScaleFit> tune_scales(std::span<const core::ActionChunk> chu
     }
   }
   const double lo = options.min_scale;
-  const double hi = options.max_scale;
+  // Each dimension's largest scale: max_scale, or less where max_coefficient caps it.
+  std::vector<double> hi_of(udim, options.max_scale);
+  for (std::size_t d = 0; d < udim; ++d) {
+    const double largest = data[d].coefficients.cwiseAbs().maxCoeff();
+    if (largest > 0.0) hi_of[d] = std::min(options.max_scale, options.max_coefficient / largest);
+    if (hi_of[d] <= lo) {
+      return core::fail(core::Errc::unreachable,
+                        "dimension " + std::to_string(d) + ": the coefficient cap " + number(options.max_coefficient) +
+                            " allows no scale above min_scale " + number(lo) + " (largest |coefficient| " +
+                            number(largest) + ")");
+    }
+  }
   const double kappa = options.sharpness;
   const bool time_domain = options.metric == ErrorMetric::max_abs;
 
@@ -426,6 +452,7 @@ inline core::Result<ScaleFit> tune_scales(std::span<const core::ActionChunk> chu
     auto holds = [&](double s) {
       return detail::true_error(data[d], s, true, true, options.state_threshold).state_mismatches == 0;
     };
+    const double hi = hi_of[d];
     const auto s = detail::smallest_scale(1.0, lo, hi, options.tolerance, holds);
     if (!s) {
       const auto at_max = detail::true_error(data[d], hi, true, true, options.state_threshold);
@@ -457,14 +484,14 @@ inline core::Result<ScaleFit> tune_scales(std::span<const core::ActionChunk> chu
           }
           rmse_target = targets[d] / ratio;
         }
-        u[d] = std::log(std::clamp(1.0 / (std::sqrt(12.0) * rmse_target), lo, hi));
+        u[d] = std::log(std::clamp(1.0 / (std::sqrt(12.0) * rmse_target), lo, hi_of[d]));
         log_target[d] = 2.0 * std::log(rmse_target);
         problem.AddResidualBlock(
             new ceres::AutoDiffCostFunction<detail::ErrorResidual, 1, 1>(
                 new detail::ErrorResidual{&bins[d], kappa, log_target[d]}),
             nullptr, &u[d]);
         problem.SetParameterLowerBound(&u[d], 0, std::log(lo));
-        problem.SetParameterUpperBound(&u[d], 0, std::log(hi));
+        problem.SetParameterUpperBound(&u[d], 0, std::log(hi_of[d]));
         any = true;
       }
       if (!any) break;
@@ -481,6 +508,7 @@ inline core::Result<ScaleFit> tune_scales(std::span<const core::ActionChunk> chu
         return time_domain ? e.max_abs : e.rmse;
       };
       auto holds = [&](double s) { return error_of(s) <= targets[d]; };
+      const double hi = hi_of[d];
       const auto s = detail::smallest_scale(start[d], lo, hi, options.tolerance, holds);
       if (!s) {
         return core::fail(core::Errc::unreachable,
@@ -502,7 +530,7 @@ inline core::Result<ScaleFit> tune_scales(std::span<const core::ActionChunk> chu
       bool any = false;
       for (std::size_t d = 0; d < udim; ++d) {
         if (is_state[d] || bins[d].empty()) continue;
-        u[d] = std::log(std::clamp(10.0, lo, hi));
+        u[d] = std::log(std::clamp(10.0, lo, hi_of[d]));
         problem.AddResidualBlock(new ceres::AutoDiffCostFunction<detail::DistortionResidual, 1, 1>(
                                      new detail::DistortionResidual{&bins[d], kappa}),
                                  nullptr, &u[d]);
@@ -510,7 +538,7 @@ inline core::Result<ScaleFit> tune_scales(std::span<const core::ActionChunk> chu
                                      new detail::RateResidual{&bins[d], kappa, lambda}),
                                  nullptr, &u[d]);
         problem.SetParameterLowerBound(&u[d], 0, std::log(lo));
-        problem.SetParameterUpperBound(&u[d], 0, std::log(hi));
+        problem.SetParameterUpperBound(&u[d], 0, std::log(hi_of[d]));
         any = true;
       }
       if (any) {
@@ -592,6 +620,200 @@ inline core::Result<ScaleFit> tune_scales(std::span<const core::ActionChunk> chu
   }
   fit.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count();
   return fit;
+}
+
+/// What a FastTokenizer does to chunks, measured through the whole pipeline: encode (DCT,
+/// rounding, BPE) and strict decode.
+struct TokenizerMeasurement {
+  std::vector<DimensionError> dims;  ///< Per-dimension error of the decoded chunks.
+  double mean_tokens = 0.0;          ///< Mean tokens per chunk over the chunks that encode.
+  std::size_t failures = 0;          ///< Chunks that fail to encode or decode (left out above).
+  std::string first_failure;         ///< The first failure's message, empty when none.
+};
+
+/// Encodes and decodes every chunk with `tokenizer` and measures per-dimension error (and state
+/// flips for `state_dims` against `state_threshold`) and mean tokens per chunk. Throws
+/// InvalidArgument for empty or ragged chunks.
+inline TokenizerMeasurement measure_tokenizer(const FastTokenizer& tokenizer,
+                                              std::span<const core::ActionChunk> chunks,
+                                              std::span<const core::Index> state_dims = {},
+                                              double state_threshold = 0.0, int threads = 0) {
+  if (chunks.empty()) throw core::InvalidArgument("measure_tokenizer: no chunks");
+  const core::ChunkShape shape{chunks.front().rows(), chunks.front().cols()};
+  for (std::size_t i = 0; i < chunks.size(); ++i) {
+    if (chunks[i].rows() != shape.horizon || chunks[i].cols() != shape.dim) {
+      throw core::InvalidArgument("measure_tokenizer: chunk " + std::to_string(i) + " has another shape than chunk 0");
+    }
+  }
+  const auto ids = tokenizer.encode_batch(chunks, threads);
+  std::vector<core::TokenIds> encoded;
+  std::vector<std::size_t> which;
+  TokenizerMeasurement out;
+  double tokens = 0.0;
+  for (std::size_t i = 0; i < ids.size(); ++i) {
+    if (!ids[i]) {
+      if (out.failures++ == 0) out.first_failure = "chunk " + std::to_string(i) + ": " + ids[i].error().message;
+      continue;
+    }
+    tokens += static_cast<double>(ids[i]->size());
+    encoded.push_back(*ids[i]);
+    which.push_back(i);
+  }
+  const auto decoded = tokenizer.decode_batch(encoded, shape, {}, threads);
+  const auto udim = static_cast<std::size_t>(shape.dim);
+  std::vector<double> sum_sq(udim, 0.0);
+  out.dims.assign(udim, DimensionError{});
+  double steps = 0.0;
+  for (std::size_t j = 0; j < decoded.size(); ++j) {
+    if (!decoded[j]) {
+      if (out.failures++ == 0) out.first_failure = "chunk " + std::to_string(which[j]) + ": " + decoded[j].error().message;
+      continue;
+    }
+    const auto& original = chunks[which[j]];
+    const auto& back = *decoded[j];
+    for (core::Index d = 0; d < shape.dim; ++d) {
+      const bool state = std::find(state_dims.begin(), state_dims.end(), d) != state_dims.end();
+      auto& e = out.dims[static_cast<std::size_t>(d)];
+      for (core::Index t = 0; t < shape.horizon; ++t) {
+        const double err = original(t, d) - back(t, d);
+        sum_sq[static_cast<std::size_t>(d)] += err * err;
+        e.max_abs = std::max(e.max_abs, std::abs(err));
+        if (state && ((original(t, d) > state_threshold) != (back(t, d) > state_threshold))) ++e.state_mismatches;
+      }
+    }
+    steps += static_cast<double>(shape.horizon);
+  }
+  for (std::size_t d = 0; d < udim; ++d) out.dims[d].rmse = steps > 0.0 ? std::sqrt(sum_sq[d] / steps) : 0.0;
+  out.mean_tokens = encoded.empty() ? 0.0 : tokens / static_cast<double>(encoded.size());
+  return out;
+}
+
+namespace detail {
+
+/// The largest |DCT coefficient| of dimension d over chunks.
+inline double max_abs_coefficient(std::span<const core::ActionChunk> chunks, std::size_t d) {
+  double largest = 0.0;
+  for (const auto& chunk : chunks) {
+    const auto& basis = dct_basis<double>(chunk.rows());
+    largest = std::max(largest, (basis * chunk.col(static_cast<core::Index>(d))).cwiseAbs().maxCoeff());
+  }
+  return largest;
+}
+
+}  // namespace detail
+
+/// A FastTokenizer fitted with tuned scales, and what it achieves on the fitting chunks.
+struct TunedTokenizer {
+  FastTokenizer tokenizer;           ///< Fitted with FastFitOptions whose scale is fit.scales.
+  ScaleFit fit;                      ///< The tuning (fit.mean_tokens from `measured`).
+  TokenizerMeasurement measured;     ///< The true pipeline on the fitting chunks.
+};
+
+/// tune_scales with the true BPE: every token count fits a FastTokenizer with `fast` (its
+/// scale replaced by the candidate) on `chunks` and encodes them; scales are capped so that the
+/// coefficient range fits fast.vocab_size. The tokenizer with the final scales is then measured
+/// through encode and decode; should a target be missed there (the DCT's last bits can round
+/// differently), the offending dimensions' scales rise by options.tolerance and it is refitted,
+/// so that on return every target holds on `chunks` with the true pipeline, or the Result fails
+/// with Errc::unreachable. Errors as tune_scales.
+inline core::Result<TunedTokenizer> tune_fast_tokenizer(std::span<const core::ActionChunk> chunks,
+                                                        ScaleFitOptions options, FastFitOptions fast = {}) {
+  const auto started = std::chrono::steady_clock::now();
+  options.max_coefficient = std::min(options.max_coefficient, static_cast<double>(fast.vocab_size) / 2.0 - 1.0);
+  std::optional<FastTokenizer> last;
+  std::vector<double> last_scales;
+  auto fit_with = [&](std::span<const double> scales) -> const FastTokenizer& {
+    if (!last || !std::equal(scales.begin(), scales.end(), last_scales.begin(), last_scales.end())) {
+      fast.scale.assign(scales.begin(), scales.end());
+      last.emplace(FastTokenizer::fit(chunks, fast));
+      last_scales = fast.scale;
+    }
+    return *last;
+  };
+  TokenCounter counter = [&](std::span<const double> scales) {
+    const auto& tokenizer = fit_with(scales);
+    const auto ids = tokenizer.encode_batch(chunks, fast.threads);
+    double total = 0.0;
+    for (std::size_t i = 0; i < ids.size(); ++i) {
+      if (!ids[i]) throw core::InvalidArgument("tune_fast_tokenizer: chunk " + std::to_string(i) + ": " + ids[i].error().message);
+      total += static_cast<double>(ids[i]->size());
+    }
+    return total / static_cast<double>(ids.size());
+  };
+  auto tuned = tune_scales(chunks, options, options.token_budget ? counter : TokenCounter{});
+  if (!tuned) return core::Failure{tuned.error()};
+  ScaleFit fit = std::move(*tuned);
+  const double threshold = options.state_threshold;
+  if (!options.token_budget && options.token_refinements > 1) {
+    // Scaling every non-state scale up by a common factor keeps the error targets where the
+    // true rounding says so; among those factors, the one the true BPE codes shortest wins.
+    const std::vector<double> base = fit.scales;
+    double best_tokens = std::numeric_limits<double>::infinity();
+    std::vector<double> best = base;
+    std::vector<double> largest(base.size());
+    for (std::size_t d = 0; d < base.size(); ++d) largest[d] = detail::max_abs_coefficient(chunks, d);
+    for (int k = 0; k < options.token_refinements; ++k) {
+      std::vector<double> scales = base;
+      for (std::size_t d = 0; d < scales.size(); ++d) {
+        if (!fit.dims[d].state && fit.dims[d].target > 0.0) scales[d] *= 1.0 + options.refinement_step * k;
+      }
+      if (k > 0) {
+        const auto errors = quantization_errors(chunks, scales, options.state_dims, threshold);
+        bool keeps = true;
+        for (std::size_t d = 0; d < scales.size(); ++d) {
+          const auto& e = errors[d];
+          if (scales[d] * largest[d] > options.max_coefficient) keeps = false;
+          if (fit.dims[d].state) {
+            keeps = keeps && e.state_mismatches == 0;
+          } else if (fit.dims[d].target > 0.0) {
+            keeps = keeps && (options.metric == ErrorMetric::rmse ? e.rmse : e.max_abs) <= fit.dims[d].target;
+          }
+        }
+        if (!keeps) continue;
+      }
+      ++fit.token_evaluations;
+      const double t = counter(scales);
+      if (t < best_tokens) {
+        best_tokens = t;
+        best = scales;
+      }
+    }
+    fit.scales = best;
+  }
+  constexpr int kNudges = 8;
+  for (int attempt = 0;; ++attempt) {
+    const auto& tokenizer = fit_with(fit.scales);
+    auto measured = measure_tokenizer(tokenizer, chunks, options.state_dims, threshold, fast.threads);
+    if (measured.failures > 0) {
+      return core::fail(core::Errc::unreachable, "the tuned tokenizer does not round-trip its own fitting data: " +
+                                                     measured.first_failure);
+    }
+    bool missed = false;
+    for (std::size_t d = 0; d < fit.dims.size(); ++d) {
+      const auto& e = measured.dims[d];
+      const bool bad = fit.dims[d].state ? e.state_mismatches > 0
+                       : options.token_budget ? false
+                       : (options.metric == ErrorMetric::rmse ? e.rmse : e.max_abs) > fit.dims[d].target;
+      if (bad) {
+        missed = true;
+        fit.scales[d] *= 1.0 + std::max(options.tolerance, 1e-3);
+      }
+    }
+    if (!missed || attempt == kNudges) {
+      if (missed) {
+        return core::fail(core::Errc::unreachable, "the tuned scales miss a target through the true pipeline");
+      }
+      for (std::size_t d = 0; d < fit.dims.size(); ++d) {
+        fit.dims[d].scale = fit.scales[d];
+        fit.dims[d].error = measured.dims[d];
+      }
+      fit.mean_tokens = measured.mean_tokens;
+      ++fit.token_evaluations;
+      fit.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count();
+      FastTokenizer out = *last;
+      return TunedTokenizer{std::move(out), std::move(fit), std::move(measured)};
+    }
+  }
 }
 
 }  // namespace lrft::tokenizer
