@@ -1,0 +1,268 @@
+// The example policy: training throughput (tokens/s) and the share of the machine's peak
+// FLOP/s that a forward + backward pass reaches, AdamW, and sampling throughput
+// (completions/s).
+//
+// FLOPs are counted analytically: only the matrix products, 2 flops per multiply-add, with
+// causal attention credited for the T(T+1)/2 query-key pairs it needs (not the T^2 it computes);
+// backward = 2 x forward. Element-wise work (LayerNorm, softmax, GELU) is not counted.
+//
+// Peak (see docs/policy.md): cores x GHz x FP32 flops per cycle per core. Set LRFT_PEAK_GFLOPS
+// to override; the default is this machine's 2 cores x 2.096 GHz (the frequency /proc/cpuinfo
+// reports) x 64 (AMD Zen 5, family 26: two 512-bit FMA pipes x 16 lanes x 2 flops) = 268.3
+// GFLOP/s for 2 threads, 134.1 GFLOP/s for one. BM_FmaPeak measures what one core really
+// sustains on register-resident FMAs, to check the assumption.
+#include "policy/policy.hpp"
+
+#include <lrft/core/rng.hpp>
+
+#include <Eigen/Core>
+#include <benchmark/benchmark.h>
+
+#if defined(__AVX512F__)
+#include <immintrin.h>
+#endif
+
+#include <cstdint>
+#include <cstdlib>
+#include <string>
+#include <vector>
+
+namespace {
+
+using lrft::core::Index;
+using lrft::core::TokenIds;
+using namespace lrft::examples::policy;
+
+double peak_flops_per_thread() {
+  if (const char* env = std::getenv("LRFT_PEAK_GFLOPS")) return std::atof(env) * 1e9 / 2.0;
+  return 2.096e9 * 64.0;
+}
+
+PolicyConfig bench_config(Index layers) {
+  PolicyConfig c;  // the defaults: d_model 128, 4 heads, d_ff 512, context 96
+  c.layers = layers;
+  c.action_vocab = 1024;
+  c.word_vocab = 64;
+  c.state_dim = 8;
+  return c;
+}
+
+// Forward matrix-product flops of one teacher-forced pass over B sequences of L tokens.
+double forward_flops(const PolicyConfig& c, Index batch, Index length) {
+  const double b = static_cast<double>(batch);
+  const double t = static_cast<double>(c.prefix_length() + length);
+  const double n = b * t;
+  const double d = static_cast<double>(c.d_model);
+  const double ff = static_cast<double>(c.d_ff);
+  double per_layer = 2 * n * d * 3 * d      // qkv
+                     + 2 * b * d * t * (t + 1)  // K^T Q and V P over the causal pairs
+                     + 2 * n * d * d          // output projection
+                     + 4 * n * d * ff;        // MLP
+  const double head = 2 * b * static_cast<double>(length) * d * static_cast<double>(c.output_vocab());
+  const double state = 2 * b * d * static_cast<double>(c.state_tokens * c.state_dim);
+  return static_cast<double>(c.layers) * per_layer + head + state;
+}
+
+struct TrainingPool {
+  std::vector<std::vector<float>> states;
+  std::vector<std::vector<std::int32_t>> words;
+  std::vector<TokenIds> completions;
+  std::vector<std::vector<Sequence<float>>> batches;
+
+  TrainingPool(const PolicyConfig& c, Index batch, Index length, int count) {
+    lrft::core::Rng rng(7);
+    const auto total = static_cast<std::size_t>(batch * count);
+    states.resize(total);
+    words.resize(total);
+    completions.resize(total);
+    for (std::size_t i = 0; i < total; ++i) {
+      for (Index k = 0; k < c.state_dim; ++k) states[i].push_back(static_cast<float>(rng.normal()));
+      const auto n_words = 4 + rng.below(8);
+      for (std::uint64_t w = 0; w < n_words; ++w) words[i].push_back(static_cast<std::int32_t>(2 + rng.below(static_cast<std::uint64_t>(c.word_vocab - 2))));
+      for (Index j = 0; j + 1 < length; ++j) completions[i].push_back(static_cast<lrft::core::TokenId>(rng.below(static_cast<std::uint64_t>(c.action_vocab))));
+      completions[i].push_back(static_cast<lrft::core::TokenId>(c.eos_id()));
+    }
+    for (int p = 0; p < count; ++p) {
+      std::vector<Sequence<float>> seqs;
+      for (Index b = 0; b < batch; ++b) {
+        const auto i = static_cast<std::size_t>(p * batch + b);
+        seqs.push_back({{states[i], words[i]}, completions[i], {}});
+      }
+      batches.push_back(std::move(seqs));
+    }
+  }
+};
+
+void set_threads(int threads, TransformerPolicy<float>& policy) {
+  Eigen::setNbThreads(threads);
+  policy.set_threads(threads);
+}
+
+// One forward + backward pass of the cross-entropy: args {batch, completion length, layers, threads}.
+void BM_TrainForwardBackward(benchmark::State& state) {
+  const Index batch = state.range(0), length = state.range(1), layers = state.range(2);
+  const int threads = static_cast<int>(state.range(3));
+  const PolicyConfig config = bench_config(layers);
+  TransformerPolicy<float> policy(config, 1);
+  set_threads(threads, policy);
+  const TrainingPool pool(config, batch, length, 4);
+  Tape<float> tape;
+  Eigen::VectorXf gradient;
+  std::size_t i = 0;
+  for (auto _ : state) {
+    float loss = policy.cross_entropy(pool.batches[i++ % pool.batches.size()], &gradient, tape);
+    benchmark::DoNotOptimize(loss);
+    benchmark::DoNotOptimize(gradient.data());
+    benchmark::ClobberMemory();
+  }
+  const double flops = 3.0 * forward_flops(config, batch, length);
+  using benchmark::Counter;
+  state.counters["tokens/s"] = Counter(static_cast<double>(batch * length), Counter::kIsIterationInvariantRate);
+  state.counters["GFLOP/s"] = Counter(flops / 1e9, Counter::kIsIterationInvariantRate);
+  state.counters["peak_share"] =
+      Counter(flops / (peak_flops_per_thread() * threads), Counter::kIsIterationInvariantRate);
+  state.SetItemsProcessed(state.iterations() * batch * length);
+}
+BENCHMARK(BM_TrainForwardBackward)
+    ->ArgNames({"B", "L", "layers", "threads"})
+    ->Args({64, 32, 2, 1})
+    ->Args({64, 32, 2, 2})
+    ->Args({64, 32, 4, 1})
+    ->Args({64, 32, 4, 2})
+    ->Args({16, 32, 2, 1})
+    ->Args({128, 64, 2, 2})
+    ->Unit(benchmark::kMillisecond)
+    ->UseRealTime();
+
+// The forward pass alone (log-probabilities for GRPO's ratio and KL).
+void BM_LogProbsForward(benchmark::State& state) {
+  const Index batch = state.range(0), length = state.range(1);
+  const int threads = static_cast<int>(state.range(2));
+  const PolicyConfig config = bench_config(2);
+  TransformerPolicy<float> policy(config, 1);
+  set_threads(threads, policy);
+  const TrainingPool pool(config, batch, length, 4);
+  Tape<float> tape;
+  std::size_t i = 0;
+  for (auto _ : state) {
+    auto logp = policy.log_probs(pool.batches[i++ % pool.batches.size()], 0.8f, tape);
+    benchmark::DoNotOptimize(logp.data());
+    benchmark::ClobberMemory();
+  }
+  const double flops = forward_flops(config, batch, length);
+  using benchmark::Counter;
+  state.counters["tokens/s"] = Counter(static_cast<double>(batch * length), Counter::kIsIterationInvariantRate);
+  state.counters["GFLOP/s"] = Counter(flops / 1e9, Counter::kIsIterationInvariantRate);
+  state.counters["peak_share"] =
+      Counter(flops / (peak_flops_per_thread() * threads), Counter::kIsIterationInvariantRate);
+}
+BENCHMARK(BM_LogProbsForward)
+    ->ArgNames({"B", "L", "threads"})
+    ->Args({64, 32, 1})
+    ->Args({64, 32, 2})
+    ->Unit(benchmark::kMillisecond)
+    ->UseRealTime();
+
+// One AdamW step over all parameters (default shape, 2 layers).
+void BM_AdamWStep(benchmark::State& state) {
+  const PolicyConfig config = bench_config(2);
+  TransformerPolicy<float> policy(config, 1);
+  AdamW<float> adam(policy.parameter_count(), AdamWOptions{}, decay_mask<float>(policy.layout()));
+  std::vector<Eigen::VectorXf> pool;
+  lrft::core::Rng rng(3);
+  for (int i = 0; i < 4; ++i) {
+    pool.push_back(Eigen::VectorXf::NullaryExpr(policy.parameter_count(),
+                                                [&] { return static_cast<float>(rng.normal(0.0, 1e-3)); }));
+  }
+  std::size_t i = 0;
+  for (auto _ : state) {
+    adam.step(policy.parameters(), pool[i++ % pool.size()]);
+    benchmark::DoNotOptimize(policy.parameters().data());
+  }
+  state.SetItemsProcessed(state.iterations() * policy.parameter_count());
+}
+BENCHMARK(BM_AdamWStep)->Unit(benchmark::kMicrosecond);
+
+// Sampling G completions of exactly L tokens for one prompt, batched with the KV cache:
+// args {G, L, threads}.
+void BM_SampleGroup(benchmark::State& state) {
+  const Index group = state.range(0), length = state.range(1);
+  const int threads = static_cast<int>(state.range(2));
+  const PolicyConfig config = bench_config(2);
+  TransformerPolicy<float> policy(config, 1);
+  set_threads(threads, policy);
+  const TrainingPool pool(config, group, 2, 4);
+  std::vector<std::vector<Prompt<float>>> prompts;
+  for (const auto& batch : pool.batches) {
+    std::vector<Prompt<float>> p;
+    for (Index g = 0; g < group; ++g) p.push_back(batch[0].prompt);  // G copies of one prompt
+    prompts.push_back(std::move(p));
+  }
+  SamplingOptions<float> options;
+  options.temperature = 0.8;
+  options.min_tokens = length;
+  options.max_tokens = length;
+  lrft::core::Rng rng(11);
+  KvCache<float> cache;
+  std::size_t i = 0;
+  for (auto _ : state) {
+    auto out = sample(policy, std::span<const Prompt<float>>(prompts[i++ % prompts.size()]), options, rng, &cache);
+    benchmark::DoNotOptimize(out.data());
+    benchmark::ClobberMemory();
+  }
+  using benchmark::Counter;
+  state.counters["completions/s"] = Counter(static_cast<double>(group), Counter::kIsIterationInvariantRate);
+  state.counters["tokens/s"] = Counter(static_cast<double>(group * length), Counter::kIsIterationInvariantRate);
+}
+BENCHMARK(BM_SampleGroup)
+    ->ArgNames({"G", "L", "threads"})
+    ->Args({8, 32, 1})
+    ->Args({8, 32, 2})
+    ->Args({64, 32, 2})
+    ->Args({1, 32, 1})
+    ->Unit(benchmark::kMillisecond)
+    ->UseRealTime();
+
+// A large float matrix product through Eigen (512^3): what Eigen's GEMM itself reaches here.
+void BM_EigenGemm(benchmark::State& state) {
+  const Index n = state.range(0);
+  const int threads = static_cast<int>(state.range(1));
+  Eigen::setNbThreads(threads);
+  const Eigen::MatrixXf a = Eigen::MatrixXf::Random(n, n), b = Eigen::MatrixXf::Random(n, n);
+  Eigen::MatrixXf c(n, n);
+  for (auto _ : state) {
+    c.noalias() = a * b;
+    benchmark::DoNotOptimize(c.data());
+    benchmark::ClobberMemory();
+  }
+  const double flops = 2.0 * static_cast<double>(n) * static_cast<double>(n) * static_cast<double>(n);
+  using benchmark::Counter;
+  state.counters["GFLOP/s"] = Counter(flops / 1e9, Counter::kIsIterationInvariantRate);
+  state.counters["peak_share"] =
+      Counter(flops / (peak_flops_per_thread() * threads), Counter::kIsIterationInvariantRate);
+}
+BENCHMARK(BM_EigenGemm)->ArgNames({"n", "threads"})->Args({512, 1})->Args({512, 2})->Unit(benchmark::kMillisecond)->UseRealTime();
+
+#if defined(__AVX512F__)
+// Register-resident 512-bit FMAs on one core: 12 independent accumulators hide the FMA latency,
+// so this runs at the core's real FP32 FMA throughput (flops per second).
+void BM_FmaPeak(benchmark::State& state) {
+  __m512 acc[12];
+  for (int k = 0; k < 12; ++k) acc[k] = _mm512_set1_ps(static_cast<float>(k) * 1e-3f);
+  const __m512 x = _mm512_set1_ps(0.999f), y = _mm512_set1_ps(1e-4f);
+  constexpr int kInner = 1000;
+  for (auto _ : state) {
+    for (int r = 0; r < kInner; ++r) {
+      for (int k = 0; k < 12; ++k) acc[k] = _mm512_fmadd_ps(acc[k], x, y);
+    }
+    benchmark::DoNotOptimize(acc);
+  }
+  const double flops = 2.0 * 16 * 12 * kInner;
+  using benchmark::Counter;
+  state.counters["GFLOP/s"] = Counter(flops / 1e9, Counter::kIsIterationInvariantRate);
+  state.counters["flops/cycle@2.096GHz"] = Counter(flops / 2.096e9, Counter::kIsIterationInvariantRate);
+}
+BENCHMARK(BM_FmaPeak);
+#endif
+
+}  // namespace
