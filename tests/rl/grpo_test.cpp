@@ -236,6 +236,26 @@ TEST(GrpoLoss, SequenceRatioByHand) {
   EXPECT_NEAR(g(0, 1), 2.0 * std::exp(0.15) / 2.0, 1e-12);
 }
 
+TEST(GrpoLoss, DocsWorkedExample) {
+  // docs/grpo.md: rewards {1, 2}, one token each, logp log 1.5 and log 0.7, old 0, kl_coef 0.
+  const std::vector<double> rewards = {1.0, 2.0};
+  std::vector<double> adv(2);
+  ASSERT_TRUE(group_advantages<double>(rewards, 2, adv));
+  const double a = 0.5 / (std::sqrt(0.5) + 1e-4);
+  EXPECT_NEAR(adv[0], -a, 1e-15);
+  Matrix lp(2, 1), old = Matrix::Zero(2, 1), mask = Matrix::Ones(2, 1), g(2, 1);
+  lp << std::log(1.5), std::log(0.7);
+  GrpoOptions o;
+  o.kl_coef = 0.0;
+  const auto r = grpo_loss(GrpoBatch<double>{lp, old, Matrix(0, 0), mask, adv}, o, g);
+  ASSERT_TRUE(r);
+  // Token 0: A < 0, unclipped: 1.5 a. Token 1: A > 0, ratio 0.7 < 0.8, unclipped: -0.7 a.
+  EXPECT_NEAR(r->loss, (1.5 * a - 0.7 * a) / 2.0, 1e-12);
+  EXPECT_NEAR(r->loss, 0.28280, 5e-6);
+  EXPECT_NEAR(g(0, 0), 1.5 * a / 2.0, 1e-12);
+  EXPECT_NEAR(g(1, 0), -0.7 * a / 2.0, 1e-12);
+}
+
 // ---------------------------------------------------------------- loss: finite differences
 
 struct RandomBatch {
