@@ -6,3 +6,4 @@
 #include "lrft/metrics.hpp"
 #include "lrft/reward.hpp"
 #include "lrft/rl.hpp"
+#include "lrft/tokenizer.hpp"
