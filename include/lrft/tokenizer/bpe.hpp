@@ -11,6 +11,7 @@
 /// queue keyed (rank, position), so equal pairs merge left to right, and a queued merge is
 /// applied only while the pair at its position still produces the same token.
 
+#include "lrft/core/assert.hpp"
 #include "lrft/core/errors.hpp"
 #include "lrft/core/json_io.hpp"
 #include "lrft/core/result.hpp"
