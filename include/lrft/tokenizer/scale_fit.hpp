@@ -17,6 +17,7 @@
 #include "lrft/core/result.hpp"
 #include "lrft/core/types.hpp"
 #include "lrft/tokenizer/dct.hpp"
+#include "lrft/tokenizer/byte_level.hpp"
 #include "lrft/tokenizer/detail/scale_fit_model.hpp"
 #include "lrft/tokenizer/fast.hpp"
 #include "lrft/tokenizer/quantize.hpp"
@@ -76,11 +77,12 @@ struct ScaleFitOptions {
   int max_token_evaluations = 12;
   /// The most iterations of each Ceres solve.
   int max_solver_iterations = 100;
-  /// tune_fast_tokenizer in max-error mode: how many common factors 1, 1 + refinement_step, ...
-  /// on the non-state scales it tries with the true BPE (the BPE's pre-tokenizer makes tokens
-  /// depend on where min_token shifts the coefficients, which no smooth model sees); 1: none.
-  int token_refinements = 12;
-  /// The step between the common factors tried.
+  /// tune_fast_tokenizer in max-error mode: how many scale vectors that keep every target it
+  /// codes with the true BPE, the tuned one and the best-ranked alternatives (the byte-level
+  /// pre-tokenizer makes tokens depend on where min_token shifts the coefficients, which no
+  /// smooth model sees); 1: the tuned scales only.
+  int token_refinements = 8;
+  /// The step between the common factors 1 + k step (k = 1..24) tried on the non-state scales.
   double refinement_step = 0.025;
 };
 
@@ -690,14 +692,29 @@ inline TokenizerMeasurement measure_tokenizer(const FastTokenizer& tokenizer,
 
 namespace detail {
 
-/// The largest |DCT coefficient| of dimension d over chunks.
-inline double max_abs_coefficient(std::span<const core::ActionChunk> chunks, std::size_t d) {
-  double largest = 0.0;
-  for (const auto& chunk : chunks) {
-    const auto& basis = dct_basis<double>(chunk.rows());
-    largest = std::max(largest, (basis * chunk.col(static_cast<core::Index>(d))).cwiseAbs().maxCoeff());
+/// Mean number of GPT-2 pre-tokenizer pieces per chunk of the chr() strings FAST would build
+/// at `scales` (min_token the smallest rounded coefficient): a lower bound on, and a cheap
+/// proxy for, the BPE's tokens per chunk.
+inline double pre_token_pieces(const std::vector<DimensionData>& data, const std::vector<double>& scales) {
+  const core::Index h = data.front().coefficients.rows();
+  const core::Index n = data.front().coefficients.cols();
+  const auto dim = static_cast<core::Index>(data.size());
+  Eigen::MatrixXd q(h * dim, n);
+  for (core::Index d = 0; d < dim; ++d) {
+    const auto& c = data[static_cast<std::size_t>(d)].coefficients;
+    const double s = scales[static_cast<std::size_t>(d)];
+    for (core::Index i = 0; i < n; ++i) {
+      for (core::Index k = 0; k < h; ++k) q(k * dim + d, i) = round_half_even(c(k, i) * s);
+    }
   }
-  return largest;
+  const double low = q.minCoeff();
+  std::vector<char32_t> codes(static_cast<std::size_t>(h * dim));
+  double pieces = 0.0;
+  for (core::Index i = 0; i < n; ++i) {
+    for (core::Index j = 0; j < h * dim; ++j) codes[static_cast<std::size_t>(j)] = static_cast<char32_t>(q(j, i) - low);
+    split_gpt2(codes, true, [&](std::size_t, std::size_t) { pieces += 1.0; });
+  }
+  return pieces / static_cast<double>(n);
 }
 
 }  // namespace detail
@@ -745,32 +762,78 @@ inline core::Result<TunedTokenizer> tune_fast_tokenizer(std::span<const core::Ac
   ScaleFit fit = std::move(*tuned);
   const double threshold = options.state_threshold;
   if (!options.token_budget && options.token_refinements > 1) {
-    // Scaling every non-state scale up by a common factor keeps the error targets where the
-    // true rounding says so; among those factors, the one the true BPE codes shortest wins.
+    // Byte-level BPE splits the chr() string at every change of GPT-2 character class (digits,
+    // letters, punctuation, ...) before merging, so tokens depend on where min_token puts the
+    // frequent small coefficients, which no smooth model sees. Candidates that keep every
+    // target (checked with the true rounding): the tuned scales times a common factor
+    // 1 + k refinement_step on the non-state dimensions; each state dimension's scale raised
+    // along a geometric grid up to its cap; the scale of the dimension that sets min_token
+    // raised up to 4x. They are ranked by the GPT-2 pre-tokenizer's piece count (cheap, no
+    // BPE) and the best token_refinements - 1 of them, with the tuned scales themselves, are
+    // coded with the true BPE; the fewest tokens win.
+    const auto data = detail::split_dimensions(chunks, "tune_fast_tokenizer");
     const std::vector<double> base = fit.scales;
-    double best_tokens = std::numeric_limits<double>::infinity();
-    std::vector<double> best = base;
-    std::vector<double> largest(base.size());
-    for (std::size_t d = 0; d < base.size(); ++d) largest[d] = detail::max_abs_coefficient(chunks, d);
-    for (int k = 0; k < options.token_refinements; ++k) {
-      std::vector<double> scales = base;
-      for (std::size_t d = 0; d < scales.size(); ++d) {
+    const std::size_t udim = base.size();
+    std::vector<double> cap(udim);
+    for (std::size_t d = 0; d < udim; ++d) {
+      const double largest = data[d].coefficients.cwiseAbs().maxCoeff();
+      cap[d] = largest > 0.0 ? std::min(options.max_scale, options.max_coefficient / largest) : options.max_scale;
+    }
+    auto keeps_targets = [&](const std::vector<double>& scales) {
+      for (std::size_t d = 0; d < udim; ++d) {
+        if (scales[d] == base[d]) continue;
+        if (scales[d] > cap[d]) return false;
+        const bool state = fit.dims[d].state;
+        const auto e = detail::true_error(data[d], scales[d], state || options.metric == ErrorMetric::max_abs, state,
+                                          threshold);
+        if (state ? e.state_mismatches > 0
+                  : (options.metric == ErrorMetric::rmse ? e.rmse : e.max_abs) > fit.dims[d].target) {
+          return false;
+        }
+      }
+      return true;
+    };
+    std::vector<std::vector<double>> candidates;
+    for (int k = 1; k <= 24; ++k) {
+      auto scales = base;
+      for (std::size_t d = 0; d < udim; ++d) {
         if (!fit.dims[d].state && fit.dims[d].target > 0.0) scales[d] *= 1.0 + options.refinement_step * k;
       }
-      if (k > 0) {
-        const auto errors = quantization_errors(chunks, scales, options.state_dims, threshold);
-        bool keeps = true;
-        for (std::size_t d = 0; d < scales.size(); ++d) {
-          const auto& e = errors[d];
-          if (scales[d] * largest[d] > options.max_coefficient) keeps = false;
-          if (fit.dims[d].state) {
-            keeps = keeps && e.state_mismatches == 0;
-          } else if (fit.dims[d].target > 0.0) {
-            keeps = keeps && (options.metric == ErrorMetric::rmse ? e.rmse : e.max_abs) <= fit.dims[d].target;
-          }
-        }
-        if (!keeps) continue;
+      candidates.push_back(std::move(scales));
+    }
+    core::Index setter = -1;
+    double lowest = 0.0;
+    for (std::size_t d = 0; d < udim; ++d) {
+      const double low = (data[d].coefficients.array() * base[d]).minCoeff();
+      if (low < lowest) {
+        lowest = low;
+        setter = static_cast<core::Index>(d);
       }
+    }
+    for (std::size_t d = 0; d < udim; ++d) {
+      const bool is_setter = static_cast<core::Index>(d) == setter;
+      if (!fit.dims[d].state && !is_setter) continue;
+      const double top = fit.dims[d].state ? cap[d] : std::min(cap[d], 4.0 * base[d]);
+      if (!(top > base[d])) continue;
+      const int steps = fit.dims[d].state ? 48 : 16;
+      for (int j = 1; j <= steps; ++j) {
+        auto scales = base;
+        scales[d] = base[d] * std::pow(top / base[d], static_cast<double>(j) / steps);
+        candidates.push_back(std::move(scales));
+      }
+    }
+    std::vector<std::pair<double, std::size_t>> ranked;
+    for (std::size_t c = 0; c < candidates.size(); ++c) {
+      if (keeps_targets(candidates[c])) ranked.emplace_back(detail::pre_token_pieces(data, candidates[c]), c);
+    }
+    std::stable_sort(ranked.begin(), ranked.end(),
+                     [](const auto& a, const auto& b) { return a.first < b.first; });
+    double best_tokens = counter(base);
+    ++fit.token_evaluations;
+    std::vector<double> best = base;
+    const auto tries = std::min<std::size_t>(ranked.size(), static_cast<std::size_t>(options.token_refinements - 1));
+    for (std::size_t r = 0; r < tries; ++r) {
+      const auto& scales = candidates[ranked[r].second];
       ++fit.token_evaluations;
       const double t = counter(scales);
       if (t < best_tokens) {
