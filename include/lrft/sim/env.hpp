@@ -8,7 +8,8 @@
 ///   [7, 10)  tool position, base frame
 ///   [10, 14) tool orientation quaternion (w, x, y, z)
 ///   [14]     gripper opening, m
-///   [15, 39) for up to 6 objects in task order: position relative to the tool (3), yaw (1)
+///   [15, 39) for up to 6 objects (the goals' sources and targets first, then the others in
+///            task order): position relative to the tool (3), yaw (1)
 ///   [39, 41) opening of up to 2 drawers, m
 ///   [41]     1 if an object is held; [42] its index + 1 (0 when none); [43] 1 if a handle is held
 ///   [44]     fraction of the task's goals that hold now; [45] elapsed fraction of the time limit
@@ -23,6 +24,7 @@
 
 #include <Eigen/Geometry>
 
+#include <algorithm>
 #include <array>
 #include <cmath>
 #include <cstdint>
@@ -114,6 +116,20 @@ class Env {
       }
     }
     scene_.drawers = variant.drawers;
+    for (const auto& drawer : scene_.drawers) scene_.move_interior(drawer, drawer.opening);
+    // Observation order: the goals' objects first, then the others in task order.
+    observed_.clear();
+    auto observe = [&](const std::string& name) {
+      const int i = scene_.find(name);
+      if (i >= 0 && std::find(observed_.begin(), observed_.end(), static_cast<std::size_t>(i)) == observed_.end()) {
+        observed_.push_back(static_cast<std::size_t>(i));
+      }
+    };
+    for (const auto& goal : variant.goals) {
+      observe(goal.source);
+      observe(goal.target);
+    }
+    for (const auto& o : scene_.objects) observe(o.name);
     initial_positions_.clear();
     for (const auto& o : scene_.objects) initial_positions_.push_back(o.position);
     switches_.assign(scene_.objects.size(), false);
@@ -176,6 +192,8 @@ class Env {
   [[nodiscard]] const Eigen::Vector3d& initial_position(std::size_t i) const { return initial_positions_.at(i); }
   /// Whether goal i of this episode's variant holds now.
   [[nodiscard]] bool goal_holds(std::size_t i) const { return goal_state_.at(i); }
+  /// Indices of the objects in the observation, in order.
+  [[nodiscard]] const std::vector<std::size_t>& observed_objects() const noexcept { return observed_; }
   /// Whether switch object i is on.
   [[nodiscard]] bool switch_on(std::size_t i) const { return switches_.at(i); }
 
@@ -187,10 +205,11 @@ class Env {
     const Eigen::Quaterniond quat(tool_.rotation);
     obs[10] = quat.w(); obs[11] = quat.x(); obs[12] = quat.y(); obs[13] = quat.z();
     obs[14] = arm_.width;
-    for (std::size_t k = 0; k < kObservedObjects && k < scene_.objects.size(); ++k) {
-      const Eigen::Vector3d rel = scene_.objects[k].position - tool_.translation;
+    for (std::size_t k = 0; k < kObservedObjects && k < observed_.size(); ++k) {
+      const Object& object = scene_.objects[observed_[k]];
+      const Eigen::Vector3d rel = object.position - tool_.translation;
       for (int i = 0; i < 3; ++i) obs[15 + 4 * k + static_cast<std::size_t>(i)] = rel[i];
-      obs[15 + 4 * k + 3] = scene_.objects[k].yaw;
+      obs[15 + 4 * k + 3] = object.yaw;
     }
     for (std::size_t k = 0; k < kObservedDrawers && k < scene_.drawers.size(); ++k) obs[39 + k] = scene_.drawers[k].opening;
     obs[41] = scene_.held.kind == Held::Kind::object ? 1.0 : 0.0;
@@ -213,7 +232,9 @@ class Env {
   bool overlaps(const Object& object) const {
     for (const auto& other : scene_.objects) {
       const double gap = (other.position.head<2>() - object.position.head<2>()).norm();
-      if (gap < footprint_radius(other) + footprint_radius(object) + 0.01) return true;
+      // Apart enough that neither centre lies on the other's footprint.
+      const double a = footprint_radius(other), b = footprint_radius(object);
+      if (gap < std::max(a, b) + 0.3 * std::min(a, b) + 0.01) return true;
     }
     return false;
   }
@@ -263,6 +284,13 @@ class Env {
         const int t = scene_.find(goal.target);
         const Object& src = scene_.objects[static_cast<std::size_t>(s)];
         const Object& dst = scene_.objects[static_cast<std::size_t>(t)];
+        if (dst.support_depth > 0) {
+          // Into a container (basket, slot, LIBERO In): the centre over its footprint and the
+          // bottom within the tolerance of its floor.
+          const double bottom = src.position.z() - src.half_extents.z();
+          return resting(s) && dst.footprint_contains(src.position, 0.003) &&
+                 std::abs(bottom - dst.rest_height()) <= goal.z_tolerance;
+        }
         // SimplerEnv src_on_target: |xy(src - tgt)| <= |half-bbox_xy(tgt)| + 0.003 and
         // 0 < dz and dz - h_tgt/2 - h_src/2 <= tolerance, with the object resting.
         const double dxy = (src.position.head<2>() - dst.position.head<2>()).norm();
@@ -337,6 +365,7 @@ class Env {
   std::vector<Eigen::Vector3d> tool_path_;
   std::vector<Eigen::Vector3d> initial_positions_;
   std::vector<bool> goal_state_;
+  std::vector<std::size_t> observed_;
   std::vector<bool> switches_;
   int steps_ = 0;
   int lifted_steps_ = 0;

@@ -108,6 +108,33 @@ class Expert {
     return p;
   }
 
+  // The point of target t's footprint farthest from what already rests on it: its centre, or
+  // half-way to an edge when the centre is taken (two items in a basket, two pots on a stove).
+  static Eigen::Vector3d free_spot(const Scene& scene, int s, int t) {
+    const Object& dst = scene.objects[static_cast<std::size_t>(t)];
+    const double r = 0.5 * std::min(dst.half_extents.x(), dst.half_extents.y());
+    const std::array<Eigen::Vector2d, 5> offsets = {Eigen::Vector2d(0, 0), Eigen::Vector2d(0, r), Eigen::Vector2d(0, -r),
+                                                    Eigen::Vector2d(r, 0), Eigen::Vector2d(-r, 0)};
+    Eigen::Vector3d best = dst.position;
+    double best_gap = -1;
+    for (const auto& offset : offsets) {
+      const Eigen::Vector2d p = dst.position.head<2>() + offset;
+      double gap = 1e9;
+      for (std::size_t i = 0; i < scene.objects.size(); ++i) {
+        const Object& o = scene.objects[i];
+        if (static_cast<int>(i) == s || static_cast<int>(i) == t || !dst.footprint_contains(o.position)) continue;
+        if (o.position.z() < dst.position.z()) continue;
+        gap = std::min(gap, (o.position.head<2>() - p).norm());
+      }
+      if (gap > best_gap + 1e-9) {
+        best_gap = gap;
+        best.head<2>() = p;
+      }
+      if (gap >= 1e9) break;  // nothing on it: the centre is free
+    }
+    return best;
+  }
+
   [[nodiscard]] Plan pick_and_place(const Env& env, const Goal& goal) const {
     const Scene& scene = env.scene();
     const Eigen::Vector3d tool = env.tool().translation;
@@ -131,7 +158,7 @@ class Expert {
     Eigen::Vector3d place;
     if (goal.kind == Goal::Kind::on) {
       const Object& dst = scene.objects[static_cast<std::size_t>(t)];
-      place = dst.position;
+      place = free_spot(scene, s, t);
       place.z() = (dst.support ? dst.rest_height() : dst.top()) + src.half_extents.z() + 0.01;
     } else {
       const Object& dst = scene.objects[static_cast<std::size_t>(t)];

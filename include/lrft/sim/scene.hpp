@@ -17,6 +17,7 @@
 #include <cmath>
 #include <cstdint>
 #include <string>
+#include <string_view>
 #include <vector>
 
 namespace lrft::sim {
@@ -38,6 +39,7 @@ struct Object {
   bool graspable = true;            ///< Whether the gripper can pick it up.
   bool support = false;             ///< Whether other objects can be placed on / in it.
   double support_depth = 0;         ///< How far below its top placed objects rest (basket, slot).
+  double grip = 0;                  ///< Width the fingers close to (0: the footprint's smaller side).
   std::array<std::uint8_t, 3> color{128, 128, 128};  ///< For pictures.
 
   /// Height of the object's top surface.
@@ -45,7 +47,9 @@ struct Object {
   /// Height at which objects placed on / in it rest (their bottom).
   [[nodiscard]] double rest_height() const { return top() - support_depth; }
   /// The width the fingers close to around it.
-  [[nodiscard]] double grasp_width() const { return 2 * std::min(half_extents.x(), half_extents.y()); }
+  [[nodiscard]] double grasp_width() const {
+    return grip > 0 ? grip : 2 * std::min(half_extents.x(), half_extents.y());
+  }
   /// Half of the footprint's diagonal (the bounding-box half-diagonal of SimplerEnv's rules).
   [[nodiscard]] double half_diagonal() const {
     return std::hypot(half_extents.x(), half_extents.y());
@@ -68,6 +72,8 @@ struct Drawer {
   double opening = 0;                                  ///< Joint position, m.
   double max_opening = 0.3;                            ///< Joint range upper end, m.
   Eigen::Vector3d half_extents{0.2, 0.2, 0.06};        ///< For pictures: the drawer box.
+  std::string interior;  ///< Name of the support object inside it (empty: none).
+  bool interior_moves = true;  ///< Whether the interior slides with the joint (false: a door).
 
   /// Where the handle is now.
   [[nodiscard]] Eigen::Vector3d handle() const { return closed_handle + opening * axis; }
@@ -153,8 +159,10 @@ struct Scene {
         held = Held{};
         return 0;
       }
+      const double before = drawer.opening;
       drawer.opening = std::clamp(held.grasp_opening + (tool - held.grasp_tool).dot(drawer.axis), 0.0,
                                   drawer.max_opening);
+      move_interior(drawer, drawer.opening - before);
       return kHandleWidth;
     }
     if (target_width >= width_before) return 0;  // not closing
@@ -187,6 +195,23 @@ struct Scene {
       }
     }
     return 0;
+  }
+
+  /// Slides a drawer's interior, and what rests in it, by `delta` along the drawer's axis.
+  void move_interior(const Drawer& drawer, double delta) {
+    if (drawer.interior.empty() || !drawer.interior_moves || delta == 0) return;
+    const int inside = find(drawer.interior);
+    if (inside < 0) return;
+    Object& region = objects[static_cast<std::size_t>(inside)];
+    for (std::size_t i = 0; i < objects.size(); ++i) {
+      if (static_cast<int>(i) == inside || (held.kind == Held::Kind::object && held.index == static_cast<int>(i))) continue;
+      Object& o = objects[i];
+      const double bottom = o.position.z() - o.half_extents.z();
+      if (region.footprint_contains(o.position) && std::abs(bottom - region.rest_height()) < 0.01) {
+        o.position += delta * drawer.axis;
+      }
+    }
+    region.position += delta * drawer.axis;
   }
 
   /// The width of a drawer handle bar, m.
