@@ -4,6 +4,7 @@
 /// scale tuning and inverse kinematics.
 
 #include "lrft/lrft.hpp"
+#include "lrft/sim/ik.hpp"
 #include "lrft/tokenizer/scale_fit.hpp"
 
 #include <ceres/ceres.h>

@@ -6,4 +6,5 @@
 #include "lrft/metrics.hpp"
 #include "lrft/reward.hpp"
 #include "lrft/rl.hpp"
+#include "lrft/sim.hpp"
 #include "lrft/tokenizer.hpp"
