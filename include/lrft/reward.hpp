@@ -1,9 +1,11 @@
 #pragma once
 /// \file
-/// The reward layer: the format check (FCR), QACR, CTAR and the weighted process reward.
+/// The reward layer: the format check (FCR), QACR, CTAR and the weighted process reward
+/// (over any ChunkDecoder; FastTokenizer's decode mode follows strict_utf8).
 
 #include "lrft/reward/concepts/chunk_decoder.hpp"
 #include "lrft/reward/ctar.hpp"
+#include "lrft/reward/fast_decoder.hpp"
 #include "lrft/reward/format_check.hpp"
 #include "lrft/reward/process_reward.hpp"
 #include "lrft/reward/qacr.hpp"

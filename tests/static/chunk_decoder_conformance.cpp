@@ -1,5 +1,7 @@
 // Types that must and must not model lrft::reward::ChunkDecoder.
 #include <lrft/reward/concepts/chunk_decoder.hpp>
+#include <lrft/tokenizer/bpe.hpp>
+#include <lrft/tokenizer/fast.hpp>
 
 #include <cstddef>
 
@@ -39,6 +41,8 @@ struct NoVocabSize {
 };
 
 static_assert(lrft::reward::ChunkDecoder<Good>);
+static_assert(lrft::reward::ChunkDecoder<lrft::tokenizer::FastTokenizer>);
+static_assert(!lrft::reward::ChunkDecoder<lrft::tokenizer::BpeTokenizer>);  // decodes bytes, not chunks
 static_assert(!lrft::reward::ChunkDecoder<NoScratch>);
 static_assert(!lrft::reward::ChunkDecoder<ReturnsBool>);
 static_assert(!lrft::reward::ChunkDecoder<NonConstDecode>);

@@ -135,11 +135,152 @@ core::Result<void> locate_non_finite(const GrpoBatch<Scalar>& b, core::Index i, 
   return core::ok();
 }
 
-/// One completion (row i) of the loss: adds to `sums`, writes the row of the gradient when
-/// `grad` is not null. `w` is the weight of each of its tokens in the aggregation.
-template <KlKind Kind, bool kSequence, typename Scalar>
-core::Result<void> loss_row(const GrpoBatch<Scalar>& b, core::Index i, Scalar w, Scalar len,
-                            const GrpoOptions& o, bool mean_ratio, Scalar* grad, LossSums& sums) {
+// Eigen's packet types are SIMD vector types whose alignment attributes GCC reports as ignored
+// when they are template arguments; Eigen silences the same warning in its own headers.
+#if defined(__GNUC__) && !defined(__clang__)
+#pragma GCC diagnostic push
+#pragma GCC diagnostic ignored "-Wignored-attributes"
+#endif
+
+/// One lane group of the fused token-ratio kernel: everything of one packet of tokens in
+/// registers (Eigen's vectorized exp), the gradient stored, the sums accumulated. kSign is the
+/// sign of the row's advantage.
+template <KlKind Kind, int kSign, typename Scalar, typename Packet>
+EIGEN_STRONG_INLINE void token_packet(const Packet& lp, const Packet& old, const Packet& ref, const Packet& on,
+                                      const Packet& adv, const Packet& lo, const Packet& hi, const Packet& w,
+                                      const Packet& w_beta, Packet& check, Packet& pg_sum, Packet& k_sum,
+                                      Packet& clipped, Packet& grad) {
+  namespace ei = Eigen::internal;
+  const Packet zero = ei::pzero(lp);
+  const Packet one = ei::pset1<Packet>(Scalar(1));
+  // A NaN or infinity at a completion token makes this running sum non-finite.
+  Packet inputs = ei::padd(lp, old);
+  if constexpr (Kind != KlKind::none) inputs = ei::padd(inputs, ref);
+  check = ei::padd(check, ei::pselect(on, inputs, zero));
+  Packet dpg = zero;
+  if constexpr (kSign != 0) {
+    const Packet ratio = ei::pexp(ei::psub(lp, old));
+    const Packet neg_adv_ratio = ei::pnegate(ei::pmul(adv, ratio));
+    Packet pg;
+    Packet flow;
+    Packet clip;
+    if constexpr (kSign > 0) {
+      pg = ei::pnegate(ei::pmul(adv, ei::pmin(ratio, hi)));
+      flow = ei::pcmp_le(ratio, hi);
+      clip = ei::pcmp_lt(hi, ratio);
+    } else {
+      pg = ei::pnegate(ei::pmul(adv, ei::pmax(ratio, lo)));
+      flow = ei::pcmp_le(lo, ratio);
+      clip = ei::pcmp_lt(ratio, lo);
+    }
+    dpg = ei::pselect(flow, neg_adv_ratio, zero);
+    pg_sum = ei::padd(pg_sum, ei::pselect(on, pg, zero));
+    clipped = ei::padd(clipped, ei::pselect(ei::pand(on, clip), one, zero));
+  }
+  Packet total = ei::pmul(w, dpg);
+  if constexpr (Kind != KlKind::none) {
+    const Packet diff = ei::psub(ref, lp);
+    Packet k;
+    Packet dk;
+    if constexpr (Kind == KlKind::k1) {
+      k = ei::pnegate(diff);
+      dk = one;
+    } else if constexpr (Kind == KlKind::k2) {
+      k = ei::pmul(ei::pset1<Packet>(Scalar(0.5)), ei::pmul(diff, diff));
+      dk = ei::pnegate(diff);
+    } else if constexpr (Kind == KlKind::k3) {
+      const Packet e = ei::pexp(diff);
+      k = ei::psub(ei::psub(e, diff), one);
+      dk = ei::psub(one, e);
+    } else if constexpr (Kind == KlKind::low_var_kl) {
+      const Packet c = ei::pmin(ei::pmax(diff, ei::pset1<Packet>(Scalar(-20))), ei::pset1<Packet>(Scalar(20)));
+      const Packet e = ei::pexp(c);
+      const Packet raw = ei::psub(ei::psub(e, c), one);
+      k = ei::pmin(ei::pmax(raw, ei::pset1<Packet>(Scalar(-10))), ei::pset1<Packet>(Scalar(10)));
+      const Packet inside = ei::pand(ei::pcmp_le(ei::pabs(diff), ei::pset1<Packet>(Scalar(20))),
+                                     ei::pcmp_le(ei::pabs(raw), ei::pset1<Packet>(Scalar(10))));
+      dk = ei::pselect(inside, ei::psub(one, e), zero);
+    } else {  // abs
+      k = ei::pabs(diff);
+      const Packet positive = ei::pcmp_lt(zero, diff);
+      const Packet negative = ei::pcmp_lt(diff, zero);
+      dk = ei::psub(ei::pselect(negative, one, zero), ei::pselect(positive, one, zero));
+    }
+    k_sum = ei::padd(k_sum, ei::pselect(on, k, zero));
+    total = ei::padd(total, ei::pmul(w_beta, dk));
+  }
+  grad = ei::pselect(on, total, zero);
+}
+
+/// One completion (row i) of the loss with token ratios, fused into one pass over its tokens.
+template <KlKind Kind, int kSign, typename Scalar>
+core::Result<void> token_row(const GrpoBatch<Scalar>& b, core::Index i, Scalar w, const GrpoOptions& o, Scalar* grad,
+                             LossSums& sums) {
+  namespace ei = Eigen::internal;
+  using Packet = typename ei::packet_traits<Scalar>::type;
+  constexpr core::Index kLanes = ei::packet_traits<Scalar>::size;
+  const core::Index t_count = b.logp.cols();
+  const Scalar* lp_row = b.logp.row(i).data();
+  const Scalar* old_row = b.old_logp.row(i).data();
+  const Scalar* ref_row = Kind == KlKind::none ? nullptr : b.ref_logp.row(i).data();
+  const Scalar* m_row = b.mask.row(i).data();
+  const Packet adv = ei::pset1<Packet>(b.advantages[static_cast<std::size_t>(i)]);
+  const Packet lo = ei::pset1<Packet>(Scalar(1) - static_cast<Scalar>(o.clip_low));
+  const Packet hi = ei::pset1<Packet>(Scalar(1) + static_cast<Scalar>(o.clip_high));
+  const Packet wp = ei::pset1<Packet>(w);
+  const Packet w_beta = ei::pset1<Packet>(w * static_cast<Scalar>(o.kl_coef));
+  const Packet one = ei::pset1<Packet>(Scalar(1));
+  Packet check = ei::pset1<Packet>(Scalar(0));
+  Packet pg_sum = check, k_sum = check, clipped = check, g = check;
+  Packet ref = check;
+  core::Index t = 0;
+  for (; t + kLanes <= t_count; t += kLanes) {
+    if constexpr (Kind != KlKind::none) ref = ei::ploadu<Packet>(ref_row + t);
+    token_packet<Kind, kSign, Scalar>(ei::ploadu<Packet>(lp_row + t), ei::ploadu<Packet>(old_row + t), ref,
+                                      ei::pcmp_eq(ei::ploadu<Packet>(m_row + t), one), adv, lo, hi, wp, w_beta,
+                                      check, pg_sum, k_sum, clipped, g);
+    if (grad != nullptr) ei::pstoreu(grad + t, g);
+  }
+  if (t < t_count) {  // the tail, padded with masked-out lanes
+    alignas(64) Scalar lp_tail[kLanes] = {}, old_tail[kLanes] = {}, ref_tail[kLanes] = {}, m_tail[kLanes] = {},
+                       g_tail[kLanes] = {};
+    const core::Index n = t_count - t;
+    for (core::Index k = 0; k < n; ++k) {
+      lp_tail[k] = lp_row[t + k];
+      old_tail[k] = old_row[t + k];
+      if constexpr (Kind != KlKind::none) ref_tail[k] = ref_row[t + k];
+      m_tail[k] = m_row[t + k];
+    }
+    token_packet<Kind, kSign, Scalar>(ei::pload<Packet>(lp_tail), ei::pload<Packet>(old_tail),
+                                      ei::pload<Packet>(ref_tail), ei::pcmp_eq(ei::pload<Packet>(m_tail), one), adv,
+                                      lo, hi, wp, w_beta, check, pg_sum, k_sum, clipped, g);
+    ei::pstore(g_tail, g);
+    if (grad != nullptr) {
+      for (core::Index k = 0; k < n; ++k) grad[t + k] = g_tail[k];
+    }
+  }
+  if (!std::isfinite(ei::predux(check))) {  // (huge finite values can overflow: locate decides)
+    if (auto r = locate_non_finite(b, i, Kind != KlKind::none); !r) return r;
+  }
+  const Scalar pg = ei::predux(pg_sum);
+  const Scalar k = ei::predux(k_sum);
+  sums.policy += static_cast<double>(w * pg);
+  sums.kl += static_cast<double>(k);
+  sums.loss += static_cast<double>(w * pg) + static_cast<double>(w * static_cast<Scalar>(o.kl_coef) * k);
+  sums.clipped += static_cast<double>(ei::predux(clipped));
+  return core::ok();
+}
+
+#if defined(__GNUC__) && !defined(__clang__)
+#pragma GCC diagnostic pop
+#endif
+
+/// One completion (row i) of the loss with one ratio per completion (importance "sequence" or
+/// "sequence_mean"): adds to `sums`, writes the row of the gradient when `grad` is not null.
+/// `w` is the weight of each of its tokens in the aggregation, `len` its token count.
+template <KlKind Kind, typename Scalar>
+core::Result<void> sequence_row(const GrpoBatch<Scalar>& b, core::Index i, Scalar w, Scalar len,
+                                const GrpoOptions& o, bool mean_ratio, Scalar* grad, LossSums& sums) {
   const core::Index t_count = b.logp.cols();
   const Scalar adv = b.advantages[static_cast<std::size_t>(i)];
   const Scalar lo = Scalar(1) - static_cast<Scalar>(o.clip_low);
@@ -150,78 +291,49 @@ core::Result<void> loss_row(const GrpoBatch<Scalar>& b, core::Index i, Scalar w,
   const Scalar* ref_row = Kind == KlKind::none ? nullptr : b.ref_logp.row(i).data();
   const Scalar* m_row = b.mask.row(i).data();
 
-  // Input check: x - x is 0 for every finite x and NaN otherwise.
-  {
-    Scalar check = 0;
-    for (core::Index t0 = 0; t0 < t_count; t0 += kLossTile) {
-      const core::Index n = std::min(kLossTile, t_count - t0);
-      const ConstSegment<Scalar> lp(lp_row + t0, n), old(old_row + t0, n), m(m_row + t0, n);
-      if constexpr (Kind == KlKind::none) {
-        check += (m != Scalar(0)).select(lp - lp + old - old, Scalar(0)).sum();
-      } else {
-        const ConstSegment<Scalar> ref(ref_row + t0, n);
-        check += (m != Scalar(0)).select(lp - lp + old - old + ref - ref, Scalar(0)).sum();
-      }
-    }
-    if (!(check == Scalar(0))) {
-      if (auto r = locate_non_finite(b, i, Kind != KlKind::none); !r) return r;
-    }
-  }
-
-  // Sequence ratios: one log-ratio per completion.
-  Scalar seq_dpg = 0;  // d(-min(ratio A, clipped A)) / d log-ratio
-  Scalar seq_scale = 0;
-  if constexpr (kSequence) {
-    Scalar log_ratio = 0;
-    for (core::Index t0 = 0; t0 < t_count; t0 += kLossTile) {
-      const core::Index n = std::min(kLossTile, t_count - t0);
-      const ConstSegment<Scalar> lp(lp_row + t0, n), old(old_row + t0, n), m(m_row + t0, n);
-      log_ratio += (m != Scalar(0)).select(lp - old, Scalar(0)).sum();
-    }
-    const Scalar per_token = mean_ratio ? Scalar(1) / std::max(Scalar(1), len) : Scalar(1);
-    log_ratio *= per_token;
-    const Scalar ratio = std::exp(log_ratio);
-    Scalar pg = 0;
-    bool clipped = false;
-    if (adv > Scalar(0)) {
-      pg = -adv * std::min(ratio, hi);
-      clipped = ratio > hi;
-      seq_dpg = clipped ? Scalar(0) : -adv * ratio;
-    } else if (adv < Scalar(0)) {
-      pg = -adv * std::max(ratio, lo);
-      clipped = ratio < lo;
-      seq_dpg = clipped ? Scalar(0) : -adv * ratio;
-    }
-    const Scalar seq_weight = w * len;  // the sequence term appears once per token
-    sums.loss += static_cast<double>(seq_weight * pg);
-    sums.policy += static_cast<double>(seq_weight * pg);
-    sums.clipped += clipped ? 1.0 : 0.0;
-    seq_scale = seq_weight * seq_dpg * per_token;
-  }
-
-  LossTileArray<Scalar> ratio, pg, dpg, diff, k, dk;
+  // Input check (x - x is 0 for every finite x, NaN otherwise) and the completion's log-ratio.
+  Scalar check = 0;
+  Scalar log_ratio = 0;
   for (core::Index t0 = 0; t0 < t_count; t0 += kLossTile) {
     const core::Index n = std::min(kLossTile, t_count - t0);
     const ConstSegment<Scalar> lp(lp_row + t0, n), old(old_row + t0, n), m(m_row + t0, n);
-    const auto on = (m != Scalar(0));
-    if constexpr (!kSequence) {
-      ratio = (lp - old).exp();
-      if (adv > Scalar(0)) {
-        pg = -adv * ratio.min(hi);
-        dpg = (ratio <= hi).select(-adv * ratio, Scalar(0));
-        sums.clipped += static_cast<double>((on && ratio > hi).count());
-      } else if (adv < Scalar(0)) {
-        pg = -adv * ratio.max(lo);
-        dpg = (ratio >= lo).select(-adv * ratio, Scalar(0));
-        sums.clipped += static_cast<double>((on && ratio < lo).count());
-      } else {
-        pg.setZero(n);
-        dpg.setZero(n);
-      }
-      const Scalar pg_sum = on.select(pg, Scalar(0)).sum();
-      sums.loss += static_cast<double>(w * pg_sum);
-      sums.policy += static_cast<double>(w * pg_sum);
+    if constexpr (Kind == KlKind::none) {
+      check += (m != Scalar(0)).select(lp - lp + old - old, Scalar(0)).sum();
+    } else {
+      const ConstSegment<Scalar> ref(ref_row + t0, n);
+      check += (m != Scalar(0)).select(lp - lp + old - old + ref - ref, Scalar(0)).sum();
     }
+    log_ratio += (m != Scalar(0)).select(lp - old, Scalar(0)).sum();
+  }
+  if (!(check == Scalar(0))) {
+    if (auto r = locate_non_finite(b, i, Kind != KlKind::none); !r) return r;
+  }
+  const Scalar per_token = mean_ratio ? Scalar(1) / std::max(Scalar(1), len) : Scalar(1);
+  log_ratio *= per_token;
+  const Scalar ratio = std::exp(log_ratio);
+  Scalar pg = 0;
+  Scalar dpg = 0;  // d(-min(ratio A, clipped A)) / d log-ratio
+  bool clipped = false;
+  if (adv > Scalar(0)) {
+    pg = -adv * std::min(ratio, hi);
+    clipped = ratio > hi;
+    dpg = clipped ? Scalar(0) : -adv * ratio;
+  } else if (adv < Scalar(0)) {
+    pg = -adv * std::max(ratio, lo);
+    clipped = ratio < lo;
+    dpg = clipped ? Scalar(0) : -adv * ratio;
+  }
+  const Scalar seq_weight = w * len;  // the sequence term appears once per completion token
+  sums.loss += static_cast<double>(seq_weight * pg);
+  sums.policy += static_cast<double>(seq_weight * pg);
+  sums.clipped += clipped ? 1.0 : 0.0;
+  const Scalar seq_scale = seq_weight * dpg * per_token;
+
+  LossTileArray<Scalar> diff, k, dk;
+  for (core::Index t0 = 0; t0 < t_count; t0 += kLossTile) {
+    const core::Index n = std::min(kLossTile, t_count - t0);
+    const ConstSegment<Scalar> lp(lp_row + t0, n), m(m_row + t0, n);
+    const auto on = (m != Scalar(0));
     if constexpr (Kind != KlKind::none) {
       const ConstSegment<Scalar> ref(ref_row + t0, n);
       diff = ref - lp;
@@ -232,18 +344,10 @@ core::Result<void> loss_row(const GrpoBatch<Scalar>& b, core::Index i, Scalar w,
     }
     if (grad != nullptr) {
       Segment<Scalar> g(grad + t0, n);
-      if constexpr (kSequence) {
-        if constexpr (Kind == KlKind::none) {
-          g = on.select(LossTileArray<Scalar>::Constant(n, seq_scale), Scalar(0));
-        } else {
-          g = on.select(seq_scale + (w * beta) * dk, Scalar(0));
-        }
+      if constexpr (Kind == KlKind::none) {
+        g = on.select(LossTileArray<Scalar>::Constant(n, seq_scale), Scalar(0));
       } else {
-        if constexpr (Kind == KlKind::none) {
-          g = on.select(w * dpg, Scalar(0));
-        } else {
-          g = on.select(w * (dpg + beta * dk), Scalar(0));
-        }
+        g = on.select(seq_scale + (w * beta) * dk, Scalar(0));
       }
     }
   }
@@ -270,9 +374,20 @@ core::Result<GrpoLoss<Scalar>> loss_rows(const GrpoBatch<Scalar>& b, const GrpoO
     const Scalar len = b.mask.row(i).sum();
     const Scalar w = o.loss_type == LossType::grpo ? Scalar(1) / (n_rows * std::max(Scalar(1), len))
                                                    : constant_weight;
-    auto done = loss_row<Kind, kSequence>(b, i, w, len, o,
-                                          o.importance == ImportanceLevel::sequence_mean,
-                                          grad == nullptr ? nullptr : grad + i * grad_stride, sums);
+    Scalar* grad_row = grad == nullptr ? nullptr : grad + i * grad_stride;
+    core::Result<void> done;
+    if constexpr (kSequence) {
+      done = sequence_row<Kind>(b, i, w, len, o, o.importance == ImportanceLevel::sequence_mean, grad_row, sums);
+    } else {
+      const Scalar adv = b.advantages[static_cast<std::size_t>(i)];
+      if (adv > Scalar(0)) {
+        done = token_row<Kind, 1>(b, i, w, o, grad_row, sums);
+      } else if (adv < Scalar(0)) {
+        done = token_row<Kind, -1>(b, i, w, o, grad_row, sums);
+      } else {
+        done = token_row<Kind, 0>(b, i, w, o, grad_row, sums);
+      }
+    }
     if (!done) return core::fail(done.error().code, done.error().message);
   }
   GrpoLoss<Scalar> out;
@@ -332,7 +447,8 @@ core::Result<GrpoLoss<Scalar>> grpo_loss_impl(const GrpoBatch<Scalar>& b, const 
   Scalar longest = 0;
   for (core::Index i = 0; i < rows; ++i) {
     const auto row = b.mask.row(i).array();
-    if (((row != Scalar(0)) && (row != Scalar(1))).any()) {
+    // m (m - 1) is 0 exactly for m in {0, 1} (NaN otherwise stays NaN); one vectorized sum.
+    if (!((row * (row - Scalar(1))).abs().sum() == Scalar(0))) {
       for (core::Index t = 0; t < cols; ++t) {
         const Scalar v = b.mask(i, t);
         if (v != Scalar(0) && v != Scalar(1)) {
