@@ -56,6 +56,10 @@ if(LRFT_BUILD_TESTS)
   file(GLOB lrft_python_tests CONFIGURE_DEPENDS "${CMAKE_CURRENT_SOURCE_DIR}/tests/test_*.py")
   foreach(test_file IN LISTS lrft_python_tests)
     get_filename_component(test_name "${test_file}" NAME_WE)
+    # test_cli.py compares the module with the `lrft` command line, which exists only with examples.
+    if(test_name STREQUAL "test_cli" AND NOT TARGET lrft_cli)
+      continue()
+    endif()
     add_test(NAME python/${test_name}
       COMMAND "${Python_EXECUTABLE}" -m pytest -q -p no:cacheprovider "${test_file}"
       WORKING_DIRECTORY "${CMAKE_CURRENT_BINARY_DIR}")

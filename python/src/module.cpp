@@ -15,6 +15,8 @@
 
 namespace lrft::python {
 
+using namespace pybind11::literals;
+
 namespace {
 
 /// lrft.FileError, created in bind_errors.
@@ -321,7 +323,11 @@ core::ActionChunk to_chunk_lenient(py::handle obj, const std::string& name) {
     py::list rows;
     for (const py::handle row : obj) {
       if (py::isinstance<py::str>(row)) throw py::type_error(name + " must hold numbers, got a str");
-      rows.append(np.attr("asarray")(row));
+      try {
+        rows.append(np.attr("asarray")(row, "dtype"_a = "float64"));
+      } catch (const py::error_already_set&) {
+        throw py::type_error(name + " must hold numbers (a row of type " + type_name(row) + " does not convert)");
+      }
     }
     try {
       arr = np.attr("stack")(rows);

@@ -661,7 +661,7 @@ void bind_reward(py::module_& m) {
             return score_all(r, made, lm, threads).to_python();
           },
           py::arg("targets"), py::arg("completions"), py::arg("shape") = py::none(), py::kw_only(),
-          py::arg("target_kind") = "auto", py::arg("ctar_against") = "decoded", py::arg("strict_text") = true,
+          py::arg("target_kind") = "auto", py::arg("ctar_against") = "actions", py::arg("strict_text") = true,
           py::arg("threads") = 0,
           "Scores B targets x G completions (prompt-major: completions[b * G + g] answers targets[b]) without the "
           "GIL. targets: action-token id lists, `<robot_action_k>` text, H x D actions, or an N x H x D array; "
@@ -692,7 +692,7 @@ void bind_reward(py::module_& m) {
             return out;
           },
           py::arg("target"), py::arg("completion"), py::arg("shape") = py::none(), py::kw_only(),
-          py::arg("target_kind") = "auto", py::arg("ctar_against") = "decoded", py::arg("strict_text") = true,
+          py::arg("target_kind") = "auto", py::arg("ctar_against") = "actions", py::arg("strict_text") = true,
           "Scores one completion against one target: a dict of floats total, fcr, qacr, ctar, valid and error.");
 
   py::class_<TrlReward>(m, "TrlReward",
@@ -711,10 +711,10 @@ void bind_reward(py::module_& m) {
            }),
            py::arg("tokenizer"), py::arg("options") = py::none(), py::kw_only(), py::arg("target_column") = py::none(),
            py::arg("shape") = py::none(), py::arg("component") = "total", py::arg("name") = "",
-           py::arg("use_completion_ids") = false, py::arg("strict_text") = true, py::arg("ctar_against") = "decoded",
+           py::arg("use_completion_ids") = false, py::arg("strict_text") = true, py::arg("ctar_against") = "actions",
            py::arg("target_kind") = "auto", py::arg("threads") = 0,
            "TrlReward(tokenizer, options=None, *, target_column=None, shape=None, component='total', name='', "
-           "use_completion_ids=False, strict_text=True, ctar_against='decoded', target_kind='auto', threads=0, "
+           "use_completion_ids=False, strict_text=True, ctar_against='actions', target_kind='auto', threads=0, "
            "**settings). Targets come from the dataset column target_column, or the first of target_ids "
            "(action-token ids), target_actions (H x D normalized actions) and target_text (`<robot_action_k>` "
            "text) present.")
@@ -744,7 +744,7 @@ void bind_reward(py::module_& m) {
            }),
            py::arg("tokenizer"), py::arg("options") = py::none(), py::kw_only(), py::arg("shape") = py::none(),
            py::arg("component") = "total", py::arg("return_dict") = false, py::arg("strict_text") = true,
-           py::arg("ctar_against") = "decoded", py::arg("target_kind") = "auto", py::arg("threads") = 0)
+           py::arg("ctar_against") = "actions", py::arg("target_kind") = "auto", py::arg("threads") = 0)
       .def(
           "compute_score",
           [](VerlReward& r, py::handle data_source, py::handle solution_str, py::handle ground_truth,
