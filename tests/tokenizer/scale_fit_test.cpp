@@ -348,6 +348,29 @@ TEST(TuneFastTokenizer, GuaranteeHoldsThroughTheTruePipeline) {
   EXPECT_LE(*tuned->tokenizer.max_token() - tuned->tokenizer.min_token(), 512);
 }
 
+TEST(TuneFastTokenizer, PreTokenizerAwareCandidatesNeverCostTokens) {
+  const auto chunks = synthetic(300, 14);
+  ScaleFitOptions options;
+  options.max_error = {0.02};
+  options.state_dims = {3};
+  lrft::tokenizer::FastFitOptions fast;
+  fast.vocab_size = 512;
+  options.token_refinements = 1;
+  const auto plain = lrft::tokenizer::tune_fast_tokenizer(chunks, options, fast);
+  options.token_refinements = 6;
+  const auto refined = lrft::tokenizer::tune_fast_tokenizer(chunks, options, fast);
+  ASSERT_TRUE(plain && refined);
+  EXPECT_LE(refined->fit.mean_tokens, plain->fit.mean_tokens);
+  EXPECT_EQ(plain->fit.token_evaluations, 1);
+  EXPECT_EQ(refined->fit.token_evaluations, 7);
+  for (std::size_t d = 0; d < 3; ++d) {
+    EXPECT_LE(refined->fit.dims[d].error.rmse, 0.02);
+    // Candidates only raise scales above the smallest ones that meet the targets.
+    EXPECT_GE(refined->fit.scales[d], plain->fit.scales[d]);
+  }
+  EXPECT_EQ(refined->fit.dims[3].error.state_mismatches, 0U);
+}
+
 TEST(TuneFastTokenizer, BudgetWithTheTrueBpe) {
   const auto chunks = synthetic(300, 12);
   lrft::tokenizer::FastFitOptions fast;
