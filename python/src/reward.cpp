@@ -13,6 +13,7 @@
 
 #include "lrft/core/json_io.hpp"
 #include "lrft/core/parallel.hpp"
+#include "lrft/reward/fast_decoder.hpp"
 #include "lrft/reward/format_check.hpp"
 #include "lrft/reward/process_reward.hpp"
 #include "lrft/tokenizer/fast.hpp"
