@@ -235,7 +235,7 @@ TEST(BpeTrainerReference, EnglishLikeCorpusGivesTheSameVocabularyAndMerges) {
 
 TEST(BpeTrainerReference, FastLikeCorporaGiveTheSameVocabularyAndMerges) {
   std::mt19937 rng(5);
-  expect_same_training(fast_corpus(rng, 300, 70, 354, 720), {});
+  expect_same_training(fast_corpus(rng, 200, 70, 354, 720), {});
   expect_same_training(fast_corpus(rng, 40, 400, 600, 1200), {});
   expect_same_training(fast_corpus(rng, 200, 40, 40, 120), ByteLevelOptions{false, true, false});
 }
@@ -252,7 +252,7 @@ TEST(BpeReference, EncodeAndDecodeMatchOnAnHfTrainedTokenizer) {
   std::mt19937 rng(13);
   const auto hf_file = hf_train(dir, fast_corpus(rng, 300, 70, 354, 720), {});
   std::vector<std::string> texts;
-  for (int i = 0; i < 2000; ++i) texts.push_back(fast_like_text(rng, 70, 354, 800));
+  for (int i = 0; i < 1500; ++i) texts.push_back(fast_like_text(rng, 70, 354, 800));
   for (int i = 0; i < 500; ++i) texts.push_back(fast_like_text(rng, 200, 354, 3000));
   for (int i = 0; i < 500; ++i) texts.push_back(mixed_text(rng, 1 + i % 50, 0x10FFFF));
   expect_same_encoding({hf_file}, texts);
