@@ -713,9 +713,9 @@ void bind_reward(py::module_& m) {
            py::arg("tokenizer"), py::arg("options") = py::none(), py::kw_only(), py::arg("target_column") = py::none(),
            py::arg("shape") = py::none(), py::arg("component") = "total", py::arg("name") = "",
            py::arg("use_completion_ids") = false, py::arg("strict_text") = true, py::arg("ctar_against") = "actions",
-           py::arg("target_kind") = "auto", py::arg("threads") = 0,
+           py::arg("target_kind") = "auto", py::arg("threads") = 1,
            "TrlReward(tokenizer, options=None, *, target_column=None, shape=None, component='total', name='', "
-           "use_completion_ids=False, strict_text=True, ctar_against='actions', target_kind='auto', threads=0, "
+           "use_completion_ids=False, strict_text=True, ctar_against='actions', target_kind='auto', threads=1, "
            "**settings). Targets come from the dataset column target_column, or the first of target_ids "
            "(action-token ids), target_actions (H x D normalized actions) and target_text (`<robot_action_k>` "
            "text) present.")
@@ -745,7 +745,9 @@ void bind_reward(py::module_& m) {
            }),
            py::arg("tokenizer"), py::arg("options") = py::none(), py::kw_only(), py::arg("shape") = py::none(),
            py::arg("component") = "total", py::arg("return_dict") = false, py::arg("strict_text") = true,
-           py::arg("ctar_against") = "actions", py::arg("target_kind") = "auto", py::arg("threads") = 0)
+           py::arg("ctar_against") = "actions", py::arg("target_kind") = "auto", py::arg("threads") = 1,
+           "VerlReward(tokenizer, options=None, *, shape=None, component='total', return_dict=False, "
+           "strict_text=True, ctar_against='actions', target_kind='auto', threads=1, **settings).")
       .def(
           "compute_score",
           [](VerlReward& r, py::handle data_source, py::handle solution_str, py::handle ground_truth,
