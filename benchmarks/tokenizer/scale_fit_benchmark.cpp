@@ -2,7 +2,8 @@
 // core). BM_TuneScales is the Ceres model plus the bracketing searches with the true rounding;
 // BM_TuneFastTokenizer adds what the true BPE costs (fitting FastTokenizers and encoding).
 // Inputs are a pool of pre-generated synthetic chunk sets (smooth, rough and noisy pose
-// dimensions and a +-1 gripper) cycled over the iterations.
+// dimensions and a +-1 gripper) cycled over the iterations. CPU time is the whole process's
+// (MeasureProcessCPUTime), so helper threads count; on a loaded machine read it, not wall time.
 
 #include "lrft/core/rng.hpp"
 #include "lrft/tokenizer/scale_fit.hpp"
@@ -63,7 +64,7 @@ void BM_TuneScales(benchmark::State& state) {
   state.SetItemsProcessed(static_cast<std::int64_t>(state.iterations()) * 10000);
   state.SetLabel("items = chunks");
 }
-BENCHMARK(BM_TuneScales)->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_TuneScales)->Unit(benchmark::kMillisecond)->MeasureProcessCPUTime();
 
 void BM_TuneFastTokenizer(benchmark::State& state) {
   const auto& sets = pool();
@@ -78,6 +79,6 @@ void BM_TuneFastTokenizer(benchmark::State& state) {
   state.SetItemsProcessed(static_cast<std::int64_t>(state.iterations()) * 10000);
   state.SetLabel("items = chunks");
 }
-BENCHMARK(BM_TuneFastTokenizer)->Unit(benchmark::kMillisecond)->Iterations(2);
+BENCHMARK(BM_TuneFastTokenizer)->Unit(benchmark::kMillisecond)->Iterations(2)->MeasureProcessCPUTime();
 
 }  // namespace
