@@ -1,0 +1,194 @@
+#!/usr/bin/python3
+"""Times FAST encode, decode and BPE training with the reference pipeline (scipy + numpy as
+UniversalActionProcessor runs them, Hugging Face tokenizers through its npm binding) and with
+lrft (Google Benchmark, one core) on the same data, and prints per-chunk times and ratios.
+
+The Python processor calls Hugging Face tokenizers through its Python binding; here the BPE
+step runs in the npm binding of the same Rust library (timed inside node, per chunk), so the
+reference time per chunk = the numpy/scipy part (timed here) + the tokenizers part (node).
+
+    benchmarks/compare/fast_compare.py --bench BUILD/bin/lrft_tokenizer_benchmarks \
+        --node-modules BUILD/reference-node/node_modules [--chunks 2000] [--train-chunks 10000]
+"""
+import argparse
+import json
+import os
+import subprocess
+import sys
+import tempfile
+import time
+
+import numpy as np
+from scipy.fft import dct, idct
+
+NODE = r"""
+const fs = require("fs");
+const { Tokenizer } = require("tokenizers");
+const job = JSON.parse(fs.readFileSync(0, "utf8"));
+(async () => {
+  const level = { type: "ByteLevel", add_prefix_space: false, trim_offsets: true, use_regex: true };
+  const empty = JSON.stringify({ version: "1.0", truncation: null, padding: null, added_tokens: [],
+    normalizer: null, pre_tokenizer: level, post_processor: null, decoder: level,
+    model: { type: "BPE", dropout: null, unk_token: null, continuing_subword_prefix: null,
+             end_of_word_suffix: null, fuse_unk: false, byte_fallback: false, ignore_merges: false,
+             vocab: {}, merges: [] } });
+  let tok = Tokenizer.fromString(empty);
+  // Wall time, or CPU time (user + system of this process) with job.cpu.
+  const now = () => job.cpu ? (process.cpuUsage().user + process.cpuUsage().system) / 1e6
+                            : Number(process.hrtime.bigint()) / 1e9;
+  let t0 = now();
+  let train_s = 0;
+  if (job.train_file) {
+    tok.train([job.train_file]);
+    train_s = now() - t0;
+    tok.save(job.tokenizer);
+  }
+  tok = Tokenizer.fromFile(job.tokenizer);
+  const ids = [];
+  t0 = now();
+  for (const s of job.strings) ids.push(Array.from((await tok.encode(s)).getIds()));
+  const encode_s = now() - t0;
+  const texts = [];
+  t0 = now();
+  for (const v of ids) texts.push(await tok.decode(v, false));
+  const decode_s = now() - t0;
+  fs.writeFileSync(job.decoded, JSON.stringify(texts));
+  process.stdout.write(JSON.stringify({ train_s, encode_s, decode_s, ids }));
+})().catch((e) => { console.error(e); process.exit(1); });
+"""
+
+
+CPU = False
+
+
+def clock():
+    return time.process_time() if CPU else time.perf_counter()
+
+
+def walks(n, h, d, rng):
+    x = rng.uniform(-0.8, 0.8, size=(n, 1, d)) + np.cumsum(rng.normal(0, 0.05, size=(n, h, d)), axis=1)
+    return np.clip(x, -1, 1)
+
+
+def reference_strings(chunks, scale, min_token):
+    # UniversalActionProcessor.__call__ up to the BPE call, one chunk at a time.
+    out = []
+    for a in chunks:
+        coeff = np.around(dct(a[None, ...], axis=1, norm="ortho") * scale)[0]
+        out.append("".join(map(chr, np.maximum(coeff.flatten() - min_token, 0).astype(int))))
+    return out
+
+
+def reference_decode(texts, h, d, scale, min_token):
+    # UniversalActionProcessor.decode after the BPE decode.
+    out = []
+    for text in texts:
+        try:
+            coeff = np.array(list(map(ord, text))) + min_token
+            coeff = coeff.reshape(-1, d)
+            assert coeff.shape == (h, d)
+        except Exception:  # the processor prints an error and decodes zeros
+            coeff = np.zeros((h, d))
+        out.append(idct(coeff / scale, axis=0, norm="ortho"))
+    return out
+
+
+def lrft_times(bench, compare_dir, tokenizer="tok", pattern="BM_Compare(Encode|Decode|Train)"):
+    env = dict(os.environ, LRFT_COMPARE_DIR=compare_dir, LRFT_COMPARE_TOKENIZER=tokenizer)
+    text = subprocess.run([bench, "--benchmark_filter=" + pattern, "--benchmark_format=json",
+                           "--benchmark_min_time=0.3"], env=env, check=True, capture_output=True,
+                          text=True).stdout
+    times = {}
+    for b in json.loads(text)["benchmarks"]:
+        unit = {"ns": 1e-9, "us": 1e-6, "ms": 1e-3, "s": 1.0}[b["time_unit"]]
+        times[b["name"].split("/")[0]] = b["cpu_time" if CPU else "real_time"] * unit
+    return times
+
+
+def run_shape(args, h, d, n, rng):
+    scale = 10
+    chunks = walks(max(n, args.train_chunks), h, d, rng)
+    flat = np.concatenate([dct(a, axis=0, norm="ortho").flatten() for a in chunks])
+    min_token = int(np.around(flat * scale).min())
+    with tempfile.TemporaryDirectory() as tmp:
+        train_strings = reference_strings(chunks[: args.train_chunks], scale, min_token)
+        with open(os.path.join(tmp, "train.txt"), "w", encoding="utf-8") as f:
+            f.write("\n".join(s.replace("\n", " ").replace("\r", " ") for s in train_strings))
+        sample = chunks[:n]
+        t0 = clock()
+        strings = reference_strings(sample, scale, min_token)
+        py_encode = (clock() - t0) / n
+        tokdir = os.path.join(tmp, "tok")
+        os.makedirs(tokdir)
+        job = {"train_file": os.path.join(tmp, "train.txt"), "tokenizer": os.path.join(tokdir, "tokenizer.json"),
+               "strings": strings, "decoded": os.path.join(tmp, "decoded.json"), "cpu": CPU}
+        env = dict(os.environ, NODE_PATH=args.node_modules)
+        node = json.loads(subprocess.run(["node", "-e", NODE], input=json.dumps(job), env=env, check=True,
+                                         capture_output=True, text=True).stdout)
+        with open(job["decoded"], encoding="utf-8") as f:
+            texts = json.load(f)
+        t0 = clock()
+        reference_decode(texts, h, d, scale, min_token)
+        py_decode = (clock() - t0) / n
+        with open(os.path.join(tokdir, "processor_config.json"), "w") as f:
+            json.dump({"action_dim": d, "auto_map": {"AutoProcessor": "processing_action_tokenizer.UniversalActionProcessor"},
+                       "min_token": min_token, "processor_class": "UniversalActionProcessor", "scale": scale,
+                       "time_horizon": h, "vocab_size": 30000}, f)
+        np.save(os.path.join(tmp, "chunks.npy"), sample.astype(np.float64))
+        with open(os.path.join(tmp, "strings.json"), "w", encoding="utf-8") as f:
+            json.dump([s.replace("\n", " ").replace("\r", " ") for s in train_strings], f)
+        ours = lrft_times(args.bench, tmp)
+        # FAST's own vocabulary (fit with the reference's options by lrft), loaded by both sides.
+        np.save(os.path.join(tmp, "train_chunks.npy"), chunks[: args.train_chunks].astype(np.float64))
+        fit = lrft_times(args.bench, tmp, pattern="BM_CompareFit")
+        fast_job = dict(job, tokenizer=os.path.join(tmp, "lrft_tok", "tokenizer.json"), train_file=None)
+        with open(os.path.join(tmp, "lrft_tok", "processor_config.json")) as f:
+            fast_min = json.load(f)["min_token"]
+        fast_job["strings"] = reference_strings(sample, scale, fast_min)
+        node_fast = json.loads(subprocess.run(["node", "-e", NODE], input=json.dumps(fast_job), env=env, check=True,
+                                              capture_output=True, text=True).stdout)
+        ours_fast = lrft_times(args.bench, tmp, tokenizer="lrft_tok", pattern="BM_Compare(Encode|Decode)")
+    ref_encode = py_encode + node["encode_s"] / n
+    ref_decode = py_decode + node["decode_s"] / n
+    rows = [
+        ("encode / chunk (HF-default vocab)", ref_encode, ours["BM_CompareEncode"]),
+        ("decode / chunk (HF-default vocab)", ref_decode, ours["BM_CompareDecode"]),
+        ("encode / chunk (FAST vocab 1024)", py_encode + node_fast["encode_s"] / n, ours_fast["BM_CompareEncode"]),
+        ("decode / chunk (FAST vocab 1024)", py_decode + node_fast["decode_s"] / n, ours_fast["BM_CompareDecode"]),
+        (f"train ({args.train_chunks} chunks, HF defaults)", node["train_s"], ours["BM_CompareTrainDefaults"]),
+        (f"lrft fit ({args.train_chunks} chunks, FAST options) vs HF train", node["train_s"], fit["BM_CompareFit"]),
+    ]
+    print(f"H={h} D={d}  (reference encode: numpy/scipy {py_encode * 1e6:.1f} us + tokenizers "
+          f"{node['encode_s'] / n * 1e6:.1f} us; decode: tokenizers {node['decode_s'] / n * 1e6:.1f} us + "
+          f"numpy/scipy {py_decode * 1e6:.1f} us)")
+    for name, ref, lrft in rows:
+        print(f"  {name:40s} reference {fmt(ref):>10s}   lrft {fmt(lrft):>10s}   ratio {ref / lrft:8.1f}x")
+
+
+def fmt(seconds):
+    if seconds >= 1e-1:
+        return f"{seconds:.3f} s"
+    if seconds >= 1e-4:
+        return f"{seconds * 1e3:.3f} ms"
+    return f"{seconds * 1e6:.3f} us"
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--bench", required=True, help="lrft_tokenizer_benchmarks (bench preset)")
+    parser.add_argument("--node-modules", required=True, help="node_modules holding the npm package tokenizers")
+    parser.add_argument("--chunks", type=int, default=2000, help="chunks timed for encode and decode")
+    parser.add_argument("--train-chunks", type=int, default=10000, help="chunks in the training corpus")
+    parser.add_argument("--shapes", default="10x7,50x14", help="comma-separated HxD shapes")
+    parser.add_argument("--cpu-time", action="store_true", help="CPU time on both sides rather than wall time (for a loaded machine)")
+    args = parser.parse_args()
+    global CPU
+    CPU = args.cpu_time
+    rng = np.random.default_rng(0)
+    for shape in args.shapes.split(","):
+        h, d = (int(v) for v in shape.split("x"))
+        run_shape(args, h, d, args.chunks, rng)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
