@@ -11,6 +11,12 @@
 #include <lrft/core/errors.hpp>
 #include <lrft/tokenizer/fast.hpp>
 
+// --- scale tuning (engineer "tune"): `lrft fit --tune-scales`, logic in cli/scale_tuning.hpp ---
+#if defined(LRFT_CLI_WITH_CERES)
+#include "cli/scale_tuning.hpp"
+#endif
+// --- end scale tuning ---
+
 #include <nlohmann/json.hpp>
 
 #include <chrono>
@@ -61,11 +67,23 @@ struct FitCommandOptions {
 
 /// The valued options `lrft fit` accepts; extend this set to add options.
 inline std::set<std::string, std::less<>> fit_valued_options() {
-  return {"actions", "out", "vocab-size", "scale", "min-frequency", "initial-alphabet", "max-token-length"};
+  std::set<std::string, std::less<>> options = {"actions",          "out",           "vocab-size",
+                                                "scale",            "min-frequency", "initial-alphabet",
+                                                "max-token-length"};
+#if defined(LRFT_CLI_WITH_CERES)
+  options.merge(scale_tuning_valued_options());  // scale tuning
+#endif
+  return options;
 }
 
 /// The flags `lrft fit` accepts.
-inline std::set<std::string, std::less<>> fit_flag_options() { return {"help"}; }
+inline std::set<std::string, std::less<>> fit_flag_options() {
+  std::set<std::string, std::less<>> flags = {"help"};
+#if defined(LRFT_CLI_WITH_CERES)
+  flags.merge(scale_tuning_flag_options());  // scale tuning
+#endif
+  return flags;
+}
 
 /// Parses the options of `lrft fit`; throws UsageError.
 inline FitCommandOptions parse_fit_options(const Args& args) {
@@ -156,11 +174,26 @@ inline int run_fit(std::span<const std::string> argv, Io io) {
     const Args args(argv, fit_valued_options(), fit_flag_options());
     if (args.flag("help")) {
       io.out << kFitUsage;
+#if defined(LRFT_CLI_WITH_CERES)
+      io.out << kScaleTuningUsage;  // scale tuning
+#endif
       return 0;
     }
     const FitCommandOptions options = parse_fit_options(args);
     const auto start = std::chrono::steady_clock::now();
     const auto chunks = read_action_chunks(options.actions);
+    // --- scale tuning (engineer "tune"): --tune-scales replaces --scale, see cli/scale_tuning.hpp ---
+#if defined(LRFT_CLI_WITH_CERES)
+    if (const ScaleTuningOptions tuning = parse_scale_tuning_options(args); tuning.tune) {
+      const auto tuned = tune_scales_for_fit(tuning, chunks, options.fit, io.out);
+      tuned.save(options.out);
+      const double tuned_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+      io.out << "\n";
+      print_fit_summary(summarize_fit(tuned, chunks), tuned_seconds, io.out);
+      return 0;
+    }
+#endif
+    // --- end scale tuning ---
     const auto tok = tokenizer::FastTokenizer::fit(chunks, options.fit);
     tok.save(options.out);
     const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
