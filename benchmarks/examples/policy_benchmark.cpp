@@ -6,11 +6,17 @@
 // causal attention credited for the T(T+1)/2 query-key pairs it needs (not the T^2 it computes);
 // backward = 2 x forward. Element-wise work (LayerNorm, softmax, GELU) is not counted.
 //
-// Peak (see docs/policy.md): cores x GHz x FP32 flops per cycle per core. Set LRFT_PEAK_GFLOPS
-// to override; the default is this machine's 2 cores x 2.096 GHz (the frequency /proc/cpuinfo
-// reports) x 64 (AMD Zen 5, family 26: two 512-bit FMA pipes x 16 lanes x 2 flops) = 268.3
-// GFLOP/s for 2 threads, 134.1 GFLOP/s for one. BM_FmaPeak measures what one core really
-// sustains on register-resident FMAs, to check the assumption.
+// Peak (see docs/policy.md), per core, FP32:
+//  - nominal: GHz x flops per cycle = 2.096 GHz (the frequency /proc/cpuinfo reports) x 64
+//    (AMD Zen 5, family 26, AVX-512: two 512-bit FMA pipes x 16 lanes x 2 flops) = 134.1
+//    GFLOP/s; override with LRFT_PEAK_GFLOPS_PER_CORE;
+//  - measured: what a register-resident AVX-512 FMA loop sustains on this core (BM_FmaPeak; the
+//    same loop runs once at start-up to calibrate). It is higher than the nominal figure when
+//    the core runs above its nominal clock (boost), so it is the stricter yardstick.
+// Times and rates are process CPU time (all threads), because the machine is shared: real time
+// measures how many other jobs run, CPU time what our threads did with the cores they got.
+// peak_share = flops per CPU-second / per-core peak; with 2 threads this is the share of a
+// 2-core peak the run would reach if it had both cores to itself (spin-waits count against it).
 #include "policy/policy.hpp"
 
 #include <lrft/core/rng.hpp>
@@ -22,8 +28,10 @@
 #include <immintrin.h>
 #endif
 
+#include <algorithm>
 #include <cstdint>
 #include <cstdlib>
+#include <ctime>
 #include <string>
 #include <vector>
 
@@ -33,9 +41,55 @@ using lrft::core::Index;
 using lrft::core::TokenIds;
 using namespace lrft::examples::policy;
 
-double peak_flops_per_thread() {
-  if (const char* env = std::getenv("LRFT_PEAK_GFLOPS")) return std::atof(env) * 1e9 / 2.0;
+double nominal_peak_per_core() {
+  if (const char* env = std::getenv("LRFT_PEAK_GFLOPS_PER_CORE")) return std::atof(env) * 1e9;
   return 2.096e9 * 64.0;
+}
+
+#if defined(__AVX512F__)
+// Flops of `rounds` x 12 independent 512-bit FMAs (register resident, latency hidden).
+double fma_loop(long rounds) {
+  __m512 acc[12];
+  for (int k = 0; k < 12; ++k) acc[k] = _mm512_set1_ps(static_cast<float>(k) * 1e-3f);
+  const __m512 x = _mm512_set1_ps(0.999f), y = _mm512_set1_ps(1e-4f);
+  for (long r = 0; r < rounds; ++r) {
+    for (int k = 0; k < 12; ++k) acc[k] = _mm512_fmadd_ps(acc[k], x, y);
+  }
+  benchmark::DoNotOptimize(acc);
+  return 2.0 * 16 * 12 * static_cast<double>(rounds);
+}
+#endif
+
+double thread_cpu_seconds() {
+  timespec ts{};
+  clock_gettime(CLOCK_THREAD_CPUTIME_ID, &ts);
+  return static_cast<double>(ts.tv_sec) + 1e-9 * static_cast<double>(ts.tv_nsec);
+}
+
+// The per-core FP32 peak measured once with the FMA loop (best of 5), or the nominal one
+// without AVX-512.
+double measured_peak_per_core() {
+  static const double peak = [] {
+#if defined(__AVX512F__)
+    double best = 0;
+    for (int trial = 0; trial < 5; ++trial) {
+      const double start = thread_cpu_seconds();
+      const double flops = fma_loop(2'000'000);
+      best = std::max(best, flops / (thread_cpu_seconds() - start));
+    }
+    return best;
+#else
+    return nominal_peak_per_core();
+#endif
+  }();
+  return peak;
+}
+
+void set_flop_counters(benchmark::State& state, double flops) {
+  using benchmark::Counter;
+  state.counters["GFLOP/s"] = Counter(flops / 1e9, Counter::kIsIterationInvariantRate);
+  state.counters["peak_share"] = Counter(flops / measured_peak_per_core(), Counter::kIsIterationInvariantRate);
+  state.counters["peak_share_nominal"] = Counter(flops / nominal_peak_per_core(), Counter::kIsIterationInvariantRate);
 }
 
 PolicyConfig bench_config(Index layers) {
@@ -108,6 +162,7 @@ void BM_TrainForwardBackward(benchmark::State& state) {
   const TrainingPool pool(config, batch, length, 4);
   Tape<float> tape;
   Eigen::VectorXf gradient;
+  (void)policy.cross_entropy(pool.batches[0], &gradient, tape);  // warm-up: first touch of the tape
   std::size_t i = 0;
   for (auto _ : state) {
     float loss = policy.cross_entropy(pool.batches[i++ % pool.batches.size()], &gradient, tape);
@@ -115,13 +170,9 @@ void BM_TrainForwardBackward(benchmark::State& state) {
     benchmark::DoNotOptimize(gradient.data());
     benchmark::ClobberMemory();
   }
-  const double flops = 3.0 * forward_flops(config, batch, length);
   using benchmark::Counter;
   state.counters["tokens/s"] = Counter(static_cast<double>(batch * length), Counter::kIsIterationInvariantRate);
-  state.counters["GFLOP/s"] = Counter(flops / 1e9, Counter::kIsIterationInvariantRate);
-  state.counters["peak_share"] =
-      Counter(flops / (peak_flops_per_thread() * threads), Counter::kIsIterationInvariantRate);
-  state.SetItemsProcessed(state.iterations() * batch * length);
+  set_flop_counters(state, 3.0 * forward_flops(config, batch, length));
 }
 BENCHMARK(BM_TrainForwardBackward)
     ->ArgNames({"B", "L", "layers", "threads"})
@@ -132,7 +183,37 @@ BENCHMARK(BM_TrainForwardBackward)
     ->Args({16, 32, 2, 1})
     ->Args({128, 64, 2, 2})
     ->Unit(benchmark::kMillisecond)
-    ->UseRealTime();
+    ->MeasureProcessCPUTime();
+
+// Forward + backward as data-parallel shards (one per thread, one join per pass):
+// args {batch, completion length, layers, shards}.
+void BM_TrainDataParallel(benchmark::State& state) {
+  const Index batch = state.range(0), length = state.range(1), layers = state.range(2);
+  const int shards = static_cast<int>(state.range(3));
+  const PolicyConfig config = bench_config(layers);
+  TransformerPolicy<float> policy(config, 1);
+  const TrainingPool pool(config, batch, length, 4);
+  ShardedTape<float> tapes;
+  Eigen::VectorXf gradient;
+  (void)data_parallel_cross_entropy(policy, std::span(pool.batches[0]), &gradient, tapes, shards);  // warm-up
+  std::size_t i = 0;
+  for (auto _ : state) {
+    float loss = data_parallel_cross_entropy(policy, std::span(pool.batches[i++ % pool.batches.size()]),
+                                             &gradient, tapes, shards);
+    benchmark::DoNotOptimize(loss);
+    benchmark::DoNotOptimize(gradient.data());
+    benchmark::ClobberMemory();
+  }
+  using benchmark::Counter;
+  state.counters["tokens/s"] = Counter(static_cast<double>(batch * length), Counter::kIsIterationInvariantRate);
+  set_flop_counters(state, 3.0 * forward_flops(config, batch, length));
+}
+BENCHMARK(BM_TrainDataParallel)
+    ->ArgNames({"B", "L", "layers", "shards"})
+    ->Args({64, 32, 2, 2})
+    ->Args({64, 32, 4, 2})
+    ->Unit(benchmark::kMillisecond)
+    ->MeasureProcessCPUTime();
 
 // The forward pass alone (log-probabilities for GRPO's ratio and KL).
 void BM_LogProbsForward(benchmark::State& state) {
@@ -143,25 +224,23 @@ void BM_LogProbsForward(benchmark::State& state) {
   set_threads(threads, policy);
   const TrainingPool pool(config, batch, length, 4);
   Tape<float> tape;
+  (void)policy.log_probs(pool.batches[0], 0.8f, tape);  // warm-up
   std::size_t i = 0;
   for (auto _ : state) {
     auto logp = policy.log_probs(pool.batches[i++ % pool.batches.size()], 0.8f, tape);
     benchmark::DoNotOptimize(logp.data());
     benchmark::ClobberMemory();
   }
-  const double flops = forward_flops(config, batch, length);
   using benchmark::Counter;
   state.counters["tokens/s"] = Counter(static_cast<double>(batch * length), Counter::kIsIterationInvariantRate);
-  state.counters["GFLOP/s"] = Counter(flops / 1e9, Counter::kIsIterationInvariantRate);
-  state.counters["peak_share"] =
-      Counter(flops / (peak_flops_per_thread() * threads), Counter::kIsIterationInvariantRate);
+  set_flop_counters(state, forward_flops(config, batch, length));
 }
 BENCHMARK(BM_LogProbsForward)
     ->ArgNames({"B", "L", "threads"})
     ->Args({64, 32, 1})
     ->Args({64, 32, 2})
     ->Unit(benchmark::kMillisecond)
-    ->UseRealTime();
+    ->MeasureProcessCPUTime();
 
 // One AdamW step over all parameters (default shape, 2 layers).
 void BM_AdamWStep(benchmark::State& state) {
@@ -204,6 +283,7 @@ void BM_SampleGroup(benchmark::State& state) {
   options.max_tokens = length;
   lrft::core::Rng rng(11);
   KvCache<float> cache;
+  (void)sample(policy, std::span<const Prompt<float>>(prompts[0]), options, rng, &cache);  // warm-up
   std::size_t i = 0;
   for (auto _ : state) {
     auto out = sample(policy, std::span<const Prompt<float>>(prompts[i++ % prompts.size()]), options, rng, &cache);
@@ -221,7 +301,45 @@ BENCHMARK(BM_SampleGroup)
     ->Args({64, 32, 2})
     ->Args({1, 32, 1})
     ->Unit(benchmark::kMillisecond)
-    ->UseRealTime();
+    ->MeasureProcessCPUTime();
+
+// Sampling as data-parallel shards (one per thread, each single-threaded): args {G, L, shards}.
+void BM_SampleParallel(benchmark::State& state) {
+  const Index group = state.range(0), length = state.range(1);
+  const int shards = static_cast<int>(state.range(2));
+  const PolicyConfig config = bench_config(2);
+  const TransformerPolicy<float> policy(config, 1);
+  const TrainingPool pool(config, group, 2, 4);
+  std::vector<std::vector<Prompt<float>>> prompts;
+  for (const auto& batch : pool.batches) {
+    std::vector<Prompt<float>> p;
+    for (Index g = 0; g < group; ++g) p.push_back(batch[0].prompt);
+    prompts.push_back(std::move(p));
+  }
+  SamplingOptions<float> options;
+  options.temperature = 0.8;
+  options.min_tokens = length;
+  options.max_tokens = length;
+  lrft::core::Rng rng(11);
+  std::vector<KvCache<float>> caches;
+  (void)sample_parallel(policy, std::span<const Prompt<float>>(prompts[0]), options, rng, caches, shards);
+  std::size_t i = 0;
+  for (auto _ : state) {
+    auto out = sample_parallel(policy, std::span<const Prompt<float>>(prompts[i++ % prompts.size()]), options,
+                               rng, caches, shards);
+    benchmark::DoNotOptimize(out.data());
+    benchmark::ClobberMemory();
+  }
+  using benchmark::Counter;
+  state.counters["completions/s"] = Counter(static_cast<double>(group), Counter::kIsIterationInvariantRate);
+  state.counters["tokens/s"] = Counter(static_cast<double>(group * length), Counter::kIsIterationInvariantRate);
+}
+BENCHMARK(BM_SampleParallel)
+    ->ArgNames({"G", "L", "shards"})
+    ->Args({8, 32, 2})
+    ->Args({64, 32, 2})
+    ->Unit(benchmark::kMillisecond)
+    ->MeasureProcessCPUTime();
 
 // A large float matrix product through Eigen (512^3): what Eigen's GEMM itself reaches here.
 void BM_EigenGemm(benchmark::State& state) {
@@ -230,34 +348,22 @@ void BM_EigenGemm(benchmark::State& state) {
   Eigen::setNbThreads(threads);
   const Eigen::MatrixXf a = Eigen::MatrixXf::Random(n, n), b = Eigen::MatrixXf::Random(n, n);
   Eigen::MatrixXf c(n, n);
+  c.noalias() = a * b;  // warm-up
   for (auto _ : state) {
     c.noalias() = a * b;
     benchmark::DoNotOptimize(c.data());
     benchmark::ClobberMemory();
   }
-  const double flops = 2.0 * static_cast<double>(n) * static_cast<double>(n) * static_cast<double>(n);
-  using benchmark::Counter;
-  state.counters["GFLOP/s"] = Counter(flops / 1e9, Counter::kIsIterationInvariantRate);
-  state.counters["peak_share"] =
-      Counter(flops / (peak_flops_per_thread() * threads), Counter::kIsIterationInvariantRate);
+  set_flop_counters(state, 2.0 * static_cast<double>(n) * static_cast<double>(n) * static_cast<double>(n));
 }
-BENCHMARK(BM_EigenGemm)->ArgNames({"n", "threads"})->Args({512, 1})->Args({512, 2})->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK(BM_EigenGemm)->ArgNames({"n", "threads"})->Args({512, 1})->Args({512, 2})->Unit(benchmark::kMillisecond)->MeasureProcessCPUTime();
 
 #if defined(__AVX512F__)
 // Register-resident 512-bit FMAs on one core: 12 independent accumulators hide the FMA latency,
-// so this runs at the core's real FP32 FMA throughput (flops per second).
+// so this runs at the core's real FP32 FMA throughput.
 void BM_FmaPeak(benchmark::State& state) {
-  __m512 acc[12];
-  for (int k = 0; k < 12; ++k) acc[k] = _mm512_set1_ps(static_cast<float>(k) * 1e-3f);
-  const __m512 x = _mm512_set1_ps(0.999f), y = _mm512_set1_ps(1e-4f);
-  constexpr int kInner = 1000;
-  for (auto _ : state) {
-    for (int r = 0; r < kInner; ++r) {
-      for (int k = 0; k < 12; ++k) acc[k] = _mm512_fmadd_ps(acc[k], x, y);
-    }
-    benchmark::DoNotOptimize(acc);
-  }
-  const double flops = 2.0 * 16 * 12 * kInner;
+  double flops = 0;
+  for (auto _ : state) flops = fma_loop(1000);
   using benchmark::Counter;
   state.counters["GFLOP/s"] = Counter(flops / 1e9, Counter::kIsIterationInvariantRate);
   state.counters["flops/cycle@2.096GHz"] = Counter(flops / 2.096e9, Counter::kIsIterationInvariantRate);
