@@ -86,6 +86,23 @@ TEST_P(IkTest, PositionOnlyTargetsIgnoreRotation) {
   EXPECT_LT((reached.translation - target.translation).norm(), 1e-6);
 }
 
+TEST_P(IkTest, DampedLeastSquaresFallbackConvergesFromANearbySeed) {
+  core::Rng rng(9);
+  for (int trial = 0; trial < 10; ++trial) {
+    JointVector q = robot().home();
+    for (int j = 0; j < robot().dof(); ++j) q[j] = std::clamp(q[j] + rng.uniform(-0.2, 0.2), robot().lower()[j], robot().upper()[j]);
+    const auto target = tool_pose<double>(robot(), {q.data(), static_cast<std::size_t>(q.size())});
+    JointVector start = robot().home();
+    DlsOptions options;
+    options.max_iterations = 200;
+    options.damping = 1e-2;
+    solve_dls(robot(), target, start, options);
+    const auto reached = tool_pose<double>(robot(), {start.data(), static_cast<std::size_t>(start.size())});
+    EXPECT_LT((reached.translation - target.translation).norm(), 1e-5);
+    EXPECT_LT(rotation_log(reached.rotation * target.rotation.transpose()).norm(), 1e-4);
+  }
+}
+
 INSTANTIATE_TEST_SUITE_P(Robots, IkTest, ::testing::Values("widowx250", "google_robot", "franka_panda"));
 
 }  // namespace
