@@ -5,7 +5,8 @@
 ///
 /// The concept hands over one completion at a time. backward() only records (prompt, ids,
 /// J_loss_logp); step() runs all recorded completions as one batched teacher-forced pass
-/// (in chunks of `backward_batch` sequences) and one backward pass, which is exact because the
+/// (in chunks of `backward_batch` sequences, split into data-parallel shards) and one backward
+/// pass, which is exact because the
 /// parameters do not change between backward() and step() and the gradient is linear in
 /// J_loss_logp. Then it clips the gradient by its global norm and takes one AdamW step.
 ///
@@ -13,6 +14,7 @@
 /// action_vocab); a reward scoring these completions must use the same eos id.
 
 #include "policy/adamw.hpp"
+#include "policy/data_parallel.hpp"
 #include "policy/sampler.hpp"
 #include "policy/transformer.hpp"
 
@@ -57,6 +59,7 @@ class GrpoPolicy {
     Index max_tokens = 0;           ///< Most sampled tokens (0: the policy's max_completion()).
     Index min_tokens = 0;           ///< eos is not sampled before this many tokens.
     Index backward_batch = 64;      ///< Sequences per batched pass in step().
+    int shards = 0;                 ///< Data-parallel shards of that pass (0: one per core).
   };
 
   /// Wraps `policy` with a fresh AdamW (weight decay on the weight matrices only).
@@ -160,7 +163,6 @@ class GrpoPolicy {
         longest = std::max(longest, static_cast<Index>(pending_[i].ids.size()));
       }
       const auto tau = static_cast<Scalar>(pending_[begin].temperature);
-      (void)policy_.log_probs(batch, tau, tape_);
       typename TransformerPolicy<Scalar>::Matrix J =
           TransformerPolicy<Scalar>::Matrix::Zero(static_cast<Index>(end - begin), longest);
       for (std::size_t i = begin; i < end; ++i) {
@@ -168,7 +170,8 @@ class GrpoPolicy {
           J(static_cast<Index>(i - begin), static_cast<Index>(t)) = static_cast<Scalar>(pending_[i].J[t]);
         }
       }
-      policy_.backward_log_probs(tape_, J, chunk_gradient_);
+      (void)data_parallel_log_prob_backward<Scalar>(policy_, batch, tau, J, chunk_gradient_, shards_,
+                                                    options_.shards);
       gradient_ += chunk_gradient_;
     }
     pending_.clear();
@@ -184,6 +187,7 @@ class GrpoPolicy {
   bool has_gradient_ = false;
   double last_grad_norm_ = 0.0;
   mutable Tape<Scalar> tape_;
+  ShardedTape<Scalar> shards_;
   mutable KvCache<Scalar> cache_;
 };
 

@@ -7,6 +7,7 @@
 #include "policy/adamw.hpp"
 #include "policy/checkpoint.hpp"
 #include "policy/config.hpp"
+#include "policy/data_parallel.hpp"
 #include "policy/grpo_adapter.hpp"
 #include "policy/sampler.hpp"
 #include "policy/transformer.hpp"

@@ -19,7 +19,9 @@
 
 #include <Eigen/Core>
 
+#include <algorithm>
 #include <cmath>
+#include <cstdint>
 #include <functional>
 #include <limits>
 #include <span>
@@ -59,14 +61,15 @@ struct KvCache {
   Tape<Scalar> tape;           ///< The prompt's pass.
 };
 
-/// Samples one completion per prompt. Draws come from `rng` in sequence order, so the result
-/// is a function of the seed and the inputs (not of the thread count). Throws InvalidArgument
-/// for a malformed prompt (naming it) or options out of range.
+namespace detail {
+
+// Samples prompts[i] with the generator Rng(seed).split(first + i), reporting it to the logits
+// processor as sequence first + i.
 template <typename Scalar>
-std::vector<Completion<Scalar>> sample(const TransformerPolicy<Scalar>& policy,
-                                       std::span<const Prompt<Scalar>> prompts,
-                                       const SamplingOptions<Scalar>& options, core::Rng& rng,
-                                       KvCache<Scalar>* cache = nullptr) {
+std::vector<Completion<Scalar>> sample_shard(const TransformerPolicy<Scalar>& policy,
+                                             std::span<const Prompt<Scalar>> prompts,
+                                             const SamplingOptions<Scalar>& options,
+                                             std::uint64_t seed, Index first, KvCache<Scalar>& kv) {
   using Matrix = Eigen::Matrix<Scalar, Eigen::Dynamic, Eigen::Dynamic>;
   const PolicyConfig& config = policy.config();
   const ParameterLayout& layout = policy.layout();
@@ -83,8 +86,10 @@ std::vector<Completion<Scalar>> sample(const TransformerPolicy<Scalar>& policy,
                                 " outside [0, max_tokens]");
   }
   if (prompts.empty()) return {};
-  KvCache<Scalar> local;
-  KvCache<Scalar>& kv = cache != nullptr ? *cache : local;
+  std::vector<core::Rng> streams;
+  streams.reserve(prompts.size());
+  const core::Rng base(seed);
+  for (std::size_t i = 0; i < prompts.size(); ++i) streams.push_back(base.split(static_cast<std::uint64_t>(first) + i));
 
   // The prompt pass: teacher forcing with a one-token dummy completion reads positions 0..P.
   const core::TokenId eos = static_cast<core::TokenId>(config.eos_id());
@@ -132,7 +137,7 @@ std::vector<Completion<Scalar>> sample(const TransformerPolicy<Scalar>& policy,
       Completion<Scalar>& c = out[static_cast<std::size_t>(b)];
       const auto z = logits.col(static_cast<Index>(i));
       for (Index k = 0; k < v; ++k) edited[static_cast<std::size_t>(k)] = z(k);
-      if (options.logits_processor) options.logits_processor(b, c.ids, edited);
+      if (options.logits_processor) options.logits_processor(first + b, c.ids, edited);
       if (step < options.min_tokens) edited[static_cast<std::size_t>(eos)] = -std::numeric_limits<Scalar>::infinity();
       Index id = -1;
       if (greedy) {
@@ -151,11 +156,11 @@ std::vector<Completion<Scalar>> sample(const TransformerPolicy<Scalar>& policy,
             const double e = static_cast<double>(edited[static_cast<std::size_t>(k)]);
             weights[static_cast<std::size_t>(k)] = std::isfinite(e) ? std::exp((e - static_cast<double>(top)) / tau) : 0.0;
           }
-          id = static_cast<Index>(rng.categorical(weights));
+          id = static_cast<Index>(streams[static_cast<std::size_t>(b)].categorical(weights));
         }
       }
       if (id < 0) {
-        throw core::InvalidArgument("sample: sequence " + std::to_string(b) + ", step " +
+        throw core::InvalidArgument("sample: sequence " + std::to_string(first + b) + ", step " +
                                     std::to_string(step) + ": every token is forbidden");
       }
       const Scalar zmax = z.maxCoeff();
@@ -222,6 +227,55 @@ std::vector<Completion<Scalar>> sample(const TransformerPolicy<Scalar>& policy,
     logits.resize(v, n);
     logits.noalias() = policy.param(layout.w_head) * f;
     logits.colwise() += policy.param(layout.b_head).col(0);
+  }
+  return out;
+}
+
+}  // namespace detail
+
+/// Samples one completion per prompt. Sequence b draws from its own stream
+/// Rng(s).split(b), s being one draw from `rng`, so the result is a function of the seed and
+/// the inputs alone, the same as sample_parallel's with any number of shards. Throws
+/// InvalidArgument for a malformed prompt (naming it) or options out of range.
+template <typename Scalar>
+std::vector<Completion<Scalar>> sample(const TransformerPolicy<Scalar>& policy,
+                                       std::span<const Prompt<Scalar>> prompts,
+                                       const SamplingOptions<Scalar>& options, core::Rng& rng,
+                                       KvCache<Scalar>* cache = nullptr) {
+  KvCache<Scalar> local;
+  const std::uint64_t seed = rng();
+  return detail::sample_shard(policy, prompts, options, seed, 0, cache != nullptr ? *cache : local);
+}
+
+/// sample() with the prompts split into `shards` shards (0: one per hardware thread) sampled in
+/// parallel, each single-threaded with its own cache from `caches`; the same result as
+/// sample() for the same `rng` state. The logits processor, if any, must be thread-safe.
+template <typename Scalar>
+std::vector<Completion<Scalar>> sample_parallel(const TransformerPolicy<Scalar>& policy,
+                                                std::span<const Prompt<Scalar>> prompts,
+                                                const SamplingOptions<Scalar>& options,
+                                                core::Rng& rng, std::vector<KvCache<Scalar>>& caches,
+                                                int shards = 0) {
+  const std::uint64_t seed = rng();
+  if (prompts.empty()) return {};
+  const std::size_t k = std::min<std::size_t>(
+      prompts.size(), static_cast<std::size_t>(shards > 0 ? shards : core::default_thread_count()));
+  caches.resize(k);
+  std::vector<std::vector<Completion<Scalar>>> parts(k);
+  core::parallel_for(
+      static_cast<Index>(k),
+      [&](Index s, int) {
+        const std::size_t b0 = prompts.size() * static_cast<std::size_t>(s) / k;
+        const std::size_t b1 = prompts.size() * static_cast<std::size_t>(s + 1) / k;
+        parts[static_cast<std::size_t>(s)] = detail::sample_shard(
+            policy, prompts.subspan(b0, b1 - b0), options, seed, static_cast<Index>(b0),
+            caches[static_cast<std::size_t>(s)]);
+      },
+      static_cast<int>(k));
+  std::vector<Completion<Scalar>> out;
+  out.reserve(prompts.size());
+  for (auto& part : parts) {
+    for (auto& c : part) out.push_back(std::move(c));
   }
   return out;
 }

@@ -93,7 +93,9 @@ struct Tape {
   Matrix logits;                        ///< Head output (output_vocab x B*L).
   Scalar temperature = 1;               ///< Temperature of the last log_probs call.
   Matrix d_logits;                      ///< Scratch: d loss / d logits.
-  Matrix dx, dy, dh;                    ///< Scratch for the backward pass.
+  Matrix gathered;                      ///< Scratch: the last residual stream at the predictions.
+  Matrix d_head_in, d_gathered;         ///< Scratch: gradients at the predicted positions.
+  Matrix dx, dy, dh;                    ///< Scratch for the backward pass (d, d, d_ff x N).
   Matrix dqkv;                          ///< Scratch: d loss / d qkv.
   std::vector<Matrix> scratch;          ///< Per-worker T x T scratch for attention backward.
 };
@@ -178,7 +180,7 @@ class TransformerPolicy {
     tape.head_in.resize(d, m);
     tape.xhatf.resize(d, m);
     tape.rstdf.resize(m);
-    Matrix& gathered = tape.dy;  // the final residual stream at the predicted positions
+    Matrix& gathered = tape.gathered;
     gathered.resize(d, m);
     for (Index b = 0; b < tape.batch; ++b) {
       gathered.middleCols(b * tape.outputs, tape.outputs) =
@@ -303,11 +305,11 @@ class TransformerPolicy {
     // Head.
     tensor(g, layout_.w_head).noalias() = tape.d_logits * tape.head_in.transpose();
     tensor(g, layout_.b_head).col(0) = tape.d_logits.rowwise().sum();
-    Matrix& d_head_in = tape.dy;
+    Matrix& d_head_in = tape.d_head_in;
     d_head_in.resize(d, m);
     d_head_in.noalias() = param(layout_.w_head).transpose() * tape.d_logits;
     // LN_f, scattered back to the predicted positions.
-    Matrix& d_gathered = tape.dh;
+    Matrix& d_gathered = tape.d_gathered;
     d_gathered.resize(d, m);
     d_gathered.setZero();
     layer_norm_backward(d_head_in, tape.xhatf, tape.rstdf, layout_.lnf_gain,

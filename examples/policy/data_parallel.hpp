@@ -1,0 +1,137 @@
+#pragma once
+/// \file
+/// Data-parallel training passes: the batch is split into one shard of sequences per worker,
+/// each worker runs the whole forward and backward pass of its shard single-threaded (Eigen
+/// does not start threads inside a parallel region) with its own tape, and the shard gradients
+/// are summed once at the end. One join per pass instead of one per matrix product: on a small
+/// machine shared with other jobs, fine-grained threading (Eigen's parallel GEMM spins while it
+/// waits for a descheduled thread) costs more than it gains; see docs/policy.md.
+
+#include "policy/transformer.hpp"
+
+#include <lrft/core/errors.hpp>
+#include <lrft/core/parallel.hpp>
+
+#include <Eigen/Core>
+
+#include <algorithm>
+#include <span>
+#include <vector>
+
+namespace lrft::examples::policy {
+
+/// Per-worker state of the data-parallel passes (reused across calls).
+template <typename Scalar>
+struct ShardedTape {
+  /// A dynamic column vector of Scalar.
+  using Vector = Eigen::Matrix<Scalar, Eigen::Dynamic, 1>;
+  std::vector<Tape<Scalar>> tapes;    ///< One tape per shard.
+  std::vector<Vector> gradients;      ///< One gradient per shard.
+  std::vector<Scalar> losses;         ///< Weighted loss sum per shard.
+  std::vector<Scalar> weights;        ///< Total weight per shard.
+};
+
+namespace detail {
+
+// Shard s of `shards` covers sequences [b0, b1) of `n`.
+inline std::pair<std::size_t, std::size_t> shard_range(std::size_t n, std::size_t shards, std::size_t s) {
+  return {n * s / shards, n * (s + 1) / shards};
+}
+
+}  // namespace detail
+
+/// TransformerPolicy::cross_entropy computed over `shards` shards in parallel (0: one per
+/// hardware thread, at most one per sequence): the same weighted-mean loss and gradient, up to
+/// floating-point summation order. Throws what cross_entropy throws.
+template <typename Scalar>
+Scalar data_parallel_cross_entropy(const TransformerPolicy<Scalar>& policy,
+                                   std::span<const Sequence<Scalar>> batch,
+                                   typename TransformerPolicy<Scalar>::Vector* gradient,
+                                   ShardedTape<Scalar>& state, int shards = 0) {
+  if (batch.empty()) throw core::InvalidArgument("data_parallel_cross_entropy: empty batch");
+  const std::size_t k = std::min<std::size_t>(
+      batch.size(), static_cast<std::size_t>(shards > 0 ? shards : core::default_thread_count()));
+  state.tapes.resize(k);
+  state.gradients.resize(k);
+  state.losses.assign(k, Scalar(0));
+  state.weights.assign(k, Scalar(0));
+  core::parallel_for(
+      static_cast<Index>(k),
+      [&](Index s, int) {
+        const auto [b0, b1] = detail::shard_range(batch.size(), k, static_cast<std::size_t>(s));
+        const auto shard = batch.subspan(b0, b1 - b0);
+        Scalar weight = 0;
+        for (const Sequence<Scalar>& seq : shard) {
+          if (seq.weights.empty()) {
+            weight += static_cast<Scalar>(seq.completion.size());
+          } else {
+            for (Scalar w : seq.weights) weight += w;
+          }
+        }
+        state.weights[static_cast<std::size_t>(s)] = weight;
+        if (!(weight > 0)) {
+          state.gradients[static_cast<std::size_t>(s)].setZero(policy.parameter_count());
+          (void)policy.forward(shard, state.tapes[static_cast<std::size_t>(s)]);  // checks the input
+          return;
+        }
+        const Scalar loss = policy.cross_entropy(
+            shard, gradient != nullptr ? &state.gradients[static_cast<std::size_t>(s)] : nullptr,
+            state.tapes[static_cast<std::size_t>(s)]);
+        state.losses[static_cast<std::size_t>(s)] = loss * weight;
+      },
+      static_cast<int>(k));
+  Scalar total_weight = 0, total_loss = 0;
+  for (std::size_t s = 0; s < k; ++s) {
+    total_weight += state.weights[s];
+    total_loss += state.losses[s];
+  }
+  if (!(total_weight > 0)) {
+    throw core::InvalidArgument("data_parallel_cross_entropy: the weights sum to zero");
+  }
+  if (gradient != nullptr) {
+    gradient->setZero(policy.parameter_count());
+    for (std::size_t s = 0; s < k; ++s) {
+      if (state.weights[s] > 0) *gradient += (state.weights[s] / total_weight) * state.gradients[s];
+    }
+  }
+  return total_loss / total_weight;
+}
+
+/// log_probs followed by backward_log_probs over `shards` shards in parallel: the gradient of
+/// sum_bj J_bj logp_bj (J_loss_logp is B x L, L the longest completion) into `gradient`; returns
+/// the B x L log-probabilities at `temperature`.
+template <typename Scalar>
+typename TransformerPolicy<Scalar>::Matrix data_parallel_log_prob_backward(
+    const TransformerPolicy<Scalar>& policy, std::span<const Sequence<Scalar>> batch,
+    Scalar temperature, const Eigen::Ref<const typename TransformerPolicy<Scalar>::Matrix>& J_loss_logp,
+    typename TransformerPolicy<Scalar>::Vector& gradient, ShardedTape<Scalar>& state, int shards = 0) {
+  using Matrix = typename TransformerPolicy<Scalar>::Matrix;
+  if (batch.empty()) throw core::InvalidArgument("data_parallel_log_prob_backward: empty batch");
+  Index longest = 0;
+  for (const Sequence<Scalar>& s : batch) longest = std::max(longest, static_cast<Index>(s.completion.size()));
+  if (J_loss_logp.rows() != static_cast<Index>(batch.size()) || J_loss_logp.cols() != longest) {
+    throw core::InvalidArgument("data_parallel_log_prob_backward: J_loss_logp must be " +
+                                std::to_string(batch.size()) + " x " + std::to_string(longest));
+  }
+  const std::size_t k = std::min<std::size_t>(
+      batch.size(), static_cast<std::size_t>(shards > 0 ? shards : core::default_thread_count()));
+  state.tapes.resize(k);
+  state.gradients.resize(k);
+  Matrix logp = Matrix::Zero(static_cast<Index>(batch.size()), longest);
+  core::parallel_for(
+      static_cast<Index>(k),
+      [&](Index s, int) {
+        const auto [b0, b1] = detail::shard_range(batch.size(), k, static_cast<std::size_t>(s));
+        auto& tape = state.tapes[static_cast<std::size_t>(s)];
+        const Matrix part = policy.log_probs(batch.subspan(b0, b1 - b0), temperature, tape);
+        logp.block(static_cast<Index>(b0), 0, part.rows(), part.cols()) = part;
+        const Matrix J = J_loss_logp.block(static_cast<Index>(b0), 0, part.rows(), part.cols());
+        policy.backward_log_probs(tape, J, state.gradients[static_cast<std::size_t>(s)]);
+      },
+      static_cast<int>(k));
+  gradient.setZero(policy.parameter_count());
+  for (std::size_t s = 0; s < k; ++s) gradient += state.gradients[s];
+  return logp;
+}
+
+}  // namespace lrft::examples::policy
