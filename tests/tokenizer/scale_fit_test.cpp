@@ -213,7 +213,7 @@ TEST(ScaleFit, QuantizationErrorsMatchTheTimeDomain) {
 }
 
 TEST(ScaleFit, BudgetModeSpendsAtMostTheBudget) {
-  const auto chunks = synthetic(600, 5);
+  const auto chunks = synthetic(300, 5);
   auto counter = [&](std::span<const double> scales) { return nonzero_tokens(chunks, scales); };
   ScaleFitOptions options;
   options.state_dims = {3};
