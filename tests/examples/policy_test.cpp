@@ -203,6 +203,41 @@ TEST(PolicyForward, IsCausalAndConditionedOnStateAndWords) {
   EXPECT_GT(std::abs(policy.log_probs(std::span(batch.data(), 1), 1.0, tape)(0, 0) - base(0, 0)), 1e-9);
 }
 
+TEST(PolicyDataParallel, ShardedPassesEqualTheSingleBatchPass) {
+  TransformerPolicy<double> policy(tiny_config(), 30);
+  randomize(policy, 31);
+  Fixture<double> fx;
+  const auto batch = fx.batch();
+  Tape<double> tape;
+  Eigen::VectorXd expected;
+  const double loss = policy.cross_entropy(batch, &expected, tape);
+  const Eigen::MatrixXd logp = policy.log_probs(batch, 0.7, tape);
+  Rng rng(32);
+  const Eigen::MatrixXd J = Eigen::MatrixXd::NullaryExpr(3, 6, [&] { return rng.normal(); });
+  Eigen::VectorXd expected_logp_gradient;
+  policy.backward_log_probs(tape, J, expected_logp_gradient);
+  ShardedTape<double> state;
+  for (int shards : {1, 2, 3, 5}) {
+    Eigen::VectorXd gradient;
+    EXPECT_NEAR(data_parallel_cross_entropy(policy, std::span(batch), &gradient, state, shards), loss, 1e-12);
+    EXPECT_TRUE(gradient.isApprox(expected, 1e-12)) << shards;
+    const Eigen::MatrixXd sharded = data_parallel_log_prob_backward(policy, std::span(batch), 0.7, J, gradient, state, shards);
+    EXPECT_TRUE(sharded.isApprox(logp, 1e-12)) << shards;
+    EXPECT_TRUE(gradient.isApprox(expected_logp_gradient, 1e-12)) << shards;
+  }
+  // A shard whose weights are all zero contributes nothing, and input errors still surface.
+  auto zero_first = fx.batch();
+  std::vector<double> zeros(6, 0.0);
+  zero_first[0].weights = zeros;
+  Eigen::VectorXd single, sharded;
+  const double l1 = policy.cross_entropy(zero_first, &single, tape);
+  EXPECT_NEAR(data_parallel_cross_entropy(policy, std::span<const Sequence<double>>(zero_first), &sharded, state, 3), l1, 1e-12);
+  EXPECT_TRUE(sharded.isApprox(single, 1e-12));
+  std::vector<double> bad_state = {1.0};
+  zero_first[0].prompt.state = bad_state;
+  EXPECT_THROW((void)data_parallel_cross_entropy(policy, std::span<const Sequence<double>>(zero_first), &sharded, state, 3), InvalidArgument);
+}
+
 TEST(PolicySampling, CachedSamplingEqualsRecomputationByTeacherForcing) {
   PolicyConfig config = tiny_config();
   TransformerPolicy<double> policy(config, 12);
@@ -281,6 +316,19 @@ TEST(PolicySampling, IsDeterministicForASeedAndHonoursConstraints) {
     any_difference = any_difference || first[i].ids != other[i].ids;
   }
   EXPECT_TRUE(any_difference);
+  // Sharded sampling gives the same completions as one batch, whatever the shard count.
+  for (int shards : {1, 2, 3}) {
+    Rng same(20);
+    std::vector<KvCache<float>> caches;
+    const auto sharded = sample_parallel(policy, std::span(prompts), options, same, caches, shards);
+    ASSERT_EQ(sharded.size(), first.size());
+    for (std::size_t i = 0; i < prompts.size(); ++i) {
+      EXPECT_EQ(sharded[i].ids, first[i].ids) << shards;
+      // Smaller batches change the products' summation order, so logp agree to rounding.
+      ASSERT_EQ(sharded[i].logp.size(), first[i].logp.size());
+      for (std::size_t t = 0; t < first[i].logp.size(); ++t) EXPECT_NEAR(sharded[i].logp[t], first[i].logp[t], 1e-5f);
+    }
+  }
 
   // Exactly 5 tokens: eos forbidden before 5, and at most 5.
   options.min_tokens = 5;
