@@ -58,13 +58,14 @@ double fma_loop(long rounds) {
   benchmark::DoNotOptimize(acc);
   return 2.0 * 16 * 12 * static_cast<double>(rounds);
 }
-#endif
 
+// The calling thread's CPU time: the FMA loop's timer, immune to other processes' load.
 double thread_cpu_seconds() {
   timespec ts{};
   clock_gettime(CLOCK_THREAD_CPUTIME_ID, &ts);
   return static_cast<double>(ts.tv_sec) + 1e-9 * static_cast<double>(ts.tv_nsec);
 }
+#endif
 
 // The per-core FP32 peak measured once with the FMA loop (best of 5), or the nominal one
 // without AVX-512.
