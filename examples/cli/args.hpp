@@ -1,6 +1,7 @@
 #pragma once
 // A small, strict argument parser for the `lrft` subcommands: --name value and --flag forms,
-// every option declared up front, unknown options and missing values are errors.
+// every option declared up front; unknown options, stray arguments and missing values are
+// errors (a mistyped `--npy out.npy` must not be silently ignored).
 
 #include <charconv>
 #include <cmath>
@@ -30,8 +31,7 @@ class Args {
     for (std::size_t i = 0; i < args.size(); ++i) {
       std::string_view arg = args[i];
       if (arg.size() < 3 || arg.substr(0, 2) != "--") {
-        positional_.emplace_back(arg);
-        continue;
+        throw UsageError("unexpected argument '" + std::string(arg) + "'");
       }
       std::string name(arg.substr(2));
       std::optional<std::string> inline_value;
@@ -59,8 +59,6 @@ class Args {
   [[nodiscard]] bool flag(std::string_view name) const { return flags_.count(std::string(name)) != 0; }
   /// Whether option --name was given.
   [[nodiscard]] bool has(std::string_view name) const { return values_.count(std::string(name)) != 0; }
-  /// The arguments that are not options.
-  [[nodiscard]] const std::vector<std::string>& positional() const { return positional_; }
 
   /// The value of a required option.
   [[nodiscard]] std::string required(std::string_view name) const {
@@ -130,7 +128,6 @@ class Args {
  private:
   std::map<std::string, std::string, std::less<>> values_;
   std::set<std::string, std::less<>> flags_;
-  std::vector<std::string> positional_;
 };
 
 }  // namespace lrft::cli
