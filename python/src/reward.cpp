@@ -731,6 +731,12 @@ void bind_reward(py::module_& m) {
                              "The last call's terms: a dict of numpy arrays (total, fcr, qacr, ctar, valid, error).")
       .def_property_readonly("options", [](const TrlReward& r) { return r.reward.reward.options(); });
 
+  // verl's compute_score(data_source, solution_str, ground_truth, extra_info=None); served both
+  // as compute_score and as the object's __call__. data_source and extra_info are not used.
+  const auto verl_single_score = [](VerlReward& r, py::handle /*data_source*/, py::handle solution_str,
+                                    py::handle ground_truth, py::handle /*extra_info*/,
+                                    const py::kwargs&) { return r.single(solution_str, ground_truth); };
+
   py::class_<VerlReward>(m, "VerlReward",
                          "verl's custom reward function: compute_score(data_source, solution_str, ground_truth, "
                          "extra_info=None) -> float, and compute_score_batch(data_sources, solution_strs, "
@@ -750,23 +756,13 @@ void bind_reward(py::module_& m) {
            "strict_text=True, ctar_against='actions', target_kind='auto', threads=1, **settings).")
       .def(
           "compute_score",
-          [](VerlReward& r, py::handle data_source, py::handle solution_str, py::handle ground_truth,
-             py::handle extra_info, const py::kwargs&) {
-            (void)data_source;
-            (void)extra_info;
-            return r.single(solution_str, ground_truth);
-          },
+          verl_single_score,
           py::arg("data_source"), py::arg("solution_str"), py::arg("ground_truth"), py::arg("extra_info") = py::none(),
           "The reward of one response (text with `<robot_action_k>` tokens, or LM ids) against its ground truth "
           "(action-token ids, such text, or H x D actions).")
       .def(
           "__call__",
-          [](VerlReward& r, py::handle data_source, py::handle solution_str, py::handle ground_truth,
-             py::handle extra_info, const py::kwargs&) {
-            (void)data_source;
-            (void)extra_info;
-            return r.single(solution_str, ground_truth);
-          },
+          verl_single_score,
           py::arg("data_source"), py::arg("solution_str"), py::arg("ground_truth"), py::arg("extra_info") = py::none(),
           "Same as compute_score.")
       .def(
