@@ -1,0 +1,86 @@
+// lrft_trainer: the reference trainer of LifeLong-RFT (issue 7): pretraining, then SFT versus
+// RFT on one suite of the simulator, multi-task and continual learning, results in a run
+// directory. The logic lives in the headers beside this file (experiment.hpp is the entry).
+//
+//     lrft_trainer --out DIR [--protocol full] [--ablation no_qacr] [--quiet] ...
+//
+// Exit status: 0 done, 1 a file or input error (named), 2 a usage error, 3 stopped by
+// --stop-after-steps (rerun the same command to continue).
+
+#include "trainer/experiment.hpp"
+
+#include <Eigen/Core>
+
+#include <chrono>
+#include <ctime>
+#include <fstream>
+#include <iostream>
+#include <string>
+#include <vector>
+
+namespace {
+
+double process_cpu_seconds() {
+  return static_cast<double>(std::clock()) / CLOCKS_PER_SEC;
+}
+
+std::string load_average() {
+  std::ifstream in("/proc/loadavg");
+  std::string a, b, c;
+  if (in >> a >> b >> c) return a + " " + b + " " + c;
+  return "unknown";
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  using namespace lrft::examples::trainer;
+  Eigen::setNbThreads(1);
+  const std::vector<std::string> args(argv + 1, argv + argc);
+  RunFlags flags;
+  TrainerOptions options;
+  try {
+    options = parse_options(args, flags);
+  } catch (const lrft::cli::UsageError& e) {
+    if (std::string(e.what()).empty()) {
+      std::cout << kTrainerUsage;
+      return 0;
+    }
+    std::cerr << "lrft_trainer: " << e.what() << "\n" << kTrainerUsage;
+    return 2;
+  }
+  const auto wall0 = std::chrono::steady_clock::now();
+  const double cpu0 = process_cpu_seconds();
+  try {
+    Experiment experiment(options, flags, std::cerr);
+    const auto results = experiment.run();
+    const double wall = std::chrono::duration<double>(std::chrono::steady_clock::now() - wall0).count();
+    const double cpu = process_cpu_seconds() - cpu0;
+    const std::string load = load_average();
+    lrft::core::write_json_file(experiment.directory().root() / "timing.json",
+                                {{"wall_seconds", wall}, {"cpu_seconds", cpu}, {"load_average", load}});
+    const auto& root = experiment.directory().root();
+    std::cout << "results: " << (root / "results.json").string() << "\n";
+    std::cout << "plots:   " << root.string() << "/*.svg\n";
+    if (results.contains("multitask")) {
+      std::cout << "multi-task mean success:";
+      for (const auto& [m, v] : results["multitask"]["mean"].items()) std::cout << " " << m << " " << v.get<double>();
+      std::cout << "\n";
+    }
+    for (const auto& [m, v] : results["methods"].items()) {
+      std::cout << "continual " << m << ": FWT " << v["fwt"].get<double>() << " NBT " << v["nbt"].get<double>() << " AUC "
+                << v["auc"].get<double>() << "\n";
+    }
+    std::cout << "this invocation: wall " << wall << " s, process CPU " << cpu << " s, load average " << load << "\n";
+    return 0;
+  } catch (const StopRequested& e) {
+    std::cerr << "lrft_trainer: " << e.what() << "; rerun the same command to continue\n";
+    return 3;
+  } catch (const lrft::cli::UsageError& e) {
+    std::cerr << "lrft_trainer: " << e.what() << "\n";
+    return 2;
+  } catch (const std::exception& e) {
+    std::cerr << "lrft_trainer: " << e.what() << "\n";
+    return 1;
+  }
+}
