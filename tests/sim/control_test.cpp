@@ -139,11 +139,11 @@ TEST(Control, BadActionsAreErrorsAndLeaveTheArmAlone) {
     ASSERT_FALSE(r.has_value());
     EXPECT_EQ(r.error().code, core::Errc::non_finite);
     std::vector<double> joints(static_cast<std::size_t>(robot->dof()), 0.0);  // gripper entry missing
-    r = apply_joint_action(*robot, spec, state, joints);
-    EXPECT_EQ(r.error().code, core::Errc::shape_mismatch);
+    auto j = apply_joint_action(*robot, spec, state, joints);
+    EXPECT_EQ(j.error().code, core::Errc::shape_mismatch);
     joints.push_back(std::numeric_limits<double>::infinity());
-    r = apply_joint_action(*robot, spec, state, joints);
-    EXPECT_EQ(r.error().code, core::Errc::non_finite);
+    j = apply_joint_action(*robot, spec, state, joints);
+    EXPECT_EQ(j.error().code, core::Errc::non_finite);
     EXPECT_EQ(state.q, before);
   }
 }
@@ -159,6 +159,50 @@ TEST(Control, NormalizeActionMapsBoundsToOne) {
   const auto fp = normalize_action(control_spec(franka_panda()), std::array<double, 7>{0.3, 0, 0, 0, -0.7, 0, 1});
   EXPECT_DOUBLE_EQ(fp[0], 0.3);
   EXPECT_DOUBLE_EQ(fp[4], -0.7);
+}
+
+TEST(Control, AReachableTargetIsReportedReached) {
+  for (const Robot* robot : {&widowx250(), &google_robot(), &franka_panda()}) {
+    const auto spec = control_spec(*robot);
+    ArmState state = home_state(*robot);
+    const double small = 0.2 * spec.translation_bound / spec.translation_scale;
+    auto r = apply_ee_action(*robot, spec, state, std::array<double, 7>{small, 0, 0, 0, 0, 0, 0});
+    ASSERT_TRUE(r.has_value());
+    EXPECT_TRUE(r.value().reached) << robot->name();
+    EXPECT_LT(r.value().position_error, 1e-4) << robot->name();
+    EXPECT_LT(r.value().rotation_error, 1e-3) << robot->name();
+  }
+}
+
+// Pushing the tool straight up leaves the workspace: from then on every step reports the target
+// unreachable and leaves every joint exactly where it was, while the gripper still obeys.
+TEST(Control, AnUnreachableTargetLeavesTheArmWhereItIs) {
+  for (const Robot* robot : {&widowx250(), &google_robot(), &franka_panda()}) {
+    const auto spec = control_spec(*robot);
+    ArmState state = home_state(*robot);
+    const double up = spec.translation_bound / spec.translation_scale;  // the largest step
+    const bool absolute = spec.gripper == ControlSpec::Gripper::absolute_open_is_one;
+    const double open = absolute ? 1.0 : -1.0;
+    const double close = absolute ? 0.0 : 1.0;
+    int steps = 0;
+    core::Result<EeStep> r = EeStep{};
+    for (; steps < 200; ++steps) {
+      r = apply_ee_action(*robot, spec, state, std::array<double, 7>{0, 0, up, 0, 0, 0, open});
+      ASSERT_TRUE(r.has_value());
+      if (!r.value().reached) break;
+    }
+    ASSERT_LT(steps, 200) << robot->name() << " never left its workspace";
+    EXPECT_GT(r.value().position_error, TrackingOptions{}.position_tolerance);
+    const JointVector frozen = state.q;
+    const double width = state.width;
+    for (int i = 0; i < 5; ++i) {
+      r = apply_ee_action(*robot, spec, state, std::array<double, 7>{0, 0, up, 0, 0, 0, close});
+      ASSERT_TRUE(r.has_value());
+      EXPECT_FALSE(r.value().reached) << robot->name();
+    }
+    EXPECT_EQ(state.q, frozen) << robot->name();
+    EXPECT_LT(state.width, width) << robot->name() << ": the gripper must still close";
+  }
 }
 
 }  // namespace

@@ -92,6 +92,25 @@ TEST(Env, BadActionsAreErrors) {
   EXPECT_EQ(env.steps(), 0);
 }
 
+// A policy that drives the tool out of the workspace does not crash the episode: the step
+// counts, reports the target unreachable, and the tool stays where it was.
+TEST(Env, AnUnreachableTargetIsReportedAndTheToolStaysPut) {
+  Env env(*find_task("libero_spatial_0").value());
+  env.reset(3);
+  const std::array<double, 7> up{0, 0, 1, 0, 0, 0, -1};
+  bool unreached = false;
+  while (!env.done() && !unreached) {
+    const Eigen::Vector3d before = env.tool().translation;
+    auto r = env.step(up);
+    ASSERT_TRUE(r.has_value());
+    if (!r.value().reached) {
+      unreached = true;
+      EXPECT_EQ(env.tool().translation, before);
+    }
+  }
+  EXPECT_TRUE(unreached) << "the tool never left the workspace in " << env.steps() << " steps";
+}
+
 TEST(Env, UnknownTaskIsAnError) {
   const auto task = find_task("widowx_juggle");
   ASSERT_FALSE(task.has_value());

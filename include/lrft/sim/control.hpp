@@ -4,6 +4,8 @@
 /// (robots/FACTS.md, section 1), executed kinematically: an end-effector delta-pose action sets a
 /// tool target, damped least squares moves the joints toward it, and the joint motion of one
 /// control period is clipped to the velocity limits and the joints to their position limits.
+/// A target the arm cannot reach (outside the workspace, or past a joint limit) leaves the
+/// joints where they are and is reported (EeStep::reached); the gripper still acts.
 ///
 /// | robot        | rate | translation              | rotation                               | gripper                       |
 /// |--------------|------|--------------------------|----------------------------------------|-------------------------------|
@@ -192,23 +194,53 @@ inline void move_gripper(const Robot& robot, const ControlSpec& spec, ArmState& 
   return target;
 }
 
+/// How the environments track an end-effector target in one control period.
+struct TrackingOptions {
+  DlsOptions dls{8, 0.03};          ///< The per-step damped-least-squares solve (few iterations).
+  int retry_iterations = 64;        ///< Iterations of a second solve when the first falls short (0: none).
+  double position_tolerance = 2e-3; ///< A target farther than this from the solution is unreachable, m.
+  double rotation_tolerance = 2e-2; ///< Or whose rotation differs by more than this, rad.
+};
+
+/// What executing one end-effector action did.
+struct EeStep {
+  bool reached = true;        ///< Whether the joints moved toward a solution of the pose target.
+  double position_error = 0;  ///< Distance from the target to the solution's tool position, m.
+  double rotation_error = 0;  ///< Angle between the target and the solution's tool rotation, rad.
+};
+
 /// Executes one end-effector delta-pose action (kEeActionDim entries, the robot's convention)
-/// for one control period. Fails with shape_mismatch or non_finite, leaving `state` unchanged.
-inline core::Result<void> apply_ee_action(const Robot& robot, const ControlSpec& spec,
-                                          ArmState& state, std::span<const double> action,
-                                          const DlsOptions& dls = {}) {
+/// for one control period. Damped least squares solves for the target from the current joints
+/// (and, when that falls short, once more with options.retry_iterations); when even that
+/// solution misses the target by more than the tolerances, the target is unreachable: the
+/// joints stay where they are, the gripper still acts, and the result says so. Fails with
+/// shape_mismatch or non_finite, leaving `state` unchanged.
+inline core::Result<EeStep> apply_ee_action(const Robot& robot, const ControlSpec& spec,
+                                            ArmState& state, std::span<const double> action,
+                                            const TrackingOptions& options = {}) {
   if (auto checked = detail::check_action(action, kEeActionDim, "end-effector action"); !checked) {
-    return checked;
+    return core::Failure{checked.error()};
   }
   const Pose<double> tool = tool_pose<double>(robot, {state.q.data(), static_cast<std::size_t>(state.q.size())});
   const Pose<double> target = ee_target(spec, tool, action);
-  JointVector goal = state.q;
-  solve_dls(robot, target, goal, dls);
+  auto solve = [&](JointVector& goal, const DlsOptions& dls) {
+    goal = state.q;
+    const DlsResult e = solve_dls(robot, target, goal, dls);
+    return EeStep{e.position_error <= options.position_tolerance && e.rotation_error <= options.rotation_tolerance,
+                  e.position_error, e.rotation_error};
+  };
+  JointVector goal;
+  EeStep result = solve(goal, options.dls);
+  if (!result.reached && options.retry_iterations > options.dls.max_iterations) {
+    DlsOptions longer = options.dls;
+    longer.max_iterations = options.retry_iterations;
+    result = solve(goal, longer);
+  }
   const double dt = 1.0 / spec.rate_hz;
-  detail::move_joints_toward(robot, state, goal, dt);
+  if (result.reached) detail::move_joints_toward(robot, state, goal, dt);
   detail::command_gripper(spec, state, action[6]);
   detail::move_gripper(robot, spec, state, dt);
-  return core::ok();
+  return result;
 }
 
 /// Executes one joint-position action: dof() joint targets then the gripper entry (read as in

@@ -49,6 +49,7 @@ struct StepResult {
   bool success = false;    ///< Whether the task's goals hold after the step.
   bool done = false;       ///< Whether the episode ended (success or time limit).
   int steps = 0;           ///< Steps taken so far.
+  bool reached = true;     ///< Whether the arm could move toward the action's pose target (see apply_ee_action).
 };
 
 /// One task's episodes: a deterministic kinematic simulation.
@@ -145,13 +146,15 @@ class Env {
   }
 
   /// One control step with an end-effector delta-pose action (kEeActionDim entries, the
-  /// robot's convention, see control.hpp). Fails (state unchanged) on a wrong size, a
-  /// non-finite entry, or a step after the episode ended.
+  /// robot's convention, see control.hpp). An unreachable pose target leaves the arm where it
+  /// is and sets StepResult::reached to false (the step still counts). Fails (state unchanged)
+  /// on a wrong size, a non-finite entry, or a step after the episode ended.
   core::Result<StepResult> step(std::span<const double> action) {
     if (done()) return core::fail(core::Errc::invalid_argument, "Env::step: the episode is over; call reset");
     const double width_before = arm_.width;
-    if (auto applied = apply_ee_action(*robot_, control_, arm_, action, dls_); !applied) return core::Failure{applied.error()};
-    return finish_step(width_before);
+    auto applied = apply_ee_action(*robot_, control_, arm_, action, tracking_);
+    if (!applied) return core::Failure{applied.error()};
+    return finish_step(width_before, applied.value().reached);
   }
 
   /// One control step with a joint-position action: dof() targets, then the gripper entry.
@@ -159,7 +162,7 @@ class Env {
     if (done()) return core::fail(core::Errc::invalid_argument, "Env::step_joints: the episode is over; call reset");
     const double width_before = arm_.width;
     if (auto applied = apply_joint_action(*robot_, control_, arm_, action); !applied) return core::Failure{applied.error()};
-    return finish_step(width_before);
+    return finish_step(width_before, true);
   }
 
   /// Whether all goals hold now.
@@ -222,8 +225,8 @@ class Env {
     return obs;
   }
 
-  /// Options of the per-step damped-least-squares tracking.
-  DlsOptions& tracking() noexcept { return dls_; }
+  /// Options of the per-step tracking of end-effector targets.
+  TrackingOptions& tracking() noexcept { return tracking_; }
 
  private:
   static double footprint_radius(const Object& o) {
@@ -250,7 +253,7 @@ class Env {
     return std::atan2(axis.y(), axis.x());
   }
 
-  core::Result<StepResult> finish_step(double width_before) {
+  core::Result<StepResult> finish_step(double width_before, bool reached) {
     update_tool();
     const double target = detail::gripper_target_width(*robot_, control_, arm_);
     arm_.min_width = scene_.update_grasp(tool_.translation, tool_yaw(), width_before, arm_.width, target);
@@ -259,7 +262,7 @@ class Env {
     ++steps_;
     tool_path_.push_back(tool_.translation);
     evaluate();
-    return StepResult{success_, done(), steps_};
+    return StepResult{success_, done(), steps_, reached};
   }
 
   void press_switches() {
@@ -357,7 +360,7 @@ class Env {
   TaskSpec task_;
   const Robot* robot_ = nullptr;
   ControlSpec control_;
-  DlsOptions dls_{8, 0.03};
+  TrackingOptions tracking_;
   std::size_t variant_ = 0;
   Scene scene_;
   ArmState arm_;

@@ -184,32 +184,38 @@ struct DlsOptions {
   double rotation_tolerance = 1e-4;  ///< And |rotation error| is below this, rad.
 };
 
+/// How far a damped-least-squares solution is from its target.
+struct DlsResult {
+  double position_error = 0;  ///< |target position - solution's tool position|, m.
+  double rotation_error = 0;  ///< Angle of target rotation * solution's rotation^T, rad.
+};
+
 /// Damped least squares toward `target` from q (modified in place, clamped to the joint limits
 /// after every iteration): dq = J^T (J J^T + lambda^2 I)^-1 e with the rotation rows of J and e
-/// scaled by rotation_weight. Returns the final weighted error norm. Allocation-free.
-inline double solve_dls(const Robot& robot, const Pose<double>& target, JointVector& q,
-                        const DlsOptions& options = {}) {
+/// scaled by rotation_weight. Returns the remaining error of the final q. Allocation-free.
+inline DlsResult solve_dls(const Robot& robot, const Pose<double>& target, JointVector& q,
+                           const DlsOptions& options = {}) {
   robot.check_joint_count(static_cast<std::size_t>(q.size()));
   Jacobian J;
   const auto lower = robot.lower();
   const auto upper = robot.upper();
-  double error_norm = 0;
+  DlsResult result;
   for (int it = 0; it <= options.max_iterations; ++it) {
     const Pose<double> pose = tool_pose_and_jacobian(robot, {q.data(), static_cast<std::size_t>(q.size())}, &J);
     Eigen::Matrix<double, 6, 1> e = pose_error(target, pose);
-    const bool converged = e.head<3>().norm() < options.position_tolerance &&
-                           e.tail<3>().norm() < options.rotation_tolerance;
+    result = {e.head<3>().norm(), e.tail<3>().norm()};
+    const bool converged = result.position_error < options.position_tolerance &&
+                           result.rotation_error < options.rotation_tolerance;
+    if (converged || it == options.max_iterations) break;
     e.tail<3>() *= options.rotation_weight;
     J.bottomRows<3>() *= options.rotation_weight;
-    error_norm = e.norm();
-    if (converged || it == options.max_iterations) break;
     Eigen::Matrix<double, 6, 6> A = J * J.transpose();
     A.diagonal().array() += options.damping * options.damping;
     const Eigen::Matrix<double, 6, 1> y = A.ldlt().solve(e);
     q += J.transpose() * y;
     for (Eigen::Index j = 0; j < q.size(); ++j) q[j] = std::clamp(q[j], lower[j], upper[j]);
   }
-  return error_norm;
+  return result;
 }
 
 }  // namespace lrft::sim
