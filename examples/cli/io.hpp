@@ -151,7 +151,7 @@ int for_each_json_line(Io io, Handler&& handle) {
     nlohmann::json line;
     try {
       line = nlohmann::json::parse(text);
-    } catch (const nlohmann::json::parse_error& e) {
+    } catch (const nlohmann::json::exception& e) {  // syntax, or a number overflow (out_of_range)
       io.err << "line " << number << ": malformed JSON: " << e.what() << "\n";
       return 1;
     }

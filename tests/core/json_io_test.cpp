@@ -74,6 +74,10 @@ TEST(JsonFiles, AtomicWriteAndRead) {
   EXPECT_NE(std::string(catch_file_error([&] { (void)read_json_file(dir / "bad.json"); }).what())
                 .find("bad.json"),
             std::string::npos);
+  testing_support::write_file(dir / "huge.json", "{\"k\": 1e999}");  // no double holds it
+  EXPECT_NE(std::string(catch_file_error([&] { (void)read_json_file(dir / "huge.json"); }).what())
+                .find("huge.json"),
+            std::string::npos);
   EXPECT_THROW((void)read_json_file(dir / "none.json"), FileError);
   EXPECT_THROW(write_json_file(dir / "no" / "such" / "dir.json", {}), FileError);
 }

@@ -35,11 +35,12 @@ namespace lrft::core {
   return text;
 }
 
-/// Parses JSON text; `source` names the file in errors.
+/// Parses JSON text; `source` names the file in errors (a syntax error, or a number too large
+/// for a double such as 1e999, which nlohmann reports as out_of_range).
 [[nodiscard]] inline nlohmann::json parse_json(std::string_view text, const std::string& source) {
   try {
     return nlohmann::json::parse(text.begin(), text.end());
-  } catch (const nlohmann::json::parse_error& e) {
+  } catch (const nlohmann::json::exception& e) {
     throw FileError(source, "", std::string("malformed JSON: ") + e.what());
   }
 }
