@@ -3,10 +3,16 @@
 /// parallel_for: runs independent iterations on all cores, with OpenMP when lrft was built
 /// with it and std::thread otherwise; the first exception thrown by an iteration is rethrown
 /// on the calling thread after every worker has stopped.
+///
+/// Workers take iterations in small chunks from a shared counter instead of one fixed share
+/// each, so that on a busy machine a worker the scheduler keeps waiting does not hold up the
+/// others: they take its work. Which worker runs which iteration therefore varies from run to
+/// run; `worker` is for per-worker scratch, and results must depend only on the index.
 
 #include "lrft/core/types.hpp"
 
 #include <algorithm>
+#include <atomic>
 #include <exception>
 #include <mutex>
 #include <thread>
@@ -29,8 +35,9 @@ namespace lrft::core {
 
 /// Calls `body(i, worker)` for every i in [0, n), spread over `threads` workers (0: all
 /// hardware threads; 1: in order on the calling thread). `worker` in [0, threads) identifies
-/// the calling worker so that bodies can use per-worker scratch. Iterations must be
-/// independent. Blocks until all are done.
+/// the calling worker, and no two threads run with the same `worker` at once, so that bodies
+/// can use per-worker scratch. Iterations must be independent. Blocks until all are done;
+/// after an exception the remaining chunks are skipped.
 template <typename Body>
 void parallel_for(Index n, Body&& body, int threads = 0) {
   if (n <= 0) return;
@@ -40,26 +47,34 @@ void parallel_for(Index n, Body&& body, int threads = 0) {
     for (Index i = 0; i < n; ++i) body(i, 0);
     return;
   }
+  // About eight chunks per worker: few enough that the counter costs nothing, enough that
+  // a stalled worker's share is small.
+  const Index chunk = std::max<Index>(1, n / (8 * static_cast<Index>(workers)));
+  std::atomic<Index> next{0};
+  std::atomic<bool> failed{false};
   std::exception_ptr first_error;
   std::mutex error_mutex;
-  auto run_range = [&](int worker) {
-    const Index begin = n * worker / workers;
-    const Index end = n * (worker + 1) / workers;
+  auto run = [&](int worker) {
     try {
-      for (Index i = begin; i < end; ++i) body(i, worker);
+      for (Index begin = next.fetch_add(chunk, std::memory_order_relaxed); begin < n && !failed.load(std::memory_order_relaxed);
+           begin = next.fetch_add(chunk, std::memory_order_relaxed)) {
+        const Index end = std::min(n, begin + chunk);
+        for (Index i = begin; i < end; ++i) body(i, worker);
+      }
     } catch (...) {
       const std::lock_guard lock(error_mutex);
       if (!first_error) first_error = std::current_exception();
+      failed.store(true, std::memory_order_relaxed);
     }
   };
 #if defined(LRFT_HAVE_OPENMP)
-#pragma omp parallel for num_threads(workers) schedule(static, 1)
-  for (int worker = 0; worker < workers; ++worker) run_range(worker);
+#pragma omp parallel num_threads(workers)
+  run(omp_get_thread_num());
 #else
   std::vector<std::thread> pool;
   pool.reserve(static_cast<std::size_t>(workers - 1));
-  for (int worker = 1; worker < workers; ++worker) pool.emplace_back(run_range, worker);
-  run_range(0);
+  for (int worker = 1; worker < workers; ++worker) pool.emplace_back(run, worker);
+  run(0);
   for (auto& thread : pool) thread.join();
 #endif
   if (first_error) std::rethrow_exception(first_error);
