@@ -2,6 +2,7 @@
 # consumers choose their own warnings, sanitizers and architecture flags.
 #
 #   lrft_project_target(<target>)   warnings as errors, plus the preset's sanitizer / -march
+#   lrft_folders(<var> <dir>)         the names of <dir>'s immediate subfolders, sorted
 #
 # Cache variables set by the presets:
 #   LRFT_WERROR     -Werror on lrft's own targets (default preset)
@@ -25,4 +26,19 @@ function(lrft_project_target target)
   if(LRFT_NATIVE)
     target_compile_options(${target} PRIVATE -march=native)
   endif()
+endfunction()
+
+# The names of the immediate subfolders of <dir> (tests/<layer>, benchmarks/<layer>,
+# examples/<program>): the trees that CMake discovers by folder and file name.
+function(lrft_folders var dir)
+  file(GLOB entries LIST_DIRECTORIES true CONFIGURE_DEPENDS "${dir}/*")
+  set(names "")
+  foreach(entry IN LISTS entries)
+    if(IS_DIRECTORY "${entry}")
+      get_filename_component(name "${entry}" NAME)
+      list(APPEND names "${name}")
+    endif()
+  endforeach()
+  list(SORT names)
+  set(${var} "${names}" PARENT_SCOPE)
 endfunction()
