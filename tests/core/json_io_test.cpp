@@ -60,6 +60,23 @@ TEST(JsonObjectReader, RejectsUnknownKeys) {
   EXPECT_EQ(catch_file_error([&] { r.reject_unknown(); }).field(), "alpah");
 }
 
+TEST(JsonObjectReader, FinishRejectsUnknownKeysThenReportsValidationAsAFileError) {
+  const auto j = nlohmann::json::parse(R"({"low": 2, "high": 1})");
+  JsonObjectReader r(j, "range.json", "limits");
+  const int low = r.get("low", 0);
+  const int high = r.get("high", 0);
+  auto check = [&] {
+    if (low > high) throw InvalidArgument("low must not exceed high");
+  };
+  const FileError e = catch_file_error([&] { r.finish(check); });
+  EXPECT_EQ(e.file(), "range.json");
+  EXPECT_EQ(e.field(), "limits");
+  EXPECT_NE(std::string(e.what()).find("low must not exceed high"), std::string::npos);
+  JsonObjectReader unread(j, "range.json");
+  (void)unread.get("low", 0);
+  EXPECT_EQ(catch_file_error([&] { unread.finish([] {}); }).field(), "high");  // before validate
+}
+
 TEST(JsonObjectReader, RejectsNonObject) {
   const auto j = nlohmann::json::parse("[1]");
   EXPECT_THROW(JsonObjectReader(j, "f"), FileError);

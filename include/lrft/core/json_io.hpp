@@ -22,6 +22,7 @@
 #include <string_view>
 #include <system_error>
 #include <type_traits>
+#include <utility>
 #include <vector>
 
 namespace lrft::core {
@@ -88,6 +89,7 @@ inline void write_json_file(const std::filesystem::path& path, const nlohmann::j
 ///     double alpha = r.get("alpha", 5.0);        // optional, with default
 ///     auto dims = r.required<std::vector<int>>("pose_dims");
 ///     r.reject_unknown();                        // any key not read is an error
+///     r.finish([&] { options.validate(); });     // or: that, then validate the whole
 class JsonObjectReader {
  public:
   /// Views `object` (which must be a JSON object) from `file`, at field path `path`.
@@ -151,6 +153,19 @@ class JsonObjectReader {
       if (read_.find(item.key()) == read_.end()) {
         throw FileError(file_, field_path(item.key()), "unknown key");
       }
+    }
+  }
+
+  /// Ends reading an options object: rejects the keys not read, then runs `validate` (which
+  /// throws InvalidArgument for values that are each well-formed but wrong together, as the
+  /// options structs' validate() do) and reports its error as a FileError of this object.
+  template <typename Validate>
+  void finish(Validate&& validate) const {
+    reject_unknown();
+    try {
+      std::forward<Validate>(validate)();
+    } catch (const InvalidArgument& e) {
+      throw FileError(file_, path_, e.what());
     }
   }
 

@@ -169,12 +169,7 @@ Enum parse_enum(core::JsonObjectReader& reader, std::string_view key, Enum fallb
   o.importance = detail::parse_enum(
       reader, "importance", o.importance,
       {ImportanceLevel::token, ImportanceLevel::sequence, ImportanceLevel::sequence_mean});
-  reader.reject_unknown();
-  try {
-    o.validate();
-  } catch (const core::InvalidArgument& e) {
-    throw core::FileError(source, "", e.what());
-  }
+  reader.finish([&] { o.validate(); });
   return o;
 }
 
