@@ -144,8 +144,9 @@ core::Result<void> locate_non_finite(const GrpoBatch<Scalar>& b, core::Index i, 
 
 /// One lane group of the fused token-ratio kernel: everything of one packet of tokens in
 /// registers (Eigen's vectorized exp), the gradient stored, the sums accumulated. kSign is the
-/// sign of the row's advantage.
-template <KlKind Kind, int kSign, typename Scalar, typename Packet>
+/// sign of the row's advantage. kAllOn: every lane is a completion token (`on` is not read), so
+/// the selects by `on` are dropped; the values are those of the general kernel with `on` all true.
+template <KlKind Kind, int kSign, bool kAllOn, typename Scalar, typename Packet>
 EIGEN_STRONG_INLINE void token_packet(const Packet& lp, const Packet& old, const Packet& ref, const Packet& on,
                                       const Packet& adv, const Packet& lo, const Packet& hi, const Packet& w,
                                       const Packet& w_beta, Packet& check, Packet& pg_sum, Packet& k_sum,
@@ -153,10 +154,17 @@ EIGEN_STRONG_INLINE void token_packet(const Packet& lp, const Packet& old, const
   namespace ei = Eigen::internal;
   const Packet zero = ei::pzero(lp);
   const Packet one = ei::pset1<Packet>(Scalar(1));
+  const auto keep = [&](const Packet& x) {
+    if constexpr (kAllOn) {
+      return x;
+    } else {
+      return ei::pselect(on, x, zero);
+    }
+  };
   // A NaN or infinity at a completion token makes this running sum non-finite.
   Packet inputs = ei::padd(lp, old);
   if constexpr (Kind != KlKind::none) inputs = ei::padd(inputs, ref);
-  check = ei::padd(check, ei::pselect(on, inputs, zero));
+  check = ei::padd(check, keep(inputs));
   Packet dpg = zero;
   if constexpr (kSign != 0) {
     const Packet ratio = ei::pexp(ei::psub(lp, old));
@@ -174,8 +182,12 @@ EIGEN_STRONG_INLINE void token_packet(const Packet& lp, const Packet& old, const
       clip = ei::pcmp_lt(ratio, lo);
     }
     dpg = ei::pselect(flow, neg_adv_ratio, zero);
-    pg_sum = ei::padd(pg_sum, ei::pselect(on, pg, zero));
-    clipped = ei::padd(clipped, ei::pselect(ei::pand(on, clip), one, zero));
+    pg_sum = ei::padd(pg_sum, keep(pg));
+    if constexpr (kAllOn) {
+      clipped = ei::padd(clipped, ei::pselect(clip, one, zero));
+    } else {
+      clipped = ei::padd(clipped, ei::pselect(ei::pand(on, clip), one, zero));
+    }
   }
   Packet total = ei::pmul(w, dpg);
   if constexpr (Kind != KlKind::none) {
@@ -206,16 +218,20 @@ EIGEN_STRONG_INLINE void token_packet(const Packet& lp, const Packet& old, const
       const Packet negative = ei::pcmp_lt(diff, zero);
       dk = ei::psub(ei::pselect(negative, one, zero), ei::pselect(positive, one, zero));
     }
-    k_sum = ei::padd(k_sum, ei::pselect(on, k, zero));
+    k_sum = ei::padd(k_sum, keep(k));
     total = ei::padd(total, ei::pmul(w_beta, dk));
   }
-  grad = ei::pselect(on, total, zero);
+  grad = keep(total);
 }
 
 /// One completion (row i) of the loss with token ratios, fused into one pass over its tokens.
+/// Tokens [0, on_until) are all completion tokens and [off_from, T) all padding (known from the
+/// mask: a prefix of ones): their packets skip the selects, or are skipped, which leaves every
+/// sum and gradient exactly as the general kernel computes them (adding +0 changes no sum, as
+/// the sums start at +0 and so are never -0).
 template <KlKind Kind, int kSign, typename Scalar>
 core::Result<void> token_row(const GrpoBatch<Scalar>& b, core::Index i, Scalar w, const GrpoOptions& o, Scalar* grad,
-                             LossSums& sums) {
+                             LossSums& sums, core::Index on_until, core::Index off_from) {
   namespace ei = Eigen::internal;
   using Packet = typename ei::packet_traits<Scalar>::type;
   constexpr core::Index kLanes = ei::packet_traits<Scalar>::size;
@@ -234,11 +250,21 @@ core::Result<void> token_row(const GrpoBatch<Scalar>& b, core::Index i, Scalar w
   Packet pg_sum = check, k_sum = check, clipped = check, g = check;
   Packet ref = check;
   core::Index t = 0;
-  for (; t + kLanes <= t_count; t += kLanes) {
+  for (; t + kLanes <= on_until; t += kLanes) {
     if constexpr (Kind != KlKind::none) ref = ei::ploadu<Packet>(ref_row + t);
-    token_packet<Kind, kSign, Scalar>(ei::ploadu<Packet>(lp_row + t), ei::ploadu<Packet>(old_row + t), ref,
-                                      ei::pcmp_eq(ei::ploadu<Packet>(m_row + t), one), adv, lo, hi, wp, w_beta,
-                                      check, pg_sum, k_sum, clipped, g);
+    token_packet<Kind, kSign, true, Scalar>(ei::ploadu<Packet>(lp_row + t), ei::ploadu<Packet>(old_row + t), ref, one,
+                                            adv, lo, hi, wp, w_beta, check, pg_sum, k_sum, clipped, g);
+    if (grad != nullptr) ei::pstoreu(grad + t, g);
+  }
+  for (; t + kLanes <= t_count; t += kLanes) {
+    if (t >= off_from) {
+      if (grad != nullptr) ei::pstoreu(grad + t, ei::pset1<Packet>(Scalar(0)));
+      continue;
+    }
+    if constexpr (Kind != KlKind::none) ref = ei::ploadu<Packet>(ref_row + t);
+    token_packet<Kind, kSign, false, Scalar>(ei::ploadu<Packet>(lp_row + t), ei::ploadu<Packet>(old_row + t), ref,
+                                             ei::pcmp_eq(ei::ploadu<Packet>(m_row + t), one), adv, lo, hi, wp, w_beta,
+                                             check, pg_sum, k_sum, clipped, g);
     if (grad != nullptr) ei::pstoreu(grad + t, g);
   }
   if (t < t_count) {  // the tail, padded with masked-out lanes
@@ -251,7 +277,7 @@ core::Result<void> token_row(const GrpoBatch<Scalar>& b, core::Index i, Scalar w
       if constexpr (Kind != KlKind::none) ref_tail[k] = ref_row[t + k];
       m_tail[k] = m_row[t + k];
     }
-    token_packet<Kind, kSign, Scalar>(ei::pload<Packet>(lp_tail), ei::pload<Packet>(old_tail),
+    token_packet<Kind, kSign, false, Scalar>(ei::pload<Packet>(lp_tail), ei::pload<Packet>(old_tail),
                                       ei::pload<Packet>(ref_tail), ei::pcmp_eq(ei::pload<Packet>(m_tail), one), adv,
                                       lo, hi, wp, w_beta, check, pg_sum, k_sum, clipped, g);
     ei::pstore(g_tail, g);
@@ -354,10 +380,70 @@ core::Result<void> sequence_row(const GrpoBatch<Scalar>& b, core::Index i, Scala
   return core::ok();
 }
 
+/// Throws core::InvalidArgument naming the first value of mask row i that is neither 0 nor 1.
+template <typename Scalar>
+void throw_bad_mask_value(const GrpoBatch<Scalar>& b, core::Index i) {
+  for (core::Index t = 0; t < b.mask.cols(); ++t) {
+    const Scalar v = b.mask(i, t);
+    if (v != Scalar(0) && v != Scalar(1)) {
+      throw core::InvalidArgument("grpo_loss: mask[" + std::to_string(i) + "][" + std::to_string(t) + "] = " +
+                                  std::to_string(v) + " is neither 0 nor 1");
+    }
+  }
+}
+
+/// Mask row i in one vectorized pass: its token count, and whether it is a prefix of ones
+/// (never rising from 0 to 1). Throws like the batch check on a value other than 0 or 1.
+struct MaskRow {
+  core::Index count = 0;  ///< Completion tokens.
+  bool prefix = false;    ///< Ones first, then zeros only.
+};
+template <typename Scalar>
+MaskRow analyze_mask_row(const GrpoBatch<Scalar>& b, core::Index i) {
+  namespace ei = Eigen::internal;
+  using Packet = typename ei::packet_traits<Scalar>::type;
+  constexpr core::Index kLanes = ei::packet_traits<Scalar>::size;
+  const core::Index t_count = b.mask.cols();
+  const Scalar* m = b.mask.row(i).data();
+  const Packet zero = ei::pset1<Packet>(Scalar(0));
+  const Packet one = ei::pset1<Packet>(Scalar(1));
+  // Sums of m, of |m (m - 1)| (0 exactly when every value is 0 or 1; NaN stays NaN) and of
+  // max(m_{t+1} - m_t, 0) (0 exactly when the row never rises).
+  Packet ones = zero, bad = zero, rises = zero;
+  core::Index t = 0;
+  for (; t + kLanes < t_count; t += kLanes) {
+    const Packet v = ei::ploadu<Packet>(m + t);
+    const Packet next = ei::ploadu<Packet>(m + t + 1);
+    ones = ei::padd(ones, v);
+    bad = ei::padd(bad, ei::pabs(ei::pmul(v, ei::psub(v, one))));
+    rises = ei::padd(rises, ei::pmax(ei::psub(next, v), zero));
+  }
+  Scalar count = ei::predux(ones);
+  Scalar bad_sum = ei::predux(bad);
+  Scalar rise_sum = ei::predux(rises);
+  for (; t < t_count; ++t) {
+    count += m[t];
+    bad_sum += std::abs(m[t] * (m[t] - Scalar(1)));
+    if (t + 1 < t_count) rise_sum += std::max(m[t + 1] - m[t], Scalar(0));
+  }
+  if (!(bad_sum == Scalar(0))) throw_bad_mask_value(b, i);
+  return MaskRow{static_cast<core::Index>(count), rise_sum == Scalar(0)};
+}
+
+/// The batch check of every mask row from `first` on (used before reporting a failure of an
+/// earlier row, so that a bad mask is reported first, as when the mask is checked up front).
+template <typename Scalar>
+void check_mask_rows(const GrpoBatch<Scalar>& b, core::Index first) {
+  for (core::Index i = first; i < b.mask.rows(); ++i) (void)analyze_mask_row(b, i);
+}
+
+/// The rows of the loss. `fused` (loss type grpo with token ratios): the mask was not checked
+/// up front; each row's mask is checked and counted as the row is reached, and `total` is
+/// their sum (the same sum of exact integers as the up-front pass).
 template <KlKind Kind, bool kSequence, typename Scalar>
 core::Result<GrpoLoss<Scalar>> loss_rows(const GrpoBatch<Scalar>& b, const GrpoOptions& o,
                                          Scalar* grad, core::Index grad_stride, Scalar total,
-                                         core::Index max_len) {
+                                         core::Index max_len, bool fused) {
   const core::Index rows = b.logp.rows();
   const auto n_rows = static_cast<Scalar>(rows);
   Scalar constant_weight = 0;
@@ -370,8 +456,14 @@ core::Result<GrpoLoss<Scalar>> loss_rows(const GrpoBatch<Scalar>& b, const GrpoO
       break;
   }
   LossSums sums;
+  Scalar counted = 0;
   for (core::Index i = 0; i < rows; ++i) {
-    const Scalar len = b.mask.row(i).sum();
+    MaskRow mask_row;
+    if (fused) {
+      mask_row = analyze_mask_row(b, i);
+      counted += static_cast<Scalar>(mask_row.count);
+    }
+    const Scalar len = fused ? static_cast<Scalar>(mask_row.count) : b.mask.row(i).sum();
     const Scalar w = o.loss_type == LossType::grpo ? Scalar(1) / (n_rows * std::max(Scalar(1), len))
                                                    : constant_weight;
     Scalar* grad_row = grad == nullptr ? nullptr : grad + i * grad_stride;
@@ -379,17 +471,27 @@ core::Result<GrpoLoss<Scalar>> loss_rows(const GrpoBatch<Scalar>& b, const GrpoO
     if constexpr (kSequence) {
       done = sequence_row<Kind>(b, i, w, len, o, o.importance == ImportanceLevel::sequence_mean, grad_row, sums);
     } else {
+      // A mask row that is a prefix of ones (mask values are 0 or 1, checked): its packets
+      // below len are all on, those from len on all off.
+      const auto count = static_cast<core::Index>(len);
+      const bool prefix = fused ? mask_row.prefix : count == 0 || b.mask.row(i).head(count).sum() == len;
+      const core::Index on_until = prefix ? count : 0;
+      const core::Index off_from = prefix ? count : b.logp.cols();
       const Scalar adv = b.advantages[static_cast<std::size_t>(i)];
       if (adv > Scalar(0)) {
-        done = token_row<Kind, 1>(b, i, w, o, grad_row, sums);
+        done = token_row<Kind, 1>(b, i, w, o, grad_row, sums, on_until, off_from);
       } else if (adv < Scalar(0)) {
-        done = token_row<Kind, -1>(b, i, w, o, grad_row, sums);
+        done = token_row<Kind, -1>(b, i, w, o, grad_row, sums, on_until, off_from);
       } else {
-        done = token_row<Kind, 0>(b, i, w, o, grad_row, sums);
+        done = token_row<Kind, 0>(b, i, w, o, grad_row, sums, on_until, off_from);
       }
     }
-    if (!done) return core::fail(done.error().code, done.error().message);
+    if (!done) {
+      if (fused) check_mask_rows(b, i + 1);
+      return core::fail(done.error().code, done.error().message);
+    }
   }
+  if (fused) total = counted;
   GrpoLoss<Scalar> out;
   out.loss = static_cast<Scalar>(sums.loss);
   out.policy_loss = static_cast<Scalar>(sums.policy);
@@ -404,9 +506,9 @@ core::Result<GrpoLoss<Scalar>> loss_rows(const GrpoBatch<Scalar>& b, const GrpoO
 template <KlKind Kind, typename Scalar>
 core::Result<GrpoLoss<Scalar>> loss_dispatch_importance(const GrpoBatch<Scalar>& b, const GrpoOptions& o,
                                                         Scalar* grad, core::Index stride, Scalar total,
-                                                        core::Index max_len) {
-  if (o.importance == ImportanceLevel::token) return loss_rows<Kind, false>(b, o, grad, stride, total, max_len);
-  return loss_rows<Kind, true>(b, o, grad, stride, total, max_len);
+                                                        core::Index max_len, bool fused) {
+  if (o.importance == ImportanceLevel::token) return loss_rows<Kind, false>(b, o, grad, stride, total, max_len, fused);
+  return loss_rows<Kind, true>(b, o, grad, stride, total, max_len, false);
 }
 
 template <typename Scalar>
@@ -442,21 +544,15 @@ core::Result<GrpoLoss<Scalar>> grpo_loss_impl(const GrpoBatch<Scalar>& b, const 
                                                     std::to_string(b.advantages[i]) + " is not finite");
     }
   }
-  // The mask: 0 or 1 everywhere; its total and longest row.
+  // The mask: 0 or 1 everywhere; its total and longest row. The grpo loss with token ratios
+  // needs neither before its rows, so it checks each row's mask in the pass over the row.
+  const bool fused = o.loss_type == LossType::grpo && o.importance == ImportanceLevel::token;
   Scalar total = 0;
   Scalar longest = 0;
-  for (core::Index i = 0; i < rows; ++i) {
+  for (core::Index i = 0; !fused && i < rows; ++i) {
     const auto row = b.mask.row(i).array();
     // m (m - 1) is 0 exactly for m in {0, 1} (NaN otherwise stays NaN); one vectorized sum.
-    if (!((row * (row - Scalar(1))).abs().sum() == Scalar(0))) {
-      for (core::Index t = 0; t < cols; ++t) {
-        const Scalar v = b.mask(i, t);
-        if (v != Scalar(0) && v != Scalar(1)) {
-          throw core::InvalidArgument("grpo_loss: mask[" + std::to_string(i) + "][" + std::to_string(t) +
-                                      "] = " + std::to_string(v) + " is neither 0 nor 1");
-        }
-      }
-    }
+    if (!((row * (row - Scalar(1))).abs().sum() == Scalar(0))) throw_bad_mask_value(b, i);
     const Scalar len = row.sum();
     total += len;
     longest = std::max(longest, len);
@@ -468,18 +564,19 @@ core::Result<GrpoLoss<Scalar>> grpo_loss_impl(const GrpoBatch<Scalar>& b, const 
                                 std::to_string(static_cast<long long>(longest)) + " tokens)");
   }
   if (b.num_items_in_batch && !(*b.num_items_in_batch > Scalar(0) && std::isfinite(*b.num_items_in_batch))) {
+    if (fused) check_mask_rows(b, 0);
     throw core::InvalidArgument("grpo_loss: num_items_in_batch must be positive and finite");
   }
-  if (!has_ref) return loss_dispatch_importance<KlKind::none>(b, o, grad, grad_stride, total, max_len);
+  if (!has_ref) return loss_dispatch_importance<KlKind::none>(b, o, grad, grad_stride, total, max_len, fused);
   switch (o.kl) {
-    case KlEstimator::k1: return loss_dispatch_importance<KlKind::k1>(b, o, grad, grad_stride, total, max_len);
-    case KlEstimator::k2: return loss_dispatch_importance<KlKind::k2>(b, o, grad, grad_stride, total, max_len);
-    case KlEstimator::k3: return loss_dispatch_importance<KlKind::k3>(b, o, grad, grad_stride, total, max_len);
+    case KlEstimator::k1: return loss_dispatch_importance<KlKind::k1>(b, o, grad, grad_stride, total, max_len, fused);
+    case KlEstimator::k2: return loss_dispatch_importance<KlKind::k2>(b, o, grad, grad_stride, total, max_len, fused);
+    case KlEstimator::k3: return loss_dispatch_importance<KlKind::k3>(b, o, grad, grad_stride, total, max_len, fused);
     case KlEstimator::low_var_kl:
-      return loss_dispatch_importance<KlKind::low_var_kl>(b, o, grad, grad_stride, total, max_len);
-    case KlEstimator::abs: return loss_dispatch_importance<KlKind::abs>(b, o, grad, grad_stride, total, max_len);
+      return loss_dispatch_importance<KlKind::low_var_kl>(b, o, grad, grad_stride, total, max_len, fused);
+    case KlEstimator::abs: return loss_dispatch_importance<KlKind::abs>(b, o, grad, grad_stride, total, max_len, fused);
   }
-  return loss_dispatch_importance<KlKind::k3>(b, o, grad, grad_stride, total, max_len);
+  return loss_dispatch_importance<KlKind::k3>(b, o, grad, grad_stride, total, max_len, fused);
 }
 
 }  // namespace detail

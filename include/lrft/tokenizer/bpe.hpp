@@ -10,6 +10,14 @@
 /// dropped silently otherwise); then merges are applied lowest rank first from a priority
 /// queue keyed (rank, position), so equal pairs merge left to right, and a queued merge is
 /// applied only while the pair at its position still produces the same token.
+///
+/// Two faster loops give exactly the same ids: a word seen before comes from a bounded word
+/// cache in the Scratch (Hugging Face's BPE model has one too), and when the merges are monotone
+/// (every merge's parts come only from merges of lower rank, as in every trained vocabulary) a
+/// word without unknown or byte-fallback symbols is merged rank by rank from per-rank buckets
+/// (detail/merge_buckets.hpp) instead of the priority queue: there a merge of rank r only
+/// creates pairs of rank above r, so the queue pops all pairs of one rank in a row, in position
+/// order, and a queued pair is still current exactly when both of its symbols are unchanged.
 
 #include "lrft/core/assert.hpp"
 #include "lrft/core/errors.hpp"
@@ -17,8 +25,10 @@
 #include "lrft/core/result.hpp"
 #include "lrft/core/types.hpp"
 #include "lrft/tokenizer/byte_level.hpp"
+#include "lrft/tokenizer/detail/merge_buckets.hpp"
 #include "lrft/tokenizer/detail/pair_map.hpp"
 #include "lrft/tokenizer/detail/utf8.hpp"
+#include "lrft/tokenizer/detail/word_cache.hpp"
 
 #include <nlohmann/json.hpp>
 
@@ -70,11 +80,19 @@ class BpeTokenizer {
   };
 
   /// Reusable per-thread buffers, default-constructible; reuse one to encode without allocating.
+  /// It may serve several tokenizers: its word cache empties itself when the tokenizer changes.
   struct Scratch {
     std::vector<char32_t> code_points;  ///< The decoded text.
     std::vector<Symbol> symbols;        ///< The word being merged.
     std::vector<QueuedMerge> queue;     ///< The merge priority queue (a binary heap).
     std::string word;                   ///< A pre-token in byte-level characters (ignore_merges).
+    std::vector<std::uint32_t> positions;  ///< The positions of the rank being merged (bucket loop).
+    std::vector<std::uint32_t> touched;    ///< Positions whose pair that rank changed (bucket loop).
+    detail::MergeBuckets buckets;       ///< The per-rank buckets of the monotone merge loop.
+    detail::WordCache cache;            ///< Recently encoded words and their ids.
+
+    /// Forgets the cached words (the ids are the same with or without them).
+    void clear_cache() noexcept { cache.clear(); }
   };
 
   /// An empty tokenizer (no vocabulary); every encode gives no ids.
@@ -180,6 +198,10 @@ class BpeTokenizer {
   /// The model and pipeline options.
   [[nodiscard]] const BpeModelOptions& options() const noexcept { return options_; }
 
+  /// Whether every merge's parts are produced only by merges of lower rank (true of every
+  /// trained vocabulary); such tokenizers encode with the faster rank-bucket merge loop.
+  [[nodiscard]] bool monotone_merges() const noexcept { return monotone_; }
+
   /// Encodes UTF-8 text exactly as Hugging Face does (invalid UTF-8 reads as U+FFFD, as a
   /// JavaScript or Python string reaching Hugging Face would); clears `out` first; no
   /// allocation in the steady state when `scratch` is reused.
@@ -190,10 +212,31 @@ class BpeTokenizer {
     if (utf8_text.empty()) return;
     if (options_.byte_level.add_prefix_space && utf8_text.front() != ' ') cps.push_back(U' ');
     detail::decode_utf8(utf8_text, cps);
-    const std::span<const char32_t> all(cps);
-    split_gpt2(all, options_.byte_level.use_regex, [&](std::size_t begin, std::size_t end) {
-      encode_word(all.subspan(begin, end - begin), out, scratch);
-    });
+    encode_pieces(cps, out, scratch);
+  }
+
+  /// Encodes a text given as code points: the same ids as encode() of their UTF-8 (a value that
+  /// is not a Unicode scalar value takes that text path, where it reads as U+FFFD), without
+  /// building the text. Clears `out` first; no allocation in the steady state.
+  void encode_code_points(std::span<const char32_t> code_points, core::TokenIds& out, Scratch& scratch) const {
+    out.clear();
+    if (code_points.empty()) return;
+    for (const char32_t c : code_points) {
+      if (c >= 0xD800 && (c <= 0xDFFF || c > 0x10FFFF)) {
+        std::string text;
+        for (const char32_t v : code_points) detail::append_utf8(v, text);
+        encode(text, out, scratch);
+        return;
+      }
+    }
+    if (options_.byte_level.add_prefix_space && code_points.front() != U' ') {
+      auto& cps = scratch.code_points;
+      cps.assign(1, U' ');
+      cps.insert(cps.end(), code_points.begin(), code_points.end());
+      encode_pieces(cps, out, scratch);
+      return;
+    }
+    encode_pieces(code_points, out, scratch);
   }
 
   /// Encodes UTF-8 text with fresh buffers.
@@ -256,7 +299,30 @@ class BpeTokenizer {
     symbols.push_back(Symbol{id, index - 1, -1, len});
   }
 
+  void encode_pieces(std::span<const char32_t> all, core::TokenIds& out, Scratch& scratch) const {
+    scratch.cache.bind(instance_.value());
+    split_gpt2(all, options_.byte_level.use_regex, [&](std::size_t begin, std::size_t end) {
+      encode_word(all.subspan(begin, end - begin), out, scratch);
+    });
+  }
+
+  // One pre-token: from the word cache, or merged and then cached.
   void encode_word(std::span<const char32_t> cps, core::TokenIds& out, Scratch& scratch) const {
+    if (cps.size() > detail::WordCache::kMaxWordLength) {
+      merge_word(cps, out, scratch);
+      return;
+    }
+    const std::uint64_t hash = detail::WordCache::hash(cps);
+    if (std::span<const core::TokenId> hit; scratch.cache.find(cps, hash, hit)) {
+      out.insert(out.end(), hit.begin(), hit.end());
+      return;
+    }
+    const std::size_t start = out.size();
+    merge_word(cps, out, scratch);
+    scratch.cache.insert(cps, hash, std::span<const core::TokenId>(out).subspan(start));
+  }
+
+  void merge_word(std::span<const char32_t> cps, core::TokenIds& out, Scratch& scratch) const {
     if (options_.ignore_merges) {
       scratch.word.clear();
       append_byte_level(cps, scratch.word);
@@ -271,6 +337,7 @@ class BpeTokenizer {
     // known character or at the end.
     bool pending = false;
     std::uint32_t pending_len = 0;
+    bool all_bytes = true;  // every symbol is a byte-level character's token (no unk, no fallback)
     char buf[4];
     for (char32_t cp : cps) {
       const std::size_t n = detail::encode_utf8(cp, buf);
@@ -284,12 +351,14 @@ class BpeTokenizer {
           continue;
         }
         if (options_.byte_fallback && fallback_count_[b] > 0) {
+          all_bytes = false;
           for (std::uint8_t f = 0; f < fallback_count_[b]; ++f) {
             push_symbol(symbols, static_cast<std::uint32_t>(fallback_ids_[b][f]), 1);
           }
           continue;
         }
         if (!unk_id_) continue;  // no unk token: the character is dropped silently
+        all_bytes = false;
         if (pending && options_.fuse_unk) {
           ++pending_len;
         } else {
@@ -300,7 +369,13 @@ class BpeTokenizer {
       }
     }
     if (pending) push_symbol(symbols, static_cast<std::uint32_t>(*unk_id_), pending_len);
-    merge_all(symbols, scratch.queue);
+    if (symbols.size() >= 2) {
+      if (monotone_ && all_bytes) {
+        merge_by_rank(symbols, scratch);
+      } else {
+        merge_all(symbols, scratch.queue);
+      }
+    }
     for (const Symbol& s : symbols) {
       if (s.len != 0) out.push_back(static_cast<core::TokenId>(s.id));
     }
@@ -350,6 +425,60 @@ class BpeTokenizer {
         }
       }
     }
+  }
+
+  // The same merges as merge_all for monotone merges and symbols that are all byte-level
+  // characters' tokens (see the file comment): ranks in increasing order from the buckets, the
+  // positions of one rank left to right; a position is merged when its pair is still the
+  // rank's pair (with byte-level symbols a pair yields a token only if it is the same pair, so
+  // this is merge_all's check that the pair still produces the queued token). The pairs that a
+  // rank's merges create all have higher ranks, so they are queued once the rank is done, for
+  // the positions whose pair changed: merge_all would queue them at each merge, and the ones
+  // changed again within the rank would only be skipped later (a pair that changed never
+  // becomes current again: symbols only grow).
+  void merge_by_rank(std::vector<Symbol>& symbols, Scratch& scratch) const {
+    auto& buckets = scratch.buckets;
+    buckets.prepare(merges_.size());
+    for (std::size_t i = 0; i + 1 < symbols.size(); ++i) {
+      if (const auto* m = pairs_.find(symbols[i].id, symbols[i + 1].id)) {
+        buckets.push(m->rank, static_cast<std::uint32_t>(i));
+      }
+    }
+    auto& positions = scratch.positions;
+    auto& touched = scratch.touched;
+    std::uint32_t from = 0;
+    for (std::int64_t next = buckets.next_rank(from); next >= 0; next = buckets.next_rank(from)) {
+      const auto rank = static_cast<std::uint32_t>(next);
+      buckets.take(rank, positions);
+      const MergeRule& rule = merges_[rank];
+      touched.clear();
+      for (const std::uint32_t pos : positions) {
+        Symbol& left = symbols[pos];
+        if (left.len == 0 || left.next == -1 || left.id != rule.left) continue;
+        const auto right_pos = static_cast<std::size_t>(left.next);
+        const Symbol right = symbols[right_pos];
+        if (right.id != rule.right) continue;
+        left.id = rule.result;
+        left.len += right.len;
+        left.next = right.next;
+        symbols[right_pos].len = 0;
+        if (right.next >= 0) symbols[static_cast<std::size_t>(right.next)].prev = static_cast<std::int32_t>(pos);
+        if (left.prev >= 0 && (touched.empty() || touched.back() != static_cast<std::uint32_t>(left.prev))) {
+          touched.push_back(static_cast<std::uint32_t>(left.prev));
+        }
+        touched.push_back(pos);
+      }
+      for (const std::uint32_t pos : touched) {
+        const Symbol& left = symbols[pos];
+        if (left.len == 0 || left.next == -1) continue;
+        if (const auto* m = pairs_.find(left.id, symbols[static_cast<std::size_t>(left.next)].id)) {
+          LRFT_ASSERT(m->rank > rank, "merge_by_rank: merges are not monotone");
+          buckets.push(m->rank, pos);
+        }
+      }
+      from = rank + 1;
+    }
+    buckets.finish();
   }
 
   // --- building -------------------------------------------------------------------------
@@ -409,6 +538,17 @@ class BpeTokenizer {
                               detail::MergeValue{static_cast<std::uint32_t>(i), merges_[i].result});
     }
     raw_merges_ = merges_;
+    // Monotone: every merge's parts are produced only by merges of lower rank (or by none).
+    std::vector<std::int64_t> made_by(tokens_.size(), -1);
+    for (std::size_t i = 0; i < merges_.size(); ++i) {
+      made_by[merges_[i].result] = std::max(made_by[merges_[i].result], static_cast<std::int64_t>(i));
+    }
+    monotone_ = true;
+    for (std::size_t i = 0; i < merges_.size(); ++i) {
+      const auto rank = static_cast<std::int64_t>(i);
+      if (made_by[merges_[i].left] >= rank || made_by[merges_[i].right] >= rank) monotone_ = false;
+    }
+    instance_.renew();
     std::string text;
     for (int b = 0; b < 256; ++b) {
       text.clear();
@@ -582,6 +722,8 @@ class BpeTokenizer {
   std::array<std::uint8_t, 256> fallback_count_{};
   std::string decoded_;
   std::vector<std::size_t> decoded_offsets_;
+  bool monotone_ = true;
+  detail::InstanceId instance_;
 };
 
 }  // namespace lrft::tokenizer

@@ -87,12 +87,13 @@ class FastTokenizer {
  public:
   /// Reusable per-thread buffers; default-constructible, grown on first use and then reused.
   struct Scratch {
-    std::string text;                 ///< The chr() string handed to the BPE.
+    std::string text;                 ///< Unused (encode hands the code points to the BPE); kept for compatibility.
     std::string bytes;                ///< The BPE decoder's bytes.
     std::vector<char32_t> codes;      ///< Shifted coefficients.
     core::TokenIds ids;               ///< Ids kept by the reference mode.
     core::ActionChunk coeff;          ///< DCT coefficients.
     BpeTokenizer::Scratch bpe;        ///< The BPE encoder's buffers.
+    std::vector<double> flat;         ///< Dequantized coefficients, frequency-major (decode).
   };
 
   /// A tokenizer from its parts. `max_token` absent: derived from the vocabulary (see
@@ -109,6 +110,7 @@ class FastTokenizer {
     }
     if (!config_.max_token) config_.max_token = derive_max_token(bpe_, config_.min_token);
     alphabet_top_ = config_.max_token ? *config_.max_token - config_.min_token : kMaxCodePoint;
+    index_token_codes();
   }
 
   /// The alphabet's upper bound when processor_config.json does not state it (FAST+'s does
@@ -270,8 +272,7 @@ class FastTokenizer {
       for (core::Index k = 0; k < chunk.rows(); ++k) scratch.coeff(k, d) = round_half_even(scratch.coeff(k, d) * s);
     }
     if (auto r = to_code_points(scratch.coeff, config_.min_token, scratch.codes); !r) return r;
-    code_points_to_utf8(scratch.codes, scratch.text);
-    bpe_.encode(scratch.text, out, scratch.bpe);
+    bpe_.encode_code_points(scratch.codes, out, scratch.bpe);  // = bpe_.encode(UTF-8 of the codes)
     return core::ok();
   }
 
@@ -418,9 +419,11 @@ class FastTokenizer {
       }
       kept = scratch.ids;
     }
-    if (auto r = bpe_.decode_bytes(kept, scratch.bytes); !r) return r;
-    if (auto r = decode_utf8(scratch.bytes, reference ? Utf8Errors::replace : Utf8Errors::reject, scratch.codes); !r) {
-      return r;
+    if (!codes_of_tokens(kept, scratch.codes)) {
+      if (auto r = bpe_.decode_bytes(kept, scratch.bytes); !r) return r;
+      if (auto r = decode_utf8(scratch.bytes, reference ? Utf8Errors::replace : Utf8Errors::reject, scratch.codes); !r) {
+        return r;
+      }
     }
     if (reference && tokenizer_config_.clean_up_tokenization_spaces) clean_up_tokenization(scratch.codes);
     const auto want = static_cast<std::size_t>(shape.size());
@@ -449,19 +452,79 @@ class FastTokenizer {
     }
     auto& coeff = scratch.coeff;
     if (coeff.rows() != shape.horizon || coeff.cols() != shape.dim) coeff.resize(shape.horizon, shape.dim);
+    // q_i = (c_i + min_token) / scale_d, frequency-major, in a loop the compiler vectorizes
+    // (the same divisions as one at a time), then transposed into the H x D matrix.
     const double shift = static_cast<double>(config_.min_token);
-    for (std::size_t i = 0; i < want; ++i) {
-      const auto k = static_cast<core::Index>(i / dim);
-      const auto d = static_cast<core::Index>(i % dim);
-      coeff(k, d) = i < count ? (static_cast<double>(scratch.codes[i]) + shift) / scale_of(config_.scale, d) : 0.0;
+    auto& flat = scratch.flat;
+    flat.resize(want);
+    const char32_t* codes = scratch.codes.data();
+    double* q = flat.data();
+    if (config_.scale.size() == 1) {
+      const double s = config_.scale[0];
+      for (std::size_t i = 0; i < count; ++i) q[i] = (static_cast<double>(codes[i]) + shift) / s;
+    } else {
+      const double* scale = config_.scale.data();
+      for (std::size_t row = 0; row * dim < count; ++row) {
+        const std::size_t n = std::min(dim, count - row * dim);
+        const char32_t* c = codes + row * dim;
+        double* out = q + row * dim;
+        for (std::size_t d = 0; d < n; ++d) out[d] = (static_cast<double>(c[d]) + shift) / scale[d];
+      }
+    }
+    std::fill(q + count, q + want, 0.0);
+    for (core::Index d = 0; d < shape.dim; ++d) {
+      double* column = coeff.col(d).data();
+      for (core::Index k = 0; k < shape.horizon; ++k) column[k] = q[static_cast<std::size_t>(k) * dim + static_cast<std::size_t>(d)];
     }
     return core::ok();
+  }
+
+  /// Precomputes each token's decoded code points when its decoded bytes are valid UTF-8 on
+  /// their own: ids made only of such tokens decode by concatenating them (valid pieces
+  /// concatenate to valid UTF-8 and decode piece by piece), without the bytes.
+  void index_token_codes() {
+    token_codes_.clear();
+    token_code_offsets_.assign(1, 0);
+    token_whole_.assign(bpe_.vocab_size(), 0);
+    std::string bytes;
+    std::vector<char32_t> codes;
+    for (std::size_t i = 0; i < bpe_.vocab_size(); ++i) {
+      const core::TokenId id = static_cast<core::TokenId>(i);
+      if (bpe_.decode_bytes(core::TokenSpan(&id, 1), bytes) && decode_utf8(bytes, Utf8Errors::reject, codes)) {
+        token_whole_[i] = 1;
+        token_codes_.insert(token_codes_.end(), codes.begin(), codes.end());
+      }
+      token_code_offsets_.push_back(static_cast<std::uint32_t>(token_codes_.size()));
+    }
+  }
+
+  /// The code points of `ids` (all in the vocabulary) into `codes` when every token decodes
+  /// on its own (see index_token_codes); false (codes unspecified) otherwise.
+  bool codes_of_tokens(core::TokenSpan ids, std::vector<char32_t>& codes) const {
+    std::size_t total = 0;
+    for (const core::TokenId id : ids) {
+      const auto i = static_cast<std::size_t>(id);
+      if (token_whole_[i] == 0) return false;
+      total += token_code_offsets_[i + 1] - token_code_offsets_[i];
+    }
+    codes.resize(total);
+    char32_t* out = codes.data();
+    for (const core::TokenId id : ids) {
+      const auto i = static_cast<std::size_t>(id);
+      const std::uint32_t begin = token_code_offsets_[i];
+      const std::uint32_t end = token_code_offsets_[i + 1];
+      for (std::uint32_t k = begin; k < end; ++k) *out++ = token_codes_[k];
+    }
+    return true;
   }
 
   BpeTokenizer bpe_;
   ProcessorConfig config_;
   TokenizerConfig tokenizer_config_;
   std::int64_t alphabet_top_ = kMaxCodePoint;
+  std::vector<char32_t> token_codes_;            // decoded code points of the tokens, concatenated
+  std::vector<std::uint32_t> token_code_offsets_;  // token i: token_codes_[offsets[i], offsets[i + 1])
+  std::vector<std::uint8_t> token_whole_;        // 1: token i's bytes are valid UTF-8 on their own
 };
 
 }  // namespace lrft::tokenizer
