@@ -3,7 +3,8 @@
 /// Closed-loop evaluation in the simulator. Every episode of every task runs in lockstep: at
 /// each replanning step the chunk source (the policy, greedy; or an oracle) proposes token ids
 /// for every unfinished episode; the ids up to eos are decoded in FastTokenizer's strict mode
-/// (the same check as the reward's FCR: any deviation makes the chunk invalid), unnormalized
+/// (by default in pad_or_truncate mode, LeRobot's relaxed decoding; strict validity, the
+/// reward's FCR, is counted separately), unnormalized
 /// with the robot's action normalizer, and the first K actions are executed. An invalid
 /// completion holds the arm still for K steps (zero translation and rotation, the last gripper
 /// command). An episode ends at success or at the task's time limit.
@@ -32,6 +33,9 @@ struct EvalOptions {
   Index execute = 5;          ///< K, actions executed per chunk (1 <= K <= H).
   std::uint64_t seed = 0;     ///< Run seed (episode seeds are derived, disjoint from the demos').
   int shards = 2;             ///< Sampling shards (the result does not depend on it).
+  /// How proposals are decoded for execution: pad_or_truncate (default; LeRobot's relaxed
+  /// decoding: a wrong coefficient count is padded with zeros or cut) or strict.
+  tokenizer::DecodeMode decode = tokenizer::DecodeMode::pad_or_truncate;
 };
 
 /// One task's evaluation.
@@ -40,7 +44,8 @@ struct TaskEval {
   int episodes = 0;        ///< Episodes run.
   int successes = 0;       ///< Episodes solved.
   long chunks = 0;         ///< Chunks proposed.
-  long invalid_chunks = 0; ///< Of which did not decode.
+  long invalid_chunks = 0; ///< Of which could not be executed (did not decode in the chosen mode).
+  long strict_invalid = 0; ///< Of which fail the strict format check (the reward's FCR = 0).
   double mean_steps = 0;   ///< Mean episode length in steps.
   /// successes / episodes.
   [[nodiscard]] double rate() const noexcept { return episodes > 0 ? static_cast<double>(successes) / episodes : 0.0; }
@@ -166,7 +171,10 @@ using ChunkSource = std::function<void(std::span<const EpisodeView> views, std::
       const auto end = std::find(ids.begin(), ids.end(), eos);
       ids.erase(end, ids.end());
       ++r.chunks;
-      const bool valid = !ids.empty() && static_cast<bool>(tokenizer.decode_into(ids, shape, decoded, scratch));
+      const bool strict_ok = !ids.empty() && static_cast<bool>(tokenizer.check(ids, shape, scratch));
+      if (!strict_ok) ++r.strict_invalid;
+      const bool valid = !ids.empty() && static_cast<bool>(tokenizer.decode_into(ids, shape, decoded, scratch,
+                                                                                 {.mode = options.decode}));
       const auto& q = normalizers.action(ep.env.robot().name());
       if (valid) {
         raw.resize(decoded.rows(), decoded.cols());

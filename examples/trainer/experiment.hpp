@@ -2,8 +2,9 @@
 /// \file
 /// The experiments of issue 7, end to end and resumable:
 ///
-/// 1. Data: expert demonstrations of the pretraining tasks (by default every task outside the
-///    suite: WidowX, Google Robot, the other Franka suites) and of the suite's tasks; the
+/// 1. Data: expert demonstrations of the pretraining tasks (by default all 58 tasks of the three
+///    robots, a few episodes each, seeds disjoint from the post-training ones) and of the suite's
+///    tasks; the
 ///    normalizers, the FAST tokenizer and the word vocabulary fitted on all of them.
 /// 2. "pretrain": SFT on the pretraining mix. "eval_pretrained": the pretrained model on every
 ///    task of the suite.
@@ -66,13 +67,14 @@ namespace lrft::examples::trainer {
   return out;
 }
 
-/// The pretraining tasks: "others" (every task outside `suite`) or a comma list of task names;
+/// The pretraining tasks: "all" (every built-in task), "others" (every task outside `suite`)
+/// or a comma list of task names;
 /// throws InvalidArgument naming an unknown task.
 [[nodiscard]] inline std::vector<const sim::TaskSpec*> pretraining_tasks(const std::string& spec, const std::string& suite) {
   std::vector<const sim::TaskSpec*> out;
-  if (spec == "others") {
+  if (spec == "others" || spec == "all") {
     for (const auto& t : sim::all_tasks()) {
-      if (t.suite != suite) out.push_back(&t);
+      if (spec == "all" || t.suite != suite) out.push_back(&t);
     }
     return out;
   }
@@ -138,8 +140,10 @@ class Experiment {
           const auto data = stage_examples(stage);
           const std::string unit = "cl_" + method + "_" + std::to_string(stage);
           std::vector<const sim::TaskSpec*> tasks(suite_.begin(), suite_.begin() + static_cast<std::ptrdiff_t>(learned));
-          auto trained = method == "sft" ? train_sft(unit, model, data, sft_options(options_.cl_sft_steps))
-                                         : train_rft(unit, model, data, rft_options(options_.cl_rft_steps, method));
+          const int sft_steps = stage == 0 ? options_.cl_base_sft_steps : options_.cl_sft_steps;
+          const int rft_steps = stage == 0 ? options_.cl_base_rft_steps : options_.cl_rft_steps;
+          auto trained = method == "sft" ? train_sft(unit, model, data, sft_options(sft_steps))
+                                         : train_rft(unit, model, data, rft_options(rft_steps, method));
           evaluate_unit(unit, trained.model, tasks, trained.log);
           model = std::move(trained.model);
         }
@@ -211,43 +215,51 @@ class Experiment {
 
   // --- data ---------------------------------------------------------------------------------
 
+  // Pretraining demonstrations use episode indices from kPretrainIndex on, so that where the
+  // pretraining mix includes the suite's tasks they never repeat a post-training demonstration.
+  static constexpr std::uint64_t kPretrainIndex = 1000;
+
   void prepare_data() {
-    std::vector<std::pair<const sim::TaskSpec*, int>> wanted;
-    std::map<std::string, int> count;
-    for (const auto* t : pretrain_) count[t->name] = std::max(count[t->name], options_.pretrain_demos);
+    std::vector<std::pair<const sim::TaskSpec*, std::uint64_t>> wanted;
+    for (const auto* t : pretrain_) {
+      for (int i = 0; i < options_.pretrain_demos; ++i) wanted.emplace_back(t, kPretrainIndex + static_cast<std::uint64_t>(i));
+    }
     const int suite_demos = std::max({options_.runs("multitask") ? options_.demos : 0,
                                       options_.runs("continual") ? std::max(options_.cl_base_demos, options_.cl_demos) : 0,
                                       options_.runs("continual") ? options_.cl_replay : 0});
-    for (const auto* t : suite_) count[t->name] = std::max(count[t->name], suite_demos);
-    std::vector<const sim::TaskSpec*> order = pretrain_;
     for (const auto* t : suite_) {
-      if (std::find(order.begin(), order.end(), t) == order.end()) order.push_back(t);
+      for (int i = 0; i < suite_demos; ++i) wanted.emplace_back(t, static_cast<std::uint64_t>(i));
     }
     if (std::filesystem::exists(dir_.demos())) {
       demos_ = load_demos(dir_.demos());
-      std::size_t at = 0;
-      bool match = true;
-      for (const auto* t : order) {
-        for (int i = 0; i < count[t->name]; ++i, ++at) {
-          match = match && at < demos_.size() && demos_[at].task == t->name &&
-                  demos_[at].seed == episode_seed(options_.seed, t->name, static_cast<std::uint64_t>(i), false);
-        }
+      bool match = demos_.size() == wanted.size();
+      for (std::size_t i = 0; match && i < wanted.size(); ++i) {
+        match = demos_[i].task == wanted[i].first->name &&
+                demos_[i].seed == episode_seed(options_.seed, wanted[i].first->name, wanted[i].second, false);
       }
-      if (!match || at != demos_.size()) {
+      if (!match) {
         throw core::FileError(dir_.demos().string(), "episodes", "does not hold the demonstrations of this run's options");
       }
       say("demonstrations: loaded " + std::to_string(demos_.size()) + " episodes from " + dir_.demos().string());
     } else {
-      for (const auto* t : order) {
-        for (int i = 0; i < count[t->name]; ++i) {
-          demos_.push_back(record_demo(*t, episode_seed(options_.seed, t->name, static_cast<std::uint64_t>(i), false),
-                                       options_.noise));
-        }
+      for (const auto& [t, index] : wanted) {
+        demos_.push_back(record_demo(*t, episode_seed(options_.seed, t->name, index, false), options_.noise));
       }
       save_demos(dir_.demos(), demos_);
       say("demonstrations: recorded " + std::to_string(demos_.size()) + " expert episodes");
     }
-    for (std::size_t i = 0; i < demos_.size(); ++i) by_task_[demos_[i].task].push_back(&demos_[i]);
+    std::vector<const sim::TaskSpec*> order = pretrain_;
+    for (const auto* t : suite_) {
+      if (std::find(order.begin(), order.end(), t) == order.end()) order.push_back(t);
+    }
+    std::vector<const Demo*> pre;
+    for (std::size_t i = 0; i < demos_.size(); ++i) {
+      if (wanted[i].second >= kPretrainIndex) {
+        pre.push_back(&demos_[i]);
+      } else {
+        by_task_[demos_[i].task].push_back(&demos_[i]);
+      }
+    }
 
     if (std::filesystem::exists(dir_.normalizers())) {
       normalizers_ = Normalizers::from_json(core::read_json_file(dir_.normalizers()), dir_.normalizers().string());
@@ -295,11 +307,6 @@ class Experiment {
       return make_examples(demos, options_.horizon, static_cast<std::size_t>(options_.stride), normalizers_,
                            *tokenizer_, words_, eos, 256);
     };
-    std::vector<const Demo*> pre;
-    for (const auto* t : pretrain_) {
-      const auto& list = by_task_[t->name];
-      for (int i = 0; i < options_.pretrain_demos && i < static_cast<int>(list.size()); ++i) pre.push_back(list[static_cast<std::size_t>(i)]);
-    }
     pretrain_examples_ = examples_of(pre);
     for (const auto* t : suite_) {
       for (const Demo* d : by_task_[t->name]) {
@@ -418,6 +425,7 @@ class Experiment {
     eo.execute = options_.execute;
     eo.seed = options_.seed;
     eo.shards = options_.shards;
+    eo.decode = options_.decode == "strict" ? tokenizer::DecodeMode::strict : tokenizer::DecodeMode::pad_or_truncate;
     const auto results = evaluate(tasks, greedy_source(model, model.config().max_completion(), options_.shards),
                                   normalizers_, *tokenizer_, words_, static_cast<core::TokenId>(config_.eos_id()), eo,
                                   bars(), "eval " + unit);
@@ -425,7 +433,8 @@ class Experiment {
     double mean = 0;
     for (const auto& r : results) {
       rows.push_back({{"task", r.task}, {"episodes", r.episodes}, {"successes", r.successes}, {"rate", r.rate()},
-                      {"chunks", r.chunks}, {"invalid_chunks", r.invalid_chunks}, {"mean_steps", r.mean_steps}});
+                      {"chunks", r.chunks}, {"invalid_chunks", r.invalid_chunks}, {"strict_invalid_chunks", r.strict_invalid},
+                      {"mean_steps", r.mean_steps}});
       mean += r.rate() / static_cast<double>(results.size());
     }
     char line[160];

@@ -21,36 +21,39 @@ struct TrainerOptions {
   std::string protocol = "reduced";   ///< "reduced" (defaults below) or "full" (the paper's counts).
   std::string suite = "libero_spatial";  ///< The suite of the experiments.
   int tasks = 0;                      ///< Use the first N tasks of the suite (0: all).
-  std::string pretrain_tasks = "others";  ///< "others" (every task outside the suite) or a comma list.
-  int pretrain_demos = 6;             ///< Demonstrations per pretraining task.
+  std::string pretrain_tasks = "all";  ///< "all", "others" (every task outside the suite) or a comma list.
+  int pretrain_demos = 4;             ///< Demonstrations per pretraining task.
   int demos = 20;                     ///< Multi-task demonstrations per task.
   int cl_base_tasks = 6;              ///< Tasks of the continual-learning base stage.
   int cl_base_demos = 20;             ///< Demonstrations per base-stage task.
   int cl_demos = 10;                  ///< Demonstrations of each later stage's new task.
   int cl_replay = 5;                  ///< Replayed demonstrations of every earlier task.
   int episodes = 10;                  ///< Evaluation episodes per task.
-  double noise = 0.1;                 ///< Expert noise of the demonstrations.
+  double noise = 0.05;                ///< Expert noise of the demonstrations.
   int horizon = 10;                   ///< H, the chunk length.
   int execute = 5;                    ///< K, actions executed per chunk.
   int stride = 1;                     ///< A chunk starts every `stride` steps of a demo.
+  std::string decode = "pad_or_truncate";  ///< Evaluation decode mode: pad_or_truncate or strict.
   int vocab = 512;                    ///< FAST vocabulary size.
   double scale = 5.0;                 ///< FAST DCT scale.
   int d_model = 64;                   ///< Policy width.
   int layers = 2;                     ///< Transformer blocks.
   int heads = 4;                      ///< Attention heads.
   int d_ff = 256;                     ///< MLP width.
-  int pretrain_steps = 1200;          ///< Pretraining SFT steps.
-  int sft_steps = 400;                ///< Multi-task SFT steps.
-  int rft_steps = 60;                 ///< Multi-task RFT (GRPO) steps.
-  int cl_sft_steps = 150;             ///< SFT steps per continual-learning stage.
-  int cl_rft_steps = 25;              ///< RFT steps per continual-learning stage.
+  int pretrain_steps = 600;           ///< Pretraining SFT steps.
+  int sft_steps = 300;                ///< Multi-task SFT steps.
+  int rft_steps = 30;                 ///< Multi-task RFT (GRPO) steps.
+  int cl_base_sft_steps = 200;        ///< SFT steps of the continual-learning base stage.
+  int cl_base_rft_steps = 20;         ///< RFT steps of the continual-learning base stage.
+  int cl_sft_steps = 80;              ///< SFT steps of each later continual-learning stage.
+  int cl_rft_steps = 10;              ///< RFT steps of each later continual-learning stage.
   int batch = 64;                     ///< SFT minibatch.
   double lr = 1e-3;                   ///< SFT peak learning rate.
-  int rft_batch = 16;                 ///< RFT prompts per step (B).
+  int rft_batch = 8;                  ///< RFT prompts per step (B).
   int group = 8;                      ///< G.
   double temperature = 0.8;           ///< Sampling temperature of RFT.
   int iterations = 1;                 ///< Optimizer steps per GRPO batch.
-  double rft_lr = 1e-4;               ///< RFT learning rate.
+  double rft_lr = 3e-5;               ///< RFT learning rate.
   double kl = 0.001;                  ///< KL coefficient (gamma).
   double alpha = 5.0;                 ///< CTAR decay.
   double beta = 0.8;                  ///< CTAR pose weight.
@@ -72,10 +75,12 @@ struct TrainerOptions {
             {"episodes", episodes},         {"noise", noise},
             {"horizon", horizon},           {"execute", execute},
             {"stride", stride},             {"vocab", vocab},
+            {"decode", decode},
             {"scale", scale},               {"d_model", d_model},
             {"layers", layers},             {"heads", heads},
             {"d_ff", d_ff},                 {"pretrain_steps", pretrain_steps},
             {"sft_steps", sft_steps},       {"rft_steps", rft_steps},
+            {"cl_base_sft_steps", cl_base_sft_steps}, {"cl_base_rft_steps", cl_base_rft_steps},
             {"cl_sft_steps", cl_sft_steps}, {"cl_rft_steps", cl_rft_steps},
             {"batch", batch},               {"lr", lr},
             {"rft_batch", rft_batch},       {"group", group},
@@ -122,6 +127,9 @@ struct TrainerOptions {
     positive(execute, "execute");
     if (execute > horizon) throw cli::UsageError("--execute must not exceed --horizon");
     positive(stride, "stride");
+    if (decode != "pad_or_truncate" && decode != "strict") {
+      throw cli::UsageError("--decode must be 'pad_or_truncate' or 'strict', got '" + decode + "'");
+    }
     positive(vocab, "vocab");
     positive(d_model, "d-model");
     positive(layers, "layers");
@@ -131,6 +139,8 @@ struct TrainerOptions {
     non_negative(pretrain_steps, "pretrain-steps");
     non_negative(sft_steps, "sft-steps");
     non_negative(rft_steps, "rft-steps");
+    non_negative(cl_base_sft_steps, "cl-base-sft-steps");
+    non_negative(cl_base_rft_steps, "cl-base-rft-steps");
     non_negative(cl_sft_steps, "cl-sft-steps");
     non_negative(cl_rft_steps, "cl-rft-steps");
     positive(batch, "batch");
@@ -197,18 +207,18 @@ inline constexpr std::string_view kTrainerUsage =
     "plots); a killed run restarted with the same command continues from its last checkpoint.\n"
     "\n"
     "Settings (reduced defaults; --protocol full sets demos 50, cl-base-demos 50, episodes 50,\n"
-    "pretrain-demos 20 and longer training): tasks, pretrain-tasks, pretrain-demos, demos,\n"
+    "pretrain-demos 20, rft-batch 16 and longer training): tasks, pretrain-tasks, pretrain-demos, demos,\n"
     "cl-base-tasks, cl-base-demos, cl-demos, cl-replay, episodes, noise, horizon, execute,\n"
-    "stride, vocab, scale, d-model, layers, heads, d-ff, pretrain-steps, sft-steps, rft-steps,\n"
-    "cl-sft-steps, cl-rft-steps, batch, lr, rft-batch, group, temperature, iterations, rft-lr,\n"
+    "stride, decode, vocab, scale, d-model, layers, heads, d-ff, pretrain-steps, sft-steps, rft-steps,\n"
+    "cl-base-sft-steps, cl-base-rft-steps, cl-sft-steps, cl-rft-steps, batch, lr, rft-batch, group, temperature, iterations, rft-lr,\n"
     "kl, alpha, beta, omega, lambda, shards, checkpoint-every.\n";
 
 /// Parses the command line (without the program name). Throws cli::UsageError.
 inline TrainerOptions parse_options(std::span<const std::string> argv, RunFlags& flags) {
   const std::set<std::string, std::less<>> valued = {
       "out", "protocol", "suite", "tasks", "pretrain-tasks", "pretrain-demos", "demos", "cl-base-tasks",
-      "cl-base-demos", "cl-demos", "cl-replay", "episodes", "noise", "horizon", "execute", "stride", "vocab",
-      "scale", "d-model", "layers", "heads", "d-ff", "pretrain-steps", "sft-steps", "rft-steps", "cl-sft-steps",
+      "cl-base-demos", "cl-demos", "cl-replay", "episodes", "noise", "horizon", "execute", "stride", "decode", "vocab",
+      "scale", "d-model", "layers", "heads", "d-ff", "pretrain-steps", "sft-steps", "rft-steps", "cl-base-sft-steps", "cl-base-rft-steps", "cl-sft-steps",
       "cl-rft-steps", "batch", "lr", "rft-batch", "group", "temperature", "iterations", "rft-lr", "kl", "alpha",
       "beta", "omega", "lambda", "ablation", "experiments", "seed", "shards", "checkpoint-every",
       "stop-after-steps"};
@@ -224,8 +234,11 @@ inline TrainerOptions parse_options(std::span<const std::string> argv, RunFlags&
     o.pretrain_steps = 4000;
     o.sft_steps = 2000;
     o.rft_steps = 300;
+    o.cl_base_sft_steps = 2000;
+    o.cl_base_rft_steps = 300;
     o.cl_sft_steps = 600;
     o.cl_rft_steps = 100;
+    o.rft_batch = 16;
   }
   auto i = [&](const char* name, int& field) {
     const long long v = args.get_int(name, field);
@@ -237,6 +250,7 @@ inline TrainerOptions parse_options(std::span<const std::string> argv, RunFlags&
   o.pretrain_tasks = args.get("pretrain-tasks", o.pretrain_tasks);
   o.ablations = args.get("ablation", o.ablations);
   o.experiments = args.get("experiments", o.experiments);
+  o.decode = args.get("decode", o.decode);
   i("tasks", o.tasks);
   i("pretrain-demos", o.pretrain_demos);
   i("demos", o.demos);
@@ -258,6 +272,8 @@ inline TrainerOptions parse_options(std::span<const std::string> argv, RunFlags&
   i("pretrain-steps", o.pretrain_steps);
   i("sft-steps", o.sft_steps);
   i("rft-steps", o.rft_steps);
+  i("cl-base-sft-steps", o.cl_base_sft_steps);
+  i("cl-base-rft-steps", o.cl_base_rft_steps);
   i("cl-sft-steps", o.cl_sft_steps);
   i("cl-rft-steps", o.cl_rft_steps);
   i("batch", o.batch);
