@@ -73,6 +73,9 @@ void BM_BpeEncode(benchmark::State& state) {
   std::size_t i = 0;
   std::int64_t bytes = 0;
   for (auto _ : state) {
+    // Every pass over the pool starts with an empty word cache: the words a pass hits are
+    // those repeated across different texts, not those of the previous pass.
+    if (i % pool.size() == 0) scratch.clear_cache();
     const std::string& text = pool[i++ % pool.size()];
     tok.encode(text, ids, scratch);
     benchmark::DoNotOptimize(ids.data());

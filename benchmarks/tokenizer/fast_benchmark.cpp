@@ -60,6 +60,7 @@ void BM_FastEncode(benchmark::State& state) {
   lrft::core::TokenIds ids;
   std::size_t i = 0;
   for (auto _ : state) {
+    if (i % f.chunks.size() == 0) scratch.bpe.clear_cache();  // each pass starts cold (see BM_BpeEncode)
     const auto r = f.tok.encode_into(f.chunks[i++ % f.chunks.size()], ids, scratch);
     benchmark::DoNotOptimize(r);
     benchmark::DoNotOptimize(ids.data());
@@ -151,6 +152,9 @@ void BM_CompareEncode(benchmark::State& state) {
   lrft::core::TokenIds ids;
   std::size_t i = 0;
   for (auto _ : state) {
+    // Each pass over the 2000 chunks starts with an empty word cache, as the reference encodes
+    // each chunk once: hits come only from words repeated across different chunks.
+    if (i % d.chunks.size() == 0) scratch.bpe.clear_cache();
     const auto r = d.tok->encode_into(d.chunks[i++ % d.chunks.size()], ids, scratch);
     benchmark::DoNotOptimize(r);
     benchmark::DoNotOptimize(ids.data());

@@ -33,6 +33,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdint>
+#include <cstring>
 #include <filesystem>
 #include <optional>
 #include <span>
@@ -439,7 +440,12 @@ class FastTokenizer {
                                                        shape_text(shape.horizon, shape.dim) + ")");
       }
     }
-    if (!reference) {
+    // The largest code first (a loop the compiler vectorizes); the first one outside the
+    // alphabet is looked for only when there is one.
+    const char32_t* all_codes = scratch.codes.data();
+    char32_t largest = 0;
+    for (std::size_t i = 0; i < count; ++i) largest = std::max(largest, all_codes[i]);
+    if (!reference && static_cast<std::int64_t>(largest) > alphabet_top_) {
       for (std::size_t i = 0; i < count; ++i) {
         if (static_cast<std::int64_t>(scratch.codes[i]) > alphabet_top_) {
           return core::fail(core::Errc::out_of_alphabet,
@@ -496,6 +502,7 @@ class FastTokenizer {
       }
       token_code_offsets_.push_back(static_cast<std::uint32_t>(token_codes_.size()));
     }
+    token_codes_.resize(token_codes_.size() + kCopyBlock, 0);  // room for the last block copy
   }
 
   /// The code points of `ids` (all in the vocabulary) into `codes` when every token decodes
@@ -507,14 +514,22 @@ class FastTokenizer {
       if (token_whole_[i] == 0) return false;
       total += token_code_offsets_[i + 1] - token_code_offsets_[i];
     }
-    codes.resize(total);
+    // Tokens of up to kCopyBlock code points are copied as one fixed-size block (the table and
+    // `codes` have room for the overhang, which the next token or the final resize discards).
+    codes.resize(total + kCopyBlock);
     char32_t* out = codes.data();
     for (const core::TokenId id : ids) {
       const auto i = static_cast<std::size_t>(id);
       const std::uint32_t begin = token_code_offsets_[i];
-      const std::uint32_t end = token_code_offsets_[i + 1];
-      for (std::uint32_t k = begin; k < end; ++k) *out++ = token_codes_[k];
+      const std::uint32_t len = token_code_offsets_[i + 1] - begin;
+      if (len <= kCopyBlock) {
+        std::memcpy(out, token_codes_.data() + begin, kCopyBlock * sizeof(char32_t));
+      } else {
+        std::memcpy(out, token_codes_.data() + begin, len * sizeof(char32_t));
+      }
+      out += len;
     }
+    codes.resize(total);
     return true;
   }
 
@@ -522,6 +537,7 @@ class FastTokenizer {
   ProcessorConfig config_;
   TokenizerConfig tokenizer_config_;
   std::int64_t alphabet_top_ = kMaxCodePoint;
+  static constexpr std::uint32_t kCopyBlock = 8;  // code points copied per token in one block
   std::vector<char32_t> token_codes_;            // decoded code points of the tokens, concatenated
   std::vector<std::uint32_t> token_code_offsets_;  // token i: token_codes_[offsets[i], offsets[i + 1])
   std::vector<std::uint8_t> token_whole_;        // 1: token i's bytes are valid UTF-8 on their own
