@@ -145,7 +145,11 @@ inline void save_demos(const std::filesystem::path& path, std::span<const Demo> 
     d.task = r.required<std::string>("task");
     d.robot = r.required<std::string>("robot");
     d.instruction = r.required<std::string>("instruction");
-    d.seed = r.required<std::uint64_t>("seed");
+    const nlohmann::json& seed = r.at("seed");
+    if (!seed.is_number_unsigned() && !(seed.is_number_integer() && seed.get<std::int64_t>() >= 0)) {
+      throw core::FileError(file, "episodes[" + std::to_string(i) + "].seed", "expected a non-negative integer");
+    }
+    d.seed = seed.get<std::uint64_t>();
     d.success = r.required<bool>("success");
     const auto steps = r.required<std::size_t>("steps");
     const std::size_t bytes = steps * (kStateDim + kActionDim) * sizeof(double);
