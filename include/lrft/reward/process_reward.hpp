@@ -207,7 +207,7 @@ class ProcessReward {
       out.error = core::Errc::wrong_count;
       return out;
     }
-    if (!workspace.decoded.allFinite()) {
+    if (!all_finite(workspace.decoded)) {
       out.error = core::Errc::non_finite;
       return out;
     }
@@ -266,6 +266,10 @@ class ProcessReward {
   }
 
  private:
+  // Whether every value is finite, as allFinite(): x - x is 0 exactly for finite x and NaN
+  // otherwise, summed in SIMD packets (allFinite tests one value at a time).
+  static bool all_finite(const core::ActionChunk& m) { return (m.array() - m.array()).sum() == 0.0; }
+
   void check_dims(core::Index d) const {
     if (d <= 0) throw core::InvalidArgument("ProcessReward: chunks need at least one dimension");
     auto check = [&](const std::optional<std::vector<core::Index>>& dims, const char* name) {

@@ -298,7 +298,7 @@ class FastTokenizer {
       return r;
     }
     idct_ortho<double>(scratch.coeff, out);
-    if (!out.allFinite()) {
+    if (!all_finite(out)) {
       out.setZero();
       return core::fail(core::Errc::non_finite, "the decoded chunk is not finite");
     }
@@ -322,7 +322,7 @@ class FastTokenizer {
     check_shape(shape);
     auto r = coefficients(ids, shape, scratch, options);
     if (!r) return r;
-    if (!scratch.coeff.allFinite()) return core::fail(core::Errc::non_finite, "a coefficient divided by the scale is not finite");
+    if (!all_finite(scratch.coeff)) return core::fail(core::Errc::non_finite, "a coefficient divided by the scale is not finite");
     return core::ok();
   }
 
@@ -367,6 +367,13 @@ class FastTokenizer {
   }
 
  private:
+  /// Whether every value is finite, as allFinite(): x - x is 0 exactly for finite x and NaN
+  /// otherwise, and the differences are summed in SIMD packets (allFinite tests one by one).
+  template <typename Derived>
+  static bool all_finite(const Eigen::MatrixBase<Derived>& m) {
+    return (m.array() - m.array()).sum() == 0.0;
+  }
+
   static std::string shape_text(core::Index h, core::Index d) { return std::to_string(h) + " x " + std::to_string(d); }
 
   void check_shape(core::ChunkShape shape) const {
