@@ -6,6 +6,10 @@
 # Reference tests compare against the real reference implementations (scipy/numpy through
 # /usr/bin/python3, Hugging Face tokenizers from npm); slow tests are left out of the default
 # run of scripts/test (scripts/test --slow runs them).
+#
+# The asan preset builds each binary as a unity build (up to 8 test files per translation unit),
+# so file-local helpers of two test files of one layer must not share a name, even inside
+# anonymous namespaces.
 
 find_package(GTest REQUIRED)
 include(GoogleTest)
@@ -106,6 +110,7 @@ if(TARGET lrft::ceres)
   target_compile_definitions(lrft_odr_test PRIVATE LRFT_ODR_WITH_CERES=1)
 endif()
 lrft_project_target(lrft_odr_test)
+set_target_properties(lrft_odr_test PROPERTIES UNITY_BUILD OFF)  # its point is two translation units
 add_test(NAME odr.two_translation_units COMMAND lrft_odr_test)
 set_tests_properties(odr.two_translation_units PROPERTIES LABELS "packaging")
 
