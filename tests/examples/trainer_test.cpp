@@ -297,19 +297,19 @@ TEST_F(TrainerRun, TheSameCommandTwiceGivesByteIdenticalResults) {
 TEST_F(TrainerRun, AStoppedRunResumesToTheSameResults) {
   TempDir other;
   const auto out = other.path() / "run";
-  // Stop inside pretraining (after a mid-stage checkpoint at step 2, stop at 3), then inside
-  // later stages, until the run completes.
+  // Stop every 7 optimizer steps (inside multi-task SFT, the ablation's RFT, a continual SFT
+  // stage and a continual RFT stage: each stop is mid-stage), until the run completes.
   int stops = 0;
   for (;;) {
     try {
-      (void)run_tiny(out, 3);
+      (void)run_tiny(out, 7);
       break;
     } catch (const StopRequested&) {
       ++stops;
       ASSERT_LT(stops, 40);
     }
   }
-  EXPECT_GT(stops, 3);
+  EXPECT_GE(stops, 4);
   EXPECT_EQ(read(out / "results.json"), read(run_dir() / "results.json"));
 }
 
