@@ -98,15 +98,17 @@ inline std::string header(double w, double h, const std::string& title) {
     svg += detail::fmt("<line x1=\"%.1f\" y1=\"%.1f\" x2=\"%.1f\" y2=\"%.1f\" stroke=\"#ddd\"/>\n", left, y, left + plot_w, y);
     svg += detail::fmt("<text x=\"%.1f\" y=\"%.1f\" text-anchor=\"end\">%.2f</text>\n", left - 4, y + 4, v);
   }
-  const char* keys[] = {"total", "qacr", "ctar", "fcr", "validity"};
-  const char* colors[] = {"#000000", "#1f77b4", "#d62728", "#2ca02c", "#bbbbbb"};
+  // Validity first, so that FCR (equal to it for the process reward) is drawn over it.
+  const char* keys[] = {"validity", "total", "qacr", "ctar", "fcr"};
+  const char* colors[] = {"#bbbbbb", "#000000", "#1f77b4", "#d62728", "#2ca02c"};
   for (std::size_t k = 0; k < 5; ++k) {
     std::string points;
     for (std::size_t i = 0; i < rows.size(); ++i) {
       const double v = std::clamp(rows[i].value(keys[k], 0.0), 0.0, y_max);
       points += detail::fmt("%.1f,%.1f ", left + plot_w * static_cast<double>(i) / n, top + plot_h - plot_h * v / y_max);
     }
-    svg += std::string("<polyline fill=\"none\" stroke-width=\"1.5\" stroke=\"") + colors[k] + "\" points=\"" + points + "\"/>\n";
+    svg += std::string("<polyline fill=\"none\" stroke-width=\"") + (k == 0 ? "4" : "1.5") + "\" stroke=\"" + colors[k] +
+           "\" points=\"" + points + "\"/>\n";
     const double y = top + 14 + 16 * static_cast<double>(k);
     svg += detail::fmt("<line x1=\"%.1f\" y1=\"%.1f\" x2=\"%.1f\" y2=\"%.1f\" ", left + plot_w + 10, y - 4, left + plot_w + 26, y - 4) +
            "stroke=\"" + colors[k] + "\" stroke-width=\"2\"/>\n";
