@@ -339,12 +339,7 @@ class ProcessReward {
     }
     m.reject_unknown();
   }
-  reader.reject_unknown();
-  try {
-    o.validate();
-  } catch (const core::InvalidArgument& e) {
-    throw core::FileError(source, "", e.what());
-  }
+  reader.finish([&] { o.validate(); });
   return o;
 }
 
