@@ -4,6 +4,8 @@
 
 #include <gtest/gtest.h>
 
+#include <limits>
+
 namespace lrft::core {
 namespace {
 
@@ -51,6 +53,15 @@ TEST(JsonObjectReader, IntegralFloatsAreIntegers) {
   JsonObjectReader r(j, "f");
   EXPECT_EQ(r.required<int>("a"), 3);
   EXPECT_THROW((void)r.required<std::uint8_t>("b"), FileError);
+}
+
+TEST(JsonObjectReader, UnsignedFieldsTakeTheirWholeRange) {
+  const auto j = nlohmann::json::parse(R"({"seed": 18446744073709551615, "small": 4294967296})");
+  JsonObjectReader r(j, "f");
+  EXPECT_EQ(r.required<std::uint64_t>("seed"), std::numeric_limits<std::uint64_t>::max());
+  EXPECT_THROW((void)r.required<std::int64_t>("seed"), FileError);
+  EXPECT_THROW((void)r.required<std::uint32_t>("small"), FileError);
+  EXPECT_EQ(r.required<std::uint64_t>("small"), 4294967296ULL);
 }
 
 TEST(JsonObjectReader, RejectsUnknownKeys) {

@@ -188,6 +188,12 @@ class JsonObjectReader {
       }
       if (value.is_number_unsigned()) {
         const auto u = value.get<unsigned long long>();
+        if constexpr (std::is_unsigned_v<T>) {  // the whole range, up to 2^64 - 1 for uint64
+          if (u > static_cast<unsigned long long>(std::numeric_limits<T>::max())) {
+            fail_type(field, "an integer in range", value);
+          }
+          return static_cast<T>(u);
+        }
         if (u > static_cast<unsigned long long>(std::numeric_limits<long long>::max())) {
           fail_type(field, "an integer in range", value);
         }
