@@ -11,7 +11,7 @@
 #include <lrft/core/errors.hpp>
 #include <lrft/tokenizer/fast.hpp>
 
-// --- scale tuning (engineer "tune"): `lrft fit --tune-scales`, logic in cli/scale_tuning.hpp ---
+// --- scale tuning: `lrft fit --tune-scales`, logic in cli/scale_tuning.hpp ---
 #if defined(LRFT_CLI_WITH_CERES)
 #include "cli/scale_tuning.hpp"
 #endif
@@ -182,7 +182,7 @@ inline int run_fit(std::span<const std::string> argv, Io io) {
     const FitCommandOptions options = parse_fit_options(args);
     const auto start = std::chrono::steady_clock::now();
     const auto chunks = read_action_chunks(options.actions);
-    // --- scale tuning (engineer "tune"): --tune-scales replaces --scale, see cli/scale_tuning.hpp ---
+    // --- scale tuning: --tune-scales replaces --scale, see cli/scale_tuning.hpp ---
 #if defined(LRFT_CLI_WITH_CERES)
     if (const ScaleTuningOptions tuning = parse_scale_tuning_options(args); tuning.tune) {
       const auto tuned = tune_scales_for_fit(tuning, chunks, options.fit, io.out);
