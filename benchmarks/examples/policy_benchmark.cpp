@@ -153,20 +153,18 @@ void set_threads(int threads, TransformerPolicy<float>& policy) {
   policy.set_threads(threads);
 }
 
-// One forward + backward pass of the cross-entropy: args {batch, completion length, layers, threads}.
-void BM_TrainForwardBackward(benchmark::State& state) {
-  const Index batch = state.range(0), length = state.range(1), layers = state.range(2);
-  const int threads = static_cast<int>(state.range(3));
-  const PolicyConfig config = bench_config(layers);
-  TransformerPolicy<float> policy(config, 1);
-  set_threads(threads, policy);
+// Times `pass(batch, gradient)` (one cross-entropy forward + backward, returning the loss) over
+// a pool of batches, after one warm-up pass that first touches the scratch buffers, and sets the
+// tokens/s and FLOP counters of a training pass.
+template <typename Pass>
+void time_training_pass(benchmark::State& state, const PolicyConfig& config, Index batch, Index length,
+                        Pass&& pass) {
   const TrainingPool pool(config, batch, length, 4);
-  Tape<float> tape;
   Eigen::VectorXf gradient;
-  (void)policy.cross_entropy(pool.batches[0], &gradient, tape);  // warm-up: first touch of the tape
+  (void)pass(pool.batches[0], gradient);
   std::size_t i = 0;
   for (auto _ : state) {
-    float loss = policy.cross_entropy(pool.batches[i++ % pool.batches.size()], &gradient, tape);
+    float loss = pass(pool.batches[i++ % pool.batches.size()], gradient);
     benchmark::DoNotOptimize(loss);
     benchmark::DoNotOptimize(gradient.data());
     benchmark::ClobberMemory();
@@ -174,6 +172,19 @@ void BM_TrainForwardBackward(benchmark::State& state) {
   using benchmark::Counter;
   state.counters["tokens/s"] = Counter(static_cast<double>(batch * length), Counter::kIsIterationInvariantRate);
   set_flop_counters(state, 3.0 * forward_flops(config, batch, length));
+}
+
+// One forward + backward pass of the cross-entropy: args {batch, completion length, layers, threads}.
+void BM_TrainForwardBackward(benchmark::State& state) {
+  const Index batch = state.range(0), length = state.range(1), layers = state.range(2);
+  const int threads = static_cast<int>(state.range(3));
+  const PolicyConfig config = bench_config(layers);
+  TransformerPolicy<float> policy(config, 1);
+  set_threads(threads, policy);
+  Tape<float> tape;
+  time_training_pass(state, config, batch, length, [&](const auto& seqs, Eigen::VectorXf& gradient) {
+    return policy.cross_entropy(seqs, &gradient, tape);
+  });
 }
 BENCHMARK(BM_TrainForwardBackward)
     ->ArgNames({"B", "L", "layers", "threads"})
@@ -193,21 +204,10 @@ void BM_TrainDataParallel(benchmark::State& state) {
   const int shards = static_cast<int>(state.range(3));
   const PolicyConfig config = bench_config(layers);
   TransformerPolicy<float> policy(config, 1);
-  const TrainingPool pool(config, batch, length, 4);
   ShardedTape<float> tapes;
-  Eigen::VectorXf gradient;
-  (void)data_parallel_cross_entropy(policy, std::span(pool.batches[0]), &gradient, tapes, shards);  // warm-up
-  std::size_t i = 0;
-  for (auto _ : state) {
-    float loss = data_parallel_cross_entropy(policy, std::span(pool.batches[i++ % pool.batches.size()]),
-                                             &gradient, tapes, shards);
-    benchmark::DoNotOptimize(loss);
-    benchmark::DoNotOptimize(gradient.data());
-    benchmark::ClobberMemory();
-  }
-  using benchmark::Counter;
-  state.counters["tokens/s"] = Counter(static_cast<double>(batch * length), Counter::kIsIterationInvariantRate);
-  set_flop_counters(state, 3.0 * forward_flops(config, batch, length));
+  time_training_pass(state, config, batch, length, [&](const auto& seqs, Eigen::VectorXf& gradient) {
+    return data_parallel_cross_entropy(policy, std::span(seqs), &gradient, tapes, shards);
+  });
 }
 BENCHMARK(BM_TrainDataParallel)
     ->ArgNames({"B", "L", "layers", "shards"})
