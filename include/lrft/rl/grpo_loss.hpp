@@ -25,12 +25,14 @@
 #include "lrft/core/errors.hpp"
 #include "lrft/core/result.hpp"
 #include "lrft/core/types.hpp"
+#include "lrft/rl/detail/packet_exp.hpp"
 #include "lrft/rl/grpo_options.hpp"
 
 #include <Eigen/Core>
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
 #include <optional>
 #include <span>
 #include <string>
@@ -142,15 +144,59 @@ core::Result<void> locate_non_finite(const GrpoBatch<Scalar>& b, core::Index i, 
 #pragma GCC diagnostic ignored "-Wignored-attributes"
 #endif
 
-/// One lane group of the fused token-ratio kernel: everything of one packet of tokens in
-/// registers (Eigen's vectorized exp), the gradient stored, the sums accumulated. kSign is the
-/// sign of the row's advantage. kAllOn: every lane is a completion token (`on` is not read), so
-/// the selects by `on` are dropped; the values are those of the general kernel with `on` all true.
-template <KlKind Kind, int kSign, bool kAllOn, typename Scalar, typename Packet>
+/// exp of a packet: packet_exp for double (no division; Eigen's pexp for double divides once
+/// per packet), Eigen's pexp for float (already a polynomial).
+template <typename Scalar, typename Packet>
+EIGEN_STRONG_INLINE Packet token_exp(const Packet& x) {
+  if constexpr (std::is_same_v<Scalar, double>) {
+    return packet_exp(x);
+  } else {
+    return Eigen::internal::pexp(x);
+  }
+}
+
+/// The per-row constants of the token kernel, as packets.
+template <typename Packet>
+struct TokenRowConsts {
+  Packet sgn_bound;    ///< s * (1 + clip_high) for A > 0, s * (1 - clip_low) for A < 0; s = sign(A).
+  Packet sgn;          ///< s = +1 or -1 (+1 for A = 0).
+  Packet neg_abs_adv;  ///< -|A|.
+  Packet w;            ///< The token weight of the row in the aggregation.
+  Packet w_beta;       ///< w * kl_coef.
+};
+
+/// The sums of the token kernel: `pg` and `k` per row, the others over the whole batch.
+template <typename Packet>
+struct TokenSums {
+  Packet pg;       ///< Row: sum of the clipped surrogate terms.
+  Packet k;        ///< Row: sum of the KL estimator.
+  Packet check;    ///< Batch: sum of logp - old_logp (and ref - logp where k cannot carry it).
+  Packet clipped;  ///< Batch: count of clipped tokens.
+  Packet policy;   ///< Batch: sum of w * pg over rows.
+  Packet kl_w;     ///< Batch: sum of w * k over rows.
+  Packet kl;       ///< Batch: sum of k over rows.
+};
+
+/// Whether the KL estimator's value is non-finite whenever ref - logp is (k1, k2, k3, abs: NaN
+/// or infinite in, NaN or infinite out), so that the sum of k also checks ref and logp.
+template <KlKind Kind>
+inline constexpr bool kKlCarriesCheck = Kind == KlKind::k1 || Kind == KlKind::k2 || Kind == KlKind::k3 ||
+                                        Kind == KlKind::abs;
+
+/// One packet of tokens of the fused token-ratio kernel: everything in registers (no
+/// division: packet_exp), the gradient returned in `grad`, the sums accumulated. kPolicy: the
+/// row's advantage is not 0 (with A = 0 the surrogate and its gradient are 0 and are skipped).
+/// kAllOn: every lane is a completion token (`on` is not read), so the selects by `on` are
+/// dropped; the values are those of the general kernel with `on` all true.
+///
+/// With s = sign(A) and b the active clip bound (1 + clip_high for A > 0, 1 - clip_low for
+/// A < 0), the sign-specialised formulas -A min(ratio, b) (A > 0) and -A max(ratio, b) (A < 0)
+/// are both -|A| min(s ratio, s b), bit for bit (negation is exact), and the gradient flows
+/// (the unclipped term is the minimum) exactly where s ratio <= s b; it is then -A ratio, which
+/// is the surrogate's value itself. So one branch-free kernel serves both signs.
+template <KlKind Kind, bool kPolicy, bool kAllOn, typename Scalar, typename Packet>
 EIGEN_STRONG_INLINE void token_packet(const Packet& lp, const Packet& old, const Packet& ref, const Packet& on,
-                                      const Packet& adv, const Packet& lo, const Packet& hi, const Packet& w,
-                                      const Packet& w_beta, Packet& check, Packet& pg_sum, Packet& k_sum,
-                                      Packet& clipped, Packet& grad) {
+                                      const TokenRowConsts<Packet>& c, TokenSums<Packet>& s, Packet& grad) {
   namespace ei = Eigen::internal;
   const Packet zero = ei::pzero(lp);
   const Packet one = ei::pset1<Packet>(Scalar(1));
@@ -161,35 +207,21 @@ EIGEN_STRONG_INLINE void token_packet(const Packet& lp, const Packet& old, const
       return ei::pselect(on, x, zero);
     }
   };
-  // A NaN or infinity at a completion token makes this running sum non-finite.
-  Packet inputs = ei::padd(lp, old);
-  if constexpr (Kind != KlKind::none) inputs = ei::padd(inputs, ref);
-  check = ei::padd(check, keep(inputs));
-  Packet dpg = zero;
-  if constexpr (kSign != 0) {
-    const Packet ratio = ei::pexp(ei::psub(lp, old));
-    const Packet neg_adv_ratio = ei::pnegate(ei::pmul(adv, ratio));
-    Packet pg;
-    Packet flow;
-    Packet clip;
-    if constexpr (kSign > 0) {
-      pg = ei::pnegate(ei::pmul(adv, ei::pmin(ratio, hi)));
-      flow = ei::pcmp_le(ratio, hi);
-      clip = ei::pcmp_lt(hi, ratio);
-    } else {
-      pg = ei::pnegate(ei::pmul(adv, ei::pmax(ratio, lo)));
-      flow = ei::pcmp_le(lo, ratio);
-      clip = ei::pcmp_lt(ratio, lo);
-    }
-    dpg = ei::pselect(flow, neg_adv_ratio, zero);
-    pg_sum = ei::padd(pg_sum, keep(pg));
-    if constexpr (kAllOn) {
-      clipped = ei::padd(clipped, ei::pselect(clip, one, zero));
-    } else {
-      clipped = ei::padd(clipped, ei::pselect(ei::pand(on, clip), one, zero));
-    }
+  // A NaN or infinity in logp or old_logp at a completion token makes this running sum
+  // non-finite (and one in ref_logp or logp makes k's sum non-finite, or the diff's).
+  const Packet log_ratio = ei::psub(lp, old);
+  s.check = ei::padd(s.check, keep(log_ratio));
+  Packet total = zero;
+  if constexpr (kPolicy) {
+    const Packet ratio = token_exp<Scalar>(log_ratio);
+    const Packet signed_ratio = ei::pmul(c.sgn, ratio);
+    const Packet pg = ei::pmul(c.neg_abs_adv, ei::pmin(signed_ratio, c.sgn_bound));
+    const Packet flow = ei::pcmp_le(signed_ratio, c.sgn_bound);
+    s.pg = ei::padd(s.pg, keep(pg));
+    // flow is all bits set or all clear per lane: the ands are selects by it.
+    s.clipped = ei::padd(s.clipped, keep(ei::pandnot(one, flow)));
+    total = ei::pmul(c.w, ei::pand(flow, pg));
   }
-  Packet total = ei::pmul(w, dpg);
   if constexpr (Kind != KlKind::none) {
     const Packet diff = ei::psub(ref, lp);
     Packet k;
@@ -201,13 +233,14 @@ EIGEN_STRONG_INLINE void token_packet(const Packet& lp, const Packet& old, const
       k = ei::pmul(ei::pset1<Packet>(Scalar(0.5)), ei::pmul(diff, diff));
       dk = ei::pnegate(diff);
     } else if constexpr (Kind == KlKind::k3) {
-      const Packet e = ei::pexp(diff);
+      const Packet e = token_exp<Scalar>(diff);
       k = ei::psub(ei::psub(e, diff), one);
       dk = ei::psub(one, e);
     } else if constexpr (Kind == KlKind::low_var_kl) {
-      const Packet c = ei::pmin(ei::pmax(diff, ei::pset1<Packet>(Scalar(-20))), ei::pset1<Packet>(Scalar(20)));
-      const Packet e = ei::pexp(c);
-      const Packet raw = ei::psub(ei::psub(e, c), one);
+      s.check = ei::padd(s.check, keep(diff));
+      const Packet cl = ei::pmin(ei::pmax(diff, ei::pset1<Packet>(Scalar(-20))), ei::pset1<Packet>(Scalar(20)));
+      const Packet e = token_exp<Scalar>(cl);
+      const Packet raw = ei::psub(ei::psub(e, cl), one);
       k = ei::pmin(ei::pmax(raw, ei::pset1<Packet>(Scalar(-10))), ei::pset1<Packet>(Scalar(10)));
       const Packet inside = ei::pand(ei::pcmp_le(ei::pabs(diff), ei::pset1<Packet>(Scalar(20))),
                                      ei::pcmp_le(ei::pabs(raw), ei::pset1<Packet>(Scalar(10))));
@@ -218,88 +251,83 @@ EIGEN_STRONG_INLINE void token_packet(const Packet& lp, const Packet& old, const
       const Packet negative = ei::pcmp_lt(diff, zero);
       dk = ei::psub(ei::pselect(negative, one, zero), ei::pselect(positive, one, zero));
     }
-    k_sum = ei::padd(k_sum, keep(k));
-    total = ei::padd(total, ei::pmul(w_beta, dk));
+    s.k = ei::padd(s.k, keep(k));
+    total = ei::pmadd(c.w_beta, dk, total);
   }
   grad = keep(total);
 }
 
 /// One completion (row i) of the loss with token ratios, fused into one pass over its tokens.
-/// Tokens [0, on_until) are all completion tokens and [off_from, T) all padding (known from the
-/// mask: a prefix of ones): their packets skip the selects, or are skipped, which leaves every
-/// sum and gradient exactly as the general kernel computes them (adding +0 changes no sum, as
-/// the sums start at +0 and so are never -0).
-template <KlKind Kind, int kSign, typename Scalar>
-core::Result<void> token_row(const GrpoBatch<Scalar>& b, core::Index i, Scalar w, const GrpoOptions& o, Scalar* grad,
-                             LossSums& sums, core::Index on_until, core::Index off_from) {
+/// When its mask is a prefix of ones of length `count` (`prefix`), the packets below count are
+/// all on (no selects), at most one packet is mixed, and the padding packets are skipped (their
+/// gradient is zeroed up front); otherwise every packet takes the general kernel. Either way
+/// every sum and gradient is exactly what the general kernel computes (adding +0 changes no
+/// sum, as the sums start at +0 and so are never -0).
+template <KlKind Kind, bool kPolicy, typename Scalar, typename Packet>
+EIGEN_STRONG_INLINE void token_row(const GrpoBatch<Scalar>& b, core::Index i, const TokenRowConsts<Packet>& c,
+                                   Scalar* grad, TokenSums<Packet>& sums, core::Index count, bool prefix) {
   namespace ei = Eigen::internal;
-  using Packet = typename ei::packet_traits<Scalar>::type;
-  constexpr core::Index kLanes = ei::packet_traits<Scalar>::size;
+  constexpr core::Index kLanes = ei::unpacket_traits<Packet>::size;
   const core::Index t_count = b.logp.cols();
   const Scalar* lp_row = b.logp.row(i).data();
   const Scalar* old_row = b.old_logp.row(i).data();
   const Scalar* ref_row = Kind == KlKind::none ? nullptr : b.ref_logp.row(i).data();
   const Scalar* m_row = b.mask.row(i).data();
-  const Packet adv = ei::pset1<Packet>(b.advantages[static_cast<std::size_t>(i)]);
-  const Packet lo = ei::pset1<Packet>(Scalar(1) - static_cast<Scalar>(o.clip_low));
-  const Packet hi = ei::pset1<Packet>(Scalar(1) + static_cast<Scalar>(o.clip_high));
-  const Packet wp = ei::pset1<Packet>(w);
-  const Packet w_beta = ei::pset1<Packet>(w * static_cast<Scalar>(o.kl_coef));
   const Packet one = ei::pset1<Packet>(Scalar(1));
-  Packet check = ei::pset1<Packet>(Scalar(0));
-  Packet pg_sum = check, k_sum = check, clipped = check, g = check;
-  Packet ref = check;
+  const Packet zero = ei::pzero(one);
+  // A local copy, so that the running sums stay in registers (`sums` is reached by reference).
+  TokenSums<Packet> s = sums;
+  s.pg = zero;
+  s.k = zero;
+  Packet g = zero;
+  Packet ref = zero;
   core::Index t = 0;
-  for (; t + kLanes <= on_until; t += kLanes) {
-    if constexpr (Kind != KlKind::none) ref = ei::ploadu<Packet>(ref_row + t);
-    token_packet<Kind, kSign, true, Scalar>(ei::ploadu<Packet>(lp_row + t), ei::ploadu<Packet>(old_row + t), ref, one,
-                                            adv, lo, hi, wp, w_beta, check, pg_sum, k_sum, clipped, g);
-    if (grad != nullptr) ei::pstoreu(grad + t, g);
-  }
-  for (; t + kLanes <= t_count; t += kLanes) {
-    if (t >= off_from) {
-      if (grad != nullptr) ei::pstoreu(grad + t, ei::pset1<Packet>(Scalar(0)));
-      continue;
-    }
-    if constexpr (Kind != KlKind::none) ref = ei::ploadu<Packet>(ref_row + t);
-    token_packet<Kind, kSign, false, Scalar>(ei::ploadu<Packet>(lp_row + t), ei::ploadu<Packet>(old_row + t), ref,
-                                             ei::pcmp_eq(ei::ploadu<Packet>(m_row + t), one), adv, lo, hi, wp, w_beta,
-                                             check, pg_sum, k_sum, clipped, g);
-    if (grad != nullptr) ei::pstoreu(grad + t, g);
-  }
-  if (t < t_count) {  // the tail, padded with masked-out lanes
-    alignas(64) Scalar lp_tail[kLanes] = {}, old_tail[kLanes] = {}, ref_tail[kLanes] = {}, m_tail[kLanes] = {},
-                       g_tail[kLanes] = {};
-    const core::Index n = t_count - t;
-    for (core::Index k = 0; k < n; ++k) {
-      lp_tail[k] = lp_row[t + k];
-      old_tail[k] = old_row[t + k];
-      if constexpr (Kind != KlKind::none) ref_tail[k] = ref_row[t + k];
-      m_tail[k] = m_row[t + k];
-    }
-    token_packet<Kind, kSign, false, Scalar>(ei::pload<Packet>(lp_tail), ei::pload<Packet>(old_tail),
-                                      ei::pload<Packet>(ref_tail), ei::pcmp_eq(ei::pload<Packet>(m_tail), one), adv,
-                                      lo, hi, wp, w_beta, check, pg_sum, k_sum, clipped, g);
-    ei::pstore(g_tail, g);
+  core::Index general_end = t_count;
+  if (prefix) {
     if (grad != nullptr) {
-      for (core::Index k = 0; k < n; ++k) grad[t + k] = g_tail[k];
+      core::Index z = 0;
+      for (; z + kLanes <= t_count; z += kLanes) ei::pstoreu(grad + z, zero);
+      for (; z < t_count; ++z) grad[z] = Scalar(0);
+    }
+    for (; t + kLanes <= count; t += kLanes) {
+      if constexpr (Kind != KlKind::none) ref = ei::ploadu<Packet>(ref_row + t);
+      token_packet<Kind, kPolicy, true, Scalar>(ei::ploadu<Packet>(lp_row + t), ei::ploadu<Packet>(old_row + t), ref,
+                                                one, c, s, g);
+      if (grad != nullptr) ei::pstoreu(grad + t, g);
+    }
+    general_end = count;
+  }
+  for (; t < general_end; t += kLanes) {
+    if (t + kLanes <= t_count) {
+      if constexpr (Kind != KlKind::none) ref = ei::ploadu<Packet>(ref_row + t);
+      token_packet<Kind, kPolicy, false, Scalar>(ei::ploadu<Packet>(lp_row + t), ei::ploadu<Packet>(old_row + t), ref,
+                                                 ei::pcmp_eq(ei::ploadu<Packet>(m_row + t), one), c, s, g);
+      if (grad != nullptr) ei::pstoreu(grad + t, g);
+    } else {  // the tail, padded with masked-out lanes
+      alignas(64) Scalar lp_tail[kLanes] = {}, old_tail[kLanes] = {}, ref_tail[kLanes] = {}, m_tail[kLanes] = {},
+                         g_tail[kLanes] = {};
+      const core::Index n = t_count - t;
+      for (core::Index k = 0; k < n; ++k) {
+        lp_tail[k] = lp_row[t + k];
+        old_tail[k] = old_row[t + k];
+        if constexpr (Kind != KlKind::none) ref_tail[k] = ref_row[t + k];
+        m_tail[k] = m_row[t + k];
+      }
+      token_packet<Kind, kPolicy, false, Scalar>(ei::pload<Packet>(lp_tail), ei::pload<Packet>(old_tail),
+                                                 ei::pload<Packet>(ref_tail),
+                                                 ei::pcmp_eq(ei::pload<Packet>(m_tail), one), c, s, g);
+      ei::pstore(g_tail, g);
+      if (grad != nullptr) {
+        for (core::Index k = 0; k < n; ++k) grad[t + k] = g_tail[k];
+      }
     }
   }
-  if (!std::isfinite(ei::predux(check))) {  // (huge finite values can overflow: locate decides)
-    if (auto r = locate_non_finite(b, i, Kind != KlKind::none); !r) return r;
-  }
-  const Scalar pg = ei::predux(pg_sum);
-  const Scalar k = ei::predux(k_sum);
-  sums.policy += static_cast<double>(w * pg);
-  sums.kl += static_cast<double>(k);
-  sums.loss += static_cast<double>(w * pg) + static_cast<double>(w * static_cast<Scalar>(o.kl_coef) * k);
-  sums.clipped += static_cast<double>(ei::predux(clipped));
-  return core::ok();
+  s.policy = ei::pmadd(c.w, s.pg, s.policy);
+  s.kl_w = ei::pmadd(c.w, s.k, s.kl_w);
+  s.kl = ei::padd(s.kl, s.k);
+  sums = s;
 }
 
-#if defined(__GNUC__) && !defined(__clang__)
-#pragma GCC diagnostic pop
-#endif
 
 /// One completion (row i) of the loss with one ratio per completion (importance "sequence" or
 /// "sequence_mean"): adds to `sums`, writes the row of the gradient when `grad` is not null.
@@ -392,8 +420,42 @@ void throw_bad_mask_value(const GrpoBatch<Scalar>& b, core::Index i) {
   }
 }
 
-/// Mask row i in one vectorized pass: its token count, and whether it is a prefix of ones
-/// (never rising from 0 to 1). Throws like the batch check on a value other than 0 or 1.
+/// The rows of the loss with one ratio per completion (sequence_row), in order.
+template <KlKind Kind, typename Scalar>
+core::Result<GrpoLoss<Scalar>> sequence_rows(const GrpoBatch<Scalar>& b, const GrpoOptions& o, Scalar* grad,
+                                             core::Index grad_stride, Scalar total, core::Index max_len) {
+  const core::Index rows = b.logp.rows();
+  const auto n_rows = static_cast<Scalar>(rows);
+  Scalar constant_weight = 0;
+  switch (o.loss_type) {
+    case LossType::grpo: break;
+    case LossType::bnpo: constant_weight = Scalar(1) / std::max(Scalar(1), total); break;
+    case LossType::dr_grpo: constant_weight = Scalar(1) / (n_rows * static_cast<Scalar>(max_len)); break;
+    case LossType::dapo:
+      constant_weight = Scalar(1) / b.num_items_in_batch.value_or(std::max(Scalar(1), total));
+      break;
+  }
+  LossSums sums;
+  for (core::Index i = 0; i < rows; ++i) {
+    const Scalar len = b.mask.row(i).sum();
+    const Scalar w = o.loss_type == LossType::grpo ? Scalar(1) / (n_rows * std::max(Scalar(1), len))
+                                                   : constant_weight;
+    Scalar* grad_row = grad == nullptr ? nullptr : grad + i * grad_stride;
+    const core::Result<void> done =
+        sequence_row<Kind>(b, i, w, len, o, o.importance == ImportanceLevel::sequence_mean, grad_row, sums);
+    if (!done) return core::fail(done.error().code, done.error().message);
+  }
+  GrpoLoss<Scalar> out;
+  out.loss = static_cast<Scalar>(sums.loss);
+  out.policy_loss = static_cast<Scalar>(sums.policy);
+  out.tokens = static_cast<core::Index>(total);
+  out.kl = static_cast<Scalar>(sums.kl / std::max(1.0, static_cast<double>(total)));
+  out.clip_fraction = static_cast<Scalar>(sums.clipped / static_cast<double>(rows));
+  return out;
+}
+
+/// Mask row i in one vectorized pass: its token count, and whether it is a prefix of ones.
+/// Throws like the batch check on a value other than 0 or 1.
 struct MaskRow {
   core::Index count = 0;  ///< Completion tokens.
   bool prefix = false;    ///< Ones first, then zeros only.
@@ -408,26 +470,32 @@ MaskRow analyze_mask_row(const GrpoBatch<Scalar>& b, core::Index i) {
   const Packet zero = ei::pset1<Packet>(Scalar(0));
   const Packet one = ei::pset1<Packet>(Scalar(1));
   // Sums of m, of |m (m - 1)| (0 exactly when every value is 0 or 1; NaN stays NaN) and of
-  // max(m_{t+1} - m_t, 0) (0 exactly when the row never rises).
-  Packet ones = zero, bad = zero, rises = zero;
+  // t m_t: with values 0 or 1 and c ones, the index sum is c (c - 1) / 2 exactly when the ones
+  // are tokens 0 .. c - 1 (the smallest sum of c distinct indices). All are sums of integers,
+  // exact while T^2 / 2 stays below 2^digits (checked; beyond it no row is taken as a prefix).
+  Packet ones = zero, bad = zero, index_sum = zero;
+  Packet index = ei::plset<Packet>(Scalar(0));
+  const Packet step = ei::pset1<Packet>(static_cast<Scalar>(kLanes));
   core::Index t = 0;
-  for (; t + kLanes < t_count; t += kLanes) {
+  for (; t + kLanes <= t_count; t += kLanes) {
     const Packet v = ei::ploadu<Packet>(m + t);
-    const Packet next = ei::ploadu<Packet>(m + t + 1);
     ones = ei::padd(ones, v);
     bad = ei::padd(bad, ei::pabs(ei::pmul(v, ei::psub(v, one))));
-    rises = ei::padd(rises, ei::pmax(ei::psub(next, v), zero));
+    index_sum = ei::pmadd(v, index, index_sum);
+    index = ei::padd(index, step);
   }
   Scalar count = ei::predux(ones);
   Scalar bad_sum = ei::predux(bad);
-  Scalar rise_sum = ei::predux(rises);
+  Scalar indices = ei::predux(index_sum);
   for (; t < t_count; ++t) {
     count += m[t];
     bad_sum += std::abs(m[t] * (m[t] - Scalar(1)));
-    if (t + 1 < t_count) rise_sum += std::max(m[t + 1] - m[t], Scalar(0));
+    indices += m[t] * static_cast<Scalar>(t);
   }
   if (!(bad_sum == Scalar(0))) throw_bad_mask_value(b, i);
-  return MaskRow{static_cast<core::Index>(count), rise_sum == Scalar(0)};
+  constexpr auto kExact = static_cast<double>(1ULL << std::numeric_limits<Scalar>::digits);
+  const bool exact = static_cast<double>(t_count) * static_cast<double>(t_count) < kExact;
+  return MaskRow{static_cast<core::Index>(count), exact && indices == count * (count - Scalar(1)) / Scalar(2)};
 }
 
 /// The batch check of every mask row from `first` on (used before reporting a failure of an
@@ -437,13 +505,16 @@ void check_mask_rows(const GrpoBatch<Scalar>& b, core::Index first) {
   for (core::Index i = first; i < b.mask.rows(); ++i) (void)analyze_mask_row(b, i);
 }
 
-/// The rows of the loss. `fused` (loss type grpo with token ratios): the mask was not checked
-/// up front; each row's mask is checked and counted as the row is reached, and `total` is
-/// their sum (the same sum of exact integers as the up-front pass).
-template <KlKind Kind, bool kSequence, typename Scalar>
-core::Result<GrpoLoss<Scalar>> loss_rows(const GrpoBatch<Scalar>& b, const GrpoOptions& o,
-                                         Scalar* grad, core::Index grad_stride, Scalar total,
-                                         core::Index max_len, bool fused) {
+/// The rows of the loss with token ratios, one fused pass per row (token_row), the sums kept in
+/// packets across rows and reduced once. Every row's mask is analyzed (counted, checked, found
+/// a prefix or not) as the row is reached; with `fused` (loss type grpo) nothing was checked up
+/// front and `total` is the sum of the rows' counts (the same sum of exact integers). A
+/// non-finite input is located once all rows are done, so a bad mask anywhere is reported first.
+template <KlKind Kind, typename Scalar>
+core::Result<GrpoLoss<Scalar>> token_rows(const GrpoBatch<Scalar>& b, const GrpoOptions& o, Scalar* grad,
+                                          core::Index grad_stride, Scalar total, core::Index max_len, bool fused) {
+  namespace ei = Eigen::internal;
+  using Packet = typename ei::packet_traits<Scalar>::type;
   const core::Index rows = b.logp.rows();
   const auto n_rows = static_cast<Scalar>(rows);
   Scalar constant_weight = 0;
@@ -455,60 +526,60 @@ core::Result<GrpoLoss<Scalar>> loss_rows(const GrpoBatch<Scalar>& b, const GrpoO
       constant_weight = Scalar(1) / b.num_items_in_batch.value_or(std::max(Scalar(1), total));
       break;
   }
-  LossSums sums;
+  const auto beta = static_cast<Scalar>(o.kl_coef);
+  const Scalar hi = Scalar(1) + static_cast<Scalar>(o.clip_high);
+  const Scalar lo = Scalar(1) - static_cast<Scalar>(o.clip_low);
+  const Packet zero = ei::pset1<Packet>(Scalar(0));
+  TokenSums<Packet> s{zero, zero, zero, zero, zero, zero, zero};
   Scalar counted = 0;
   for (core::Index i = 0; i < rows; ++i) {
-    MaskRow mask_row;
-    if (fused) {
-      mask_row = analyze_mask_row(b, i);
-      counted += static_cast<Scalar>(mask_row.count);
-    }
-    const Scalar len = fused ? static_cast<Scalar>(mask_row.count) : b.mask.row(i).sum();
+    const MaskRow mask_row = analyze_mask_row(b, i);
+    counted += static_cast<Scalar>(mask_row.count);
+    const auto len = static_cast<Scalar>(mask_row.count);
     const Scalar w = o.loss_type == LossType::grpo ? Scalar(1) / (n_rows * std::max(Scalar(1), len))
                                                    : constant_weight;
+    const Scalar adv = b.advantages[static_cast<std::size_t>(i)];
+    const Scalar sgn = adv < Scalar(0) ? Scalar(-1) : Scalar(1);
+    const TokenRowConsts<Packet> c{ei::pset1<Packet>(sgn * (adv < Scalar(0) ? lo : hi)), ei::pset1<Packet>(sgn),
+                                   ei::pset1<Packet>(-std::abs(adv)),
+                                   ei::pset1<Packet>(w),
+                                   ei::pset1<Packet>(w * beta)};
     Scalar* grad_row = grad == nullptr ? nullptr : grad + i * grad_stride;
-    core::Result<void> done;
-    if constexpr (kSequence) {
-      done = sequence_row<Kind>(b, i, w, len, o, o.importance == ImportanceLevel::sequence_mean, grad_row, sums);
+    if (adv == Scalar(0)) {
+      token_row<Kind, false>(b, i, c, grad_row, s, mask_row.count, mask_row.prefix);
     } else {
-      // A mask row that is a prefix of ones (mask values are 0 or 1, checked): its packets
-      // below len are all on, those from len on all off.
-      const auto count = static_cast<core::Index>(len);
-      const bool prefix = fused ? mask_row.prefix : count == 0 || b.mask.row(i).head(count).sum() == len;
-      const core::Index on_until = prefix ? count : 0;
-      const core::Index off_from = prefix ? count : b.logp.cols();
-      const Scalar adv = b.advantages[static_cast<std::size_t>(i)];
-      if (adv > Scalar(0)) {
-        done = token_row<Kind, 1>(b, i, w, o, grad_row, sums, on_until, off_from);
-      } else if (adv < Scalar(0)) {
-        done = token_row<Kind, -1>(b, i, w, o, grad_row, sums, on_until, off_from);
-      } else {
-        done = token_row<Kind, 0>(b, i, w, o, grad_row, sums, on_until, off_from);
-      }
+      token_row<Kind, true>(b, i, c, grad_row, s, mask_row.count, mask_row.prefix);
     }
-    if (!done) {
-      if (fused) check_mask_rows(b, i + 1);
-      return core::fail(done.error().code, done.error().message);
+  }
+  Scalar check = ei::predux(s.check);
+  const Scalar kl_sum = ei::predux(s.kl);
+  if constexpr (kKlCarriesCheck<Kind>) check += kl_sum;
+  if (!std::isfinite(check)) {  // (huge finite values can overflow: locate decides)
+    for (core::Index i = 0; i < rows; ++i) {
+      if (auto r = locate_non_finite(b, i, Kind != KlKind::none); !r) return core::fail(r.error().code, r.error().message);
     }
   }
   if (fused) total = counted;
+  const Scalar policy = ei::predux(s.policy);
   GrpoLoss<Scalar> out;
-  out.loss = static_cast<Scalar>(sums.loss);
-  out.policy_loss = static_cast<Scalar>(sums.policy);
+  out.loss = policy + beta * ei::predux(s.kl_w);
+  out.policy_loss = policy;
   out.tokens = static_cast<core::Index>(total);
-  out.kl = static_cast<Scalar>(sums.kl / std::max(1.0, static_cast<double>(total)));
-  out.clip_fraction = static_cast<Scalar>(
-      kSequence ? sums.clipped / static_cast<double>(rows)
-                : sums.clipped / std::max(1.0, static_cast<double>(total)));
+  out.kl = kl_sum / std::max(Scalar(1), total);
+  out.clip_fraction = ei::predux(s.clipped) / std::max(Scalar(1), total);
   return out;
 }
+
+#if defined(__GNUC__) && !defined(__clang__)
+#pragma GCC diagnostic pop
+#endif
 
 template <KlKind Kind, typename Scalar>
 core::Result<GrpoLoss<Scalar>> loss_dispatch_importance(const GrpoBatch<Scalar>& b, const GrpoOptions& o,
                                                         Scalar* grad, core::Index stride, Scalar total,
                                                         core::Index max_len, bool fused) {
-  if (o.importance == ImportanceLevel::token) return loss_rows<Kind, false>(b, o, grad, stride, total, max_len, fused);
-  return loss_rows<Kind, true>(b, o, grad, stride, total, max_len, false);
+  if (o.importance == ImportanceLevel::token) return token_rows<Kind>(b, o, grad, stride, total, max_len, fused);
+  return sequence_rows<Kind>(b, o, grad, stride, total, max_len);
 }
 
 template <typename Scalar>
