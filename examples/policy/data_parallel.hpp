@@ -97,6 +97,34 @@ Scalar data_parallel_cross_entropy(const TransformerPolicy<Scalar>& policy,
   return total_loss / total_weight;
 }
 
+/// TransformerPolicy::log_probs over `shards` shards in parallel (0: one per hardware thread, at
+/// most one per sequence): the B x L log-probabilities at `temperature` (0 past a completion's
+/// end), each shard's rows computed as one batch. Throws what log_probs throws.
+template <typename Scalar>
+typename TransformerPolicy<Scalar>::Matrix data_parallel_log_probs(const TransformerPolicy<Scalar>& policy,
+                                                                   std::span<const Sequence<Scalar>> batch,
+                                                                   Scalar temperature, ShardedTape<Scalar>& state,
+                                                                   int shards = 0) {
+  using Matrix = typename TransformerPolicy<Scalar>::Matrix;
+  if (batch.empty()) throw core::InvalidArgument("data_parallel_log_probs: empty batch");
+  Index longest = 0;
+  for (const Sequence<Scalar>& s : batch) longest = std::max(longest, static_cast<Index>(s.completion.size()));
+  const std::size_t k = std::min<std::size_t>(
+      batch.size(), static_cast<std::size_t>(shards > 0 ? shards : core::default_thread_count()));
+  state.tapes.resize(k);
+  Matrix logp = Matrix::Zero(static_cast<Index>(batch.size()), longest);
+  core::parallel_for(
+      static_cast<Index>(k),
+      [&](Index s, int) {
+        const auto [b0, b1] = detail::shard_range(batch.size(), k, static_cast<std::size_t>(s));
+        const Matrix part =
+            policy.log_probs(batch.subspan(b0, b1 - b0), temperature, state.tapes[static_cast<std::size_t>(s)]);
+        logp.block(static_cast<Index>(b0), 0, part.rows(), part.cols()) = part;
+      },
+      static_cast<int>(k));
+  return logp;
+}
+
 /// log_probs followed by backward_log_probs over `shards` shards in parallel: the gradient of
 /// sum_bj J_bj logp_bj (J_loss_logp is B x L, L the longest completion) into `gradient`; returns
 /// the B x L log-probabilities at `temperature`.

@@ -1,14 +1,19 @@
 #pragma once
 /// \file
 /// GrpoPolicy: the example transformer, its AdamW optimizer and a gradient accumulator behind
-/// the interface of lrft::rl::Policy, so that lrft::rl::grpo_step trains it unchanged.
+/// the interface of lrft::rl::BatchPolicy (hence lrft::rl::Policy), so that lrft::rl::grpo_step
+/// trains it unchanged.
 ///
-/// The concept hands over one completion at a time. backward() only records (prompt, ids,
-/// J_loss_logp); step() runs all recorded completions as one batched teacher-forced pass
-/// (in chunks of `backward_batch` sequences, split into data-parallel shards) and one backward
-/// pass, which is exact because the
-/// parameters do not change between backward() and step() and the gradient is linear in
-/// J_loss_logp. Then it clips the gradient by its global norm and takes one AdamW step.
+/// Sampling and log-probs come one completion at a time (Policy) or as a whole batch
+/// (BatchPolicy: the KV-cache sampler over `shards` data-parallel shards, and batched
+/// teacher-forced passes in chunks of `batch` sequences over `shards` shards). A completion
+/// draws only from the generator it is given, so the batched and the single calls draw the same
+/// ids (the log-probs agree to the rounding of the batched products). backward() only records
+/// (prompt, ids, J_loss_logp); step() runs all recorded completions as one batched
+/// teacher-forced pass (the same chunks and shards) and one backward pass, which is exact
+/// because the parameters do not change between backward() and step() and the gradient is
+/// linear in J_loss_logp. Then it clips the gradient by its global norm and takes one AdamW step.
+/// With a fixed shard count (not 0) the results do not depend on the machine's core count.
 ///
 /// Ids: action tokens are 0 .. action_vocab - 1 and eos is PolicyConfig::eos_id() (=
 /// action_vocab); a reward scoring these completions must use the same eos id.
@@ -35,9 +40,9 @@
 
 namespace lrft::examples::policy {
 
-/// A TransformerPolicy with its optimizer, modelling lrft::rl::Policy.
+/// A TransformerPolicy with its optimizer, modelling lrft::rl::BatchPolicy.
 ///
-/// Not thread-safe: sample() and log_probs() reuse one mutable tape.
+/// Not thread-safe: the sampling and log-prob calls reuse mutable tapes and caches.
 template <typename Scalar = float>
 class GrpoPolicy {
  public:
@@ -58,8 +63,8 @@ class GrpoPolicy {
     double max_grad_norm = 1.0;     ///< Global-norm clipping before each step (0: none).
     Index max_tokens = 0;           ///< Most sampled tokens (0: the policy's max_completion()).
     Index min_tokens = 0;           ///< eos is not sampled before this many tokens.
-    Index backward_batch = 64;      ///< Sequences per batched pass in step().
-    int shards = 0;                 ///< Data-parallel shards of that pass (0: one per core).
+    Index backward_batch = 64;      ///< Sequences per batched pass in step() and log_probs_batch().
+    int shards = 0;                 ///< Data-parallel shards of the batched passes (0: one per core).
   };
 
   /// Wraps `policy` with a fresh AdamW (weight decay on the weight matrices only).
@@ -71,16 +76,36 @@ class GrpoPolicy {
     if (options_.max_grad_norm < 0) throw core::InvalidArgument("GrpoPolicy: max_grad_norm must be >= 0");
   }
 
-  /// Draws one completion at `temperature` (see sampler.hpp; logp as rl::Policy requires).
+  /// Draws one completion at `temperature` from the stream `rng` (see sampler.hpp; logp as
+  /// rl::Policy requires).
   void sample(const Prompt& prompt, double temperature, core::Rng& rng, rl::Completion& completion) const {
-    SamplingOptions<Scalar> options;
-    options.temperature = temperature;
-    options.max_tokens = options_.max_tokens;
-    options.min_tokens = options_.min_tokens;
     const policy::Prompt<Scalar> view = prompt.view();
-    auto drawn = policy::sample(policy_, std::span(&view, 1), options, rng, &cache_);
+    auto drawn = policy::sample(policy_, std::span(&view, 1), sampling_options(temperature),
+                                std::span<core::Rng>(&rng, 1), &cache_);
     completion.ids = std::move(drawn[0].ids);
     completion.logp.assign(drawn[0].logp.begin(), drawn[0].logp.end());
+  }
+
+  /// Draws `group` completions of each prompt, completion i of prompts[i / group] from the stream
+  /// rngs[i] (rl::BatchPolicy), with the KV cache over `shards` shards in parallel.
+  void sample_batch(std::span<const Prompt> prompts, std::size_t group, double temperature,
+                    std::span<core::Rng> rngs, std::span<rl::Completion> completions) const {
+    const std::size_t n = batch_size(prompts.size(), group, "sample_batch");
+    if (rngs.size() != n || completions.size() != n) {
+      throw core::InvalidArgument("GrpoPolicy::sample_batch: " + std::to_string(n) + " completions need as many "
+                                  "generators and outputs, got " + std::to_string(rngs.size()) + " and " +
+                                  std::to_string(completions.size()));
+    }
+    if (n == 0) return;
+    std::vector<policy::Prompt<Scalar>> views;
+    views.reserve(n);
+    for (std::size_t i = 0; i < n; ++i) views.push_back(prompts[i / group].view());
+    auto drawn = policy::sample_parallel(policy_, std::span<const policy::Prompt<Scalar>>(views),
+                                         sampling_options(temperature), rngs, caches_, options_.shards);
+    for (std::size_t i = 0; i < n; ++i) {
+      completions[i].ids = std::move(drawn[i].ids);
+      completions[i].logp.assign(drawn[i].logp.begin(), drawn[i].logp.end());
+    }
   }
 
   /// Teacher-forced log-probabilities of `ids` at `temperature` into `logp` (same size).
@@ -93,6 +118,43 @@ class GrpoPolicy {
     const Sequence<Scalar> seq{prompt.view(), ids, {}};
     const auto values = policy_.log_probs(std::span(&seq, 1), static_cast<Scalar>(temperature), tape_);
     for (std::size_t t = 0; t < ids.size(); ++t) logp[t] = static_cast<double>(values(0, static_cast<Index>(t)));
+  }
+
+  /// Teacher-forced log-probabilities of the completions ids[i] of prompts[i / group] at
+  /// `temperature` into logp[i] (rl::BatchPolicy): batched passes of `backward_batch` sequences
+  /// over `shards` shards; empty completions are skipped.
+  void log_probs_batch(std::span<const Prompt> prompts, std::size_t group, std::span<const core::TokenIds> ids,
+                       double temperature, std::span<const std::span<double>> logp) const {
+    const std::size_t n = batch_size(prompts.size(), group, "log_probs_batch");
+    if (ids.size() != n || logp.size() != n) {
+      throw core::InvalidArgument("GrpoPolicy::log_probs_batch: " + std::to_string(n) + " completions need as "
+                                  "many id lists and outputs, got " + std::to_string(ids.size()) + " and " +
+                                  std::to_string(logp.size()));
+    }
+    std::vector<std::size_t> rows;
+    for (std::size_t i = 0; i < n; ++i) {
+      if (logp[i].size() != ids[i].size()) {
+        throw core::InvalidArgument("GrpoPolicy::log_probs_batch: completion " + std::to_string(i) + ": " +
+                                    std::to_string(logp[i].size()) + " outputs for " +
+                                    std::to_string(ids[i].size()) + " ids");
+      }
+      if (!ids[i].empty()) rows.push_back(i);
+    }
+    const auto chunk = static_cast<std::size_t>(options_.backward_batch);
+    std::vector<Sequence<Scalar>> batch;
+    for (std::size_t begin = 0; begin < rows.size(); begin += chunk) {
+      const std::size_t end = std::min(rows.size(), begin + chunk);
+      batch.clear();
+      for (std::size_t r = begin; r < end; ++r) batch.push_back({prompts[rows[r] / group].view(), ids[rows[r]], {}});
+      const auto values = data_parallel_log_probs<Scalar>(policy_, batch, static_cast<Scalar>(temperature),
+                                                          forward_shards_, options_.shards);
+      for (std::size_t r = begin; r < end; ++r) {
+        const std::span<double> out = logp[rows[r]];
+        for (std::size_t t = 0; t < out.size(); ++t) {
+          out[t] = static_cast<double>(values(static_cast<Index>(r - begin), static_cast<Index>(t)));
+        }
+      }
+    }
   }
 
   /// Records d loss / d logp of one completion; step() backpropagates all recorded ones.
@@ -149,6 +211,21 @@ class GrpoPolicy {
     double temperature = 1.0;
   };
 
+  // The sampler's settings at `temperature`.
+  [[nodiscard]] SamplingOptions<Scalar> sampling_options(double temperature) const {
+    SamplingOptions<Scalar> options;
+    options.temperature = temperature;
+    options.max_tokens = options_.max_tokens;
+    options.min_tokens = options_.min_tokens;
+    return options;
+  }
+
+  // prompts * group, refusing group 0.
+  static std::size_t batch_size(std::size_t prompts, std::size_t group, const char* what) {
+    if (group < 1) throw core::InvalidArgument(std::string("GrpoPolicy::") + what + ": group must be at least 1");
+    return prompts * group;
+  }
+
   // Batched backward over the recorded completions, added to gradient_.
   void flush() {
     if (pending_.empty()) return;
@@ -188,9 +265,11 @@ class GrpoPolicy {
   double last_grad_norm_ = 0.0;
   mutable Tape<Scalar> tape_;
   ShardedTape<Scalar> shards_;
+  mutable ShardedTape<Scalar> forward_shards_;
   mutable KvCache<Scalar> cache_;
+  mutable std::vector<KvCache<Scalar>> caches_;
 };
 
-static_assert(rl::Policy<GrpoPolicy<float>>, "GrpoPolicy must model lrft::rl::Policy");
+static_assert(rl::BatchPolicy<GrpoPolicy<float>>, "GrpoPolicy must model lrft::rl::BatchPolicy");
 
 }  // namespace lrft::examples::policy

@@ -63,13 +63,13 @@ struct KvCache {
 
 namespace detail {
 
-// Samples prompts[i] with the generator Rng(seed).split(first + i), reporting it to the logits
-// processor as sequence first + i.
+// Samples prompts[i] with the generator streams[i], reporting it to the logits processor as
+// sequence first + i.
 template <typename Scalar>
 std::vector<Completion<Scalar>> sample_shard(const TransformerPolicy<Scalar>& policy,
                                              std::span<const Prompt<Scalar>> prompts,
                                              const SamplingOptions<Scalar>& options,
-                                             std::uint64_t seed, Index first, KvCache<Scalar>& kv) {
+                                             std::span<core::Rng> streams, Index first, KvCache<Scalar>& kv) {
   using Matrix = Eigen::Matrix<Scalar, Eigen::Dynamic, Eigen::Dynamic>;
   const PolicyConfig& config = policy.config();
   const ParameterLayout& layout = policy.layout();
@@ -85,11 +85,11 @@ std::vector<Completion<Scalar>> sample_shard(const TransformerPolicy<Scalar>& po
     throw core::InvalidArgument("sample: min_tokens " + std::to_string(options.min_tokens) +
                                 " outside [0, max_tokens]");
   }
+  if (streams.size() != prompts.size()) {
+    throw core::InvalidArgument("sample: " + std::to_string(streams.size()) + " generators for " +
+                                std::to_string(prompts.size()) + " prompts");
+  }
   if (prompts.empty()) return {};
-  std::vector<core::Rng> streams;
-  streams.reserve(prompts.size());
-  const core::Rng base(seed);
-  for (std::size_t i = 0; i < prompts.size(); ++i) streams.push_back(base.split(static_cast<std::uint64_t>(first) + i));
 
   // The prompt pass: teacher forcing with a one-token dummy completion reads positions 0..P.
   const core::TokenId eos = static_cast<core::TokenId>(config.eos_id());
@@ -231,7 +231,30 @@ std::vector<Completion<Scalar>> sample_shard(const TransformerPolicy<Scalar>& po
   return out;
 }
 
+// The streams Rng(seed).split(i), i < n.
+inline std::vector<core::Rng> split_streams(std::uint64_t seed, std::size_t n) {
+  std::vector<core::Rng> streams;
+  streams.reserve(n);
+  const core::Rng base(seed);
+  for (std::size_t i = 0; i < n; ++i) streams.push_back(base.split(static_cast<std::uint64_t>(i)));
+  return streams;
+}
+
 }  // namespace detail
+
+/// Samples one completion per prompt, prompts[b] drawing only from `streams[b]` (one generator
+/// per prompt; their states on exit are unspecified): completion b is a function of the
+/// parameters, prompts[b] and the state of streams[b], whichever other prompts share the call,
+/// up to the rounding of the batched arithmetic. Throws InvalidArgument for a malformed prompt
+/// (naming it), options out of range or a generator count other than the prompt count.
+template <typename Scalar>
+std::vector<Completion<Scalar>> sample(const TransformerPolicy<Scalar>& policy,
+                                       std::span<const Prompt<Scalar>> prompts,
+                                       const SamplingOptions<Scalar>& options, std::span<core::Rng> streams,
+                                       KvCache<Scalar>* cache = nullptr) {
+  KvCache<Scalar> local;
+  return detail::sample_shard(policy, prompts, options, streams, 0, cache != nullptr ? *cache : local);
+}
 
 /// Samples one completion per prompt. Sequence b draws from its own stream
 /// Rng(s).split(b), s being one draw from `rng`, so the result is a function of the seed and
@@ -242,21 +265,24 @@ std::vector<Completion<Scalar>> sample(const TransformerPolicy<Scalar>& policy,
                                        std::span<const Prompt<Scalar>> prompts,
                                        const SamplingOptions<Scalar>& options, core::Rng& rng,
                                        KvCache<Scalar>* cache = nullptr) {
-  KvCache<Scalar> local;
-  const std::uint64_t seed = rng();
-  return detail::sample_shard(policy, prompts, options, seed, 0, cache != nullptr ? *cache : local);
+  std::vector<core::Rng> streams = detail::split_streams(rng(), prompts.size());
+  return sample(policy, prompts, options, std::span<core::Rng>(streams), cache);
 }
 
-/// sample() with the prompts split into `shards` shards (0: one per hardware thread) sampled in
-/// parallel, each single-threaded with its own cache from `caches`; the same result as
-/// sample() for the same `rng` state. The logits processor, if any, must be thread-safe.
+/// sample() with one generator per prompt (see above), the prompts split into `shards` shards
+/// (0: one per hardware thread) sampled in parallel, each single-threaded with its own cache
+/// from `caches`; the logits processor, if any, must be thread-safe. The shard count changes
+/// the batched arithmetic, so a fixed count gives the same result on any machine.
 template <typename Scalar>
 std::vector<Completion<Scalar>> sample_parallel(const TransformerPolicy<Scalar>& policy,
                                                 std::span<const Prompt<Scalar>> prompts,
                                                 const SamplingOptions<Scalar>& options,
-                                                core::Rng& rng, std::vector<KvCache<Scalar>>& caches,
-                                                int shards = 0) {
-  const std::uint64_t seed = rng();
+                                                std::span<core::Rng> streams,
+                                                std::vector<KvCache<Scalar>>& caches, int shards = 0) {
+  if (streams.size() != prompts.size()) {
+    throw core::InvalidArgument("sample_parallel: " + std::to_string(streams.size()) + " generators for " +
+                                std::to_string(prompts.size()) + " prompts");
+  }
   if (prompts.empty()) return {};
   const std::size_t k = std::min<std::size_t>(
       prompts.size(), static_cast<std::size_t>(shards > 0 ? shards : core::default_thread_count()));
@@ -268,7 +294,7 @@ std::vector<Completion<Scalar>> sample_parallel(const TransformerPolicy<Scalar>&
         const std::size_t b0 = prompts.size() * static_cast<std::size_t>(s) / k;
         const std::size_t b1 = prompts.size() * static_cast<std::size_t>(s + 1) / k;
         parts[static_cast<std::size_t>(s)] = detail::sample_shard(
-            policy, prompts.subspan(b0, b1 - b0), options, seed, static_cast<Index>(b0),
+            policy, prompts.subspan(b0, b1 - b0), options, streams.subspan(b0, b1 - b0), static_cast<Index>(b0),
             caches[static_cast<std::size_t>(s)]);
       },
       static_cast<int>(k));
@@ -278,6 +304,19 @@ std::vector<Completion<Scalar>> sample_parallel(const TransformerPolicy<Scalar>&
     for (auto& c : part) out.push_back(std::move(c));
   }
   return out;
+}
+
+/// sample() with the prompts split into `shards` shards (0: one per hardware thread) sampled in
+/// parallel, each single-threaded with its own cache from `caches`; the same draws as
+/// sample() for the same `rng` state. The logits processor, if any, must be thread-safe.
+template <typename Scalar>
+std::vector<Completion<Scalar>> sample_parallel(const TransformerPolicy<Scalar>& policy,
+                                                std::span<const Prompt<Scalar>> prompts,
+                                                const SamplingOptions<Scalar>& options,
+                                                core::Rng& rng, std::vector<KvCache<Scalar>>& caches,
+                                                int shards = 0) {
+  std::vector<core::Rng> streams = detail::split_streams(rng(), prompts.size());
+  return sample_parallel(policy, prompts, options, std::span<core::Rng>(streams), caches, shards);
 }
 
 }  // namespace lrft::examples::policy

@@ -127,7 +127,10 @@ TEST(GrpoStep, RewardRisesOnATablePolicy) {
   options.temperature = 1.0;
   options.num_iterations = 2;
   std::vector<double> means;
-  for (int step = 0; step < 80; ++step) {
+  // 160 steps: enough for the argmax check below at every position for any seed tried (at 80
+  // steps a neighbouring token, nearly as good for CTAR, still led at one position for 2 of 40
+  // seeds).
+  for (int step = 0; step < 160; ++step) {
     const auto stats = grpo_step(policy, reference, reward, std::span(prompts), std::span(targets), rng, options);
     ASSERT_TRUE(stats) << stats.error().message;
     EXPECT_EQ(stats->valid_rate, 1.0);  // six ids in range always decode
@@ -139,7 +142,7 @@ TEST(GrpoStep, RewardRisesOnATablePolicy) {
     EXPECT_GE(stats->kl, 0.0);  // k3 is non-negative
     means.push_back(stats->mean_reward);
   }
-  EXPECT_EQ(policy.steps(), 160);
+  EXPECT_EQ(policy.steps(), 320);
   const double first = std::accumulate(means.begin(), means.begin() + 10, 0.0) / 10.0;
   const double last = std::accumulate(means.end() - 10, means.end(), 0.0) / 10.0;
   EXPECT_GT(last, first + 0.3) << "first 10 steps " << first << ", last 10 " << last;

@@ -3,6 +3,9 @@
 /// One generic GRPO step over any Policy and Reward: sample G completions per prompt from the
 /// current policy, score them, compute group advantages, then optimise num_iterations times
 /// against the sampling policy (the ratio's denominator) and the frozen reference (the KL).
+/// A BatchPolicy samples and scores the whole batch in one call each time; any other Policy
+/// one completion at a time. Both draw completion i from the same stream, so a policy that
+/// models both gets the same step either way.
 
 #include "lrft/core/errors.hpp"
 #include "lrft/core/result.hpp"
@@ -16,6 +19,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdint>
 #include <span>
 #include <string>
 #include <utility>
@@ -45,6 +49,11 @@ struct GrpoStepStats {
 
 /// One GRPO step: `prompts[b]` is scored against `targets[b]` for b < B.
 ///
+/// Randomness: one draw s from `rng` (which advances it by one draw); completion i (of prompt
+/// i / G, i < B * G) is sampled with its own generator core::Rng(s).split(i), whether the
+/// policy samples it alone (Policy::sample) or in a batch (BatchPolicy::sample_batch). So the
+/// completions are a function of the seed and the inputs, not of how the policy batches them.
+///
 /// On entry `reference` is a frozen snapshot of the policy (policy.snapshot()), prompts and
 /// targets have the same non-zero size and options are in range. On exit the policy has taken
 /// options.num_iterations optimizer steps. Throws core::InvalidArgument on broken preconditions
@@ -71,12 +80,23 @@ core::Result<GrpoStepStats> grpo_step(P& policy, const P& reference, const R& re
   const std::size_t n = prompts.size() * g;
   const double temperature = options.temperature;
 
-  // 1. Sample G completions per prompt from the current policy.
+  // 1. Sample G completions per prompt from the current policy, completion i from its own
+  //    stream Rng(s).split(i).
   std::vector<Completion> completions(n);
   std::vector<core::TokenIds> ids(n);
+  {
+    const core::Rng base(rng());
+    std::vector<core::Rng> streams;
+    streams.reserve(n);
+    for (std::size_t i = 0; i < n; ++i) streams.push_back(base.split(static_cast<std::uint64_t>(i)));
+    if constexpr (BatchPolicy<P>) {
+      policy.sample_batch(prompts, g, temperature, std::span<core::Rng>(streams), std::span<Completion>(completions));
+    } else {
+      for (std::size_t i = 0; i < n; ++i) policy.sample(prompts[i / g], temperature, streams[i], completions[i]);
+    }
+  }
   std::size_t longest = 1;
   for (std::size_t i = 0; i < n; ++i) {
-    policy.sample(prompts[i / g], temperature, rng, completions[i]);
     if (completions[i].logp.size() != completions[i].ids.size()) {
       throw core::InvalidArgument("grpo_step: the policy sampled " + std::to_string(completions[i].ids.size()) +
                                   " ids with " + std::to_string(completions[i].logp.size()) + " log-probs");
@@ -130,22 +150,32 @@ core::Result<GrpoStepStats> grpo_step(P& policy, const P& reference, const R& re
       old_logp(static_cast<core::Index>(i), t) = completions[i].logp[static_cast<std::size_t>(t)];
       mask(static_cast<core::Index>(i), t) = 1.0;
     }
-    if (with_ref && len > 0) {
-      reference.log_probs(prompts[i / g], ids[i], temperature,
-                          std::span<double>(ref_logp.row(static_cast<core::Index>(i)).data(), static_cast<std::size_t>(len)));
-    }
   }
+  // Teacher-forced log-probs of every completion by `model` into the rows of `out`: one batched
+  // call for a BatchPolicy, one call per non-empty completion otherwise.
+  auto teacher_force = [&](const P& model, TokenMatrix<double>& out) {
+    if constexpr (BatchPolicy<P>) {
+      std::vector<std::span<double>> rows_out(n);
+      for (std::size_t i = 0; i < n; ++i) {
+        rows_out[i] = std::span<double>(out.row(static_cast<core::Index>(i)).data(), ids[i].size());
+      }
+      model.log_probs_batch(prompts, g, std::span<const core::TokenIds>(ids), temperature,
+                            std::span<const std::span<double>>(rows_out));
+    } else {
+      for (std::size_t i = 0; i < n; ++i) {
+        if (ids[i].empty()) continue;
+        model.log_probs(prompts[i / g], ids[i], temperature,
+                        std::span<double>(out.row(static_cast<core::Index>(i)).data(), ids[i].size()));
+      }
+    }
+  };
+  if (with_ref) teacher_force(reference, ref_logp);
   const TokenMatrix<double> no_ref(0, 0);
 
   // 5. num_iterations optimizer steps.
   double clip_sum = 0;
   for (int it = 0; it < options.num_iterations; ++it) {
-    for (std::size_t i = 0; i < n; ++i) {
-      const auto len = ids[i].size();
-      if (len == 0) continue;
-      policy.log_probs(prompts[i / g], ids[i], temperature,
-                       std::span<double>(logp.row(static_cast<core::Index>(i)).data(), len));
-    }
+    teacher_force(policy, logp);
     const GrpoBatch<double> batch{logp, old_logp, with_ref ? TokenMatrixRef<double>(ref_logp) : TokenMatrixRef<double>(no_ref),
                                   mask, advantages};
     auto loss = grpo_loss(batch, options.grpo, J_loss_logp);

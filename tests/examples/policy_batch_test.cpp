@@ -1,0 +1,251 @@
+// GrpoPolicy as an rl::BatchPolicy: its batched sampling and log-probs equal the single calls
+// (same ids from the same streams, log-probs to rounding) for every shard count and chunk size,
+// bad sizes are refused, and grpo_step takes the same step on the batched and the single path.
+#include "policy/grpo_adapter.hpp"
+
+#include <lrft/rl/concepts/policy.hpp>
+#include <lrft/rl/concepts/reward.hpp>
+#include <lrft/rl/grpo_step.hpp>
+
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <string>
+#include <string_view>
+#include <utility>
+#include <vector>
+
+namespace {
+
+using lrft::core::Index;
+using lrft::core::InvalidArgument;
+using lrft::core::Rng;
+using lrft::core::TokenId;
+using lrft::core::TokenIds;
+using lrft::rl::Completion;
+using namespace lrft::examples::policy;
+
+static_assert(lrft::rl::BatchPolicy<GrpoPolicy<float>>);
+static_assert(lrft::rl::BatchPolicy<GrpoPolicy<double>>);
+
+PolicyConfig batch_test_config() {
+  PolicyConfig c;
+  c.action_vocab = 9;
+  c.word_vocab = 5;
+  c.state_dim = 3;
+  c.state_tokens = 1;
+  c.max_words = 2;
+  c.context = 12;
+  c.d_model = 16;
+  c.layers = 2;
+  c.heads = 2;
+  c.d_ff = 24;
+  return c;
+}
+
+// A policy with every parameter drawn at random (gains near 1) and a raised eos logit, so that
+// its distributions are far from uniform and completions end at many lengths.
+template <typename Scalar>
+TransformerPolicy<Scalar> scrambled_policy(std::uint64_t seed) {
+  TransformerPolicy<Scalar> policy(batch_test_config(), seed);
+  Rng rng(seed + 100);
+  for (const TensorInfo& t : policy.layout().tensors) {
+    const bool gain = t.name.find("gain") != std::string::npos;
+    for (Index i = 0; i < t.size(); ++i) {
+      policy.parameters()(t.offset + i) = static_cast<Scalar>((gain ? 1.0 : 0.0) + rng.normal(0.0, 0.5));
+    }
+  }
+  const TensorInfo& bias = policy.layout().tensors[static_cast<std::size_t>(policy.layout().b_head)];
+  policy.parameters()(bias.offset + policy.config().eos_id()) += Scalar(2);  // eos often enough
+  return policy;
+}
+
+template <typename Scalar>
+std::vector<typename GrpoPolicy<Scalar>::Prompt> batch_test_prompts() {
+  return {{{Scalar(0.3), Scalar(-0.4), Scalar(1.0)}, {2, 3}},
+          {{Scalar(-1.0), Scalar(0.5), Scalar(0.0)}, {}},
+          {{Scalar(0.0), Scalar(0.0), Scalar(-0.7)}, {4}}};
+}
+
+std::vector<Rng> streams_of(std::uint64_t seed, std::size_t n) {
+  std::vector<Rng> out;
+  const Rng base(seed);
+  for (std::size_t i = 0; i < n; ++i) out.push_back(base.split(i));
+  return out;
+}
+
+TEST(GrpoPolicyBatch, SampleBatchDrawsWhatSampleDrawsFromTheSameStreams) {
+  const auto prompts = batch_test_prompts<double>();
+  const std::size_t group = 4, n = prompts.size() * group;
+  GrpoPolicy<double>::Options options;
+  options.shards = 1;
+  std::vector<Completion> single(n);
+  {
+    const GrpoPolicy<double> policy(scrambled_policy<double>(3), options);
+    auto streams = streams_of(11, n);
+    for (std::size_t i = 0; i < n; ++i) policy.sample(prompts[i / group], 0.9, streams[i], single[i]);
+  }
+  std::size_t shortest = 1000, longest = 0;
+  for (const Completion& c : single) {
+    shortest = std::min(shortest, c.ids.size());
+    longest = std::max(longest, c.ids.size());
+  }
+  EXPECT_LT(shortest, longest) << "completions of several lengths";
+  for (int shards : {1, 2, 3, 5}) {
+    options.shards = shards;
+    const GrpoPolicy<double> policy(scrambled_policy<double>(3), options);
+    auto streams = streams_of(11, n);
+    std::vector<Completion> batched(n);
+    policy.sample_batch(std::span(prompts), group, 0.9, std::span(streams), std::span(batched));
+    for (std::size_t i = 0; i < n; ++i) {
+      ASSERT_EQ(batched[i].ids, single[i].ids) << "completion " << i << ", " << shards << " shards";
+      ASSERT_EQ(batched[i].logp.size(), single[i].logp.size());
+      for (std::size_t t = 0; t < single[i].logp.size(); ++t) {
+        EXPECT_NEAR(batched[i].logp[t], single[i].logp[t], 1e-10) << "completion " << i << ", token " << t;
+      }
+    }
+  }
+}
+
+TEST(GrpoPolicyBatch, LogProbsBatchEqualsLogProbsForEveryChunkAndShardCount) {
+  const auto prompts = batch_test_prompts<double>();
+  const std::size_t group = 3, n = prompts.size() * group;
+  Rng rng(5);
+  std::vector<TokenIds> ids(n);
+  for (std::size_t i = 0; i < n; ++i) {
+    const std::size_t len = i == 4 ? 0 : 1 + rng.below(8);  // completion 4 is empty
+    for (std::size_t t = 0; t < len; ++t) ids[i].push_back(static_cast<TokenId>(rng.below(10)));
+  }
+  const GrpoPolicy<double> reference_policy(scrambled_policy<double>(8));
+  std::vector<std::vector<double>> want(n);
+  for (std::size_t i = 0; i < n; ++i) {
+    want[i].resize(ids[i].size());
+    reference_policy.log_probs(prompts[i / group], ids[i], 0.7, want[i]);
+  }
+  for (Index chunk : {1, 2, 4, 64}) {
+    for (int shards : {1, 2, 3}) {
+      GrpoPolicy<double>::Options options;
+      options.backward_batch = chunk;
+      options.shards = shards;
+      const GrpoPolicy<double> policy(scrambled_policy<double>(8), options);
+      std::vector<std::vector<double>> got(n);
+      std::vector<std::span<double>> out(n);
+      for (std::size_t i = 0; i < n; ++i) {
+        got[i].assign(ids[i].size(), 99.0);
+        out[i] = got[i];
+      }
+      policy.log_probs_batch(std::span(prompts), group, std::span<const TokenIds>(ids), 0.7,
+                             std::span<const std::span<double>>(out));
+      for (std::size_t i = 0; i < n; ++i) {
+        for (std::size_t t = 0; t < ids[i].size(); ++t) {
+          EXPECT_NEAR(got[i][t], want[i][t], 1e-10) << "chunk " << chunk << ", shards " << shards << ", " << i;
+          EXPECT_LT(got[i][t], 0.0);
+        }
+      }
+    }
+  }
+}
+
+TEST(GrpoPolicyBatch, RefusesSizesThatDisagree) {
+  const auto prompts = batch_test_prompts<float>();
+  const GrpoPolicy<float> policy(scrambled_policy<float>(2));
+  auto streams = streams_of(1, 6);
+  std::vector<Completion> out(6);
+  EXPECT_THROW(policy.sample_batch(std::span(prompts), 0, 0.8, std::span(streams).first(0), std::span(out).first(0)),
+               InvalidArgument);
+  EXPECT_THROW(policy.sample_batch(std::span(prompts), 2, 0.8, std::span(streams).first(5), std::span(out)),
+               InvalidArgument);
+  EXPECT_THROW(policy.sample_batch(std::span(prompts), 2, 0.8, std::span(streams), std::span(out).first(5)),
+               InvalidArgument);
+  const std::vector<TokenIds> ids(6, TokenIds{1, 2});
+  std::vector<std::vector<double>> storage(6, std::vector<double>(2));
+  std::vector<std::span<double>> logp(storage.begin(), storage.end());
+  EXPECT_THROW(policy.log_probs_batch(std::span(prompts), 2, std::span(ids).first(5), 0.8,
+                                      std::span<const std::span<double>>(logp)),
+               InvalidArgument);
+  logp[3] = logp[3].first(1);
+  EXPECT_THROW(policy.log_probs_batch(std::span(prompts), 2, std::span(ids), 0.8, std::span<const std::span<double>>(logp)),
+               InvalidArgument);
+  logp[3] = storage[3];
+  EXPECT_THROW(policy.log_probs_batch(std::span(prompts), 0, std::span(ids).first(0), 0.8,
+                                      std::span<const std::span<double>>(logp).first(0)),
+               InvalidArgument);
+  const std::vector<TokenIds> out_of_range(6, TokenIds{1, 77});
+  EXPECT_THROW(policy.log_probs_batch(std::span(prompts), 2, std::span(out_of_range), 0.8,
+                                      std::span<const std::span<double>>(logp)),
+               InvalidArgument);
+}
+
+// The same GrpoPolicy seen as a plain Policy: grpo_step samples and scores one completion at a
+// time through it.
+class SingleCallView {
+ public:
+  using Prompt = GrpoPolicy<double>::Prompt;
+  explicit SingleCallView(GrpoPolicy<double> inner) : inner_(std::move(inner)) {}
+  void sample(const Prompt& p, double t, Rng& rng, Completion& out) const { inner_.sample(p, t, rng, out); }
+  void log_probs(const Prompt& p, lrft::core::TokenSpan ids, double t, std::span<double> logp) const {
+    inner_.log_probs(p, ids, t, logp);
+  }
+  void backward(const Prompt& p, lrft::core::TokenSpan ids, double t, std::span<const double> J) {
+    inner_.backward(p, ids, t, J);
+  }
+  void step() { inner_.step(); }
+  [[nodiscard]] SingleCallView snapshot() const { return SingleCallView(inner_.snapshot()); }
+  [[nodiscard]] const GrpoPolicy<double>& inner() const { return inner_; }
+
+ private:
+  GrpoPolicy<double> inner_;
+};
+static_assert(lrft::rl::Policy<SingleCallView> && !lrft::rl::BatchPolicy<SingleCallView>);
+
+// Reward: the share of a completion's tokens below the target id.
+struct BelowReward {
+  using Target = TokenId;
+  struct Breakdown {
+    double total = 0;
+    bool valid = true;
+    [[nodiscard]] std::vector<double> terms() const { return {total}; }
+  };
+  static std::vector<std::string_view> term_names() { return {"below"}; }
+  void score_group(const Target& target, std::span<const TokenIds> completions, std::span<Breakdown> out) const {
+    for (std::size_t i = 0; i < completions.size(); ++i) {
+      double hits = 0;
+      for (TokenId id : completions[i]) hits += id < target ? 1.0 : 0.0;
+      out[i].total = completions[i].empty() ? 0.0 : hits / static_cast<double>(completions[i].size());
+    }
+  }
+};
+static_assert(lrft::rl::Reward<BelowReward>);
+
+TEST(GrpoPolicyBatch, GrpoStepTakesTheSameStepOnTheBatchedAndTheSinglePath) {
+  GrpoPolicy<double>::Options options;
+  options.adamw.learning_rate = 1e-2;
+  options.shards = 2;
+  GrpoPolicy<double> batched(scrambled_policy<double>(4), options);
+  SingleCallView single(GrpoPolicy<double>(scrambled_policy<double>(4), options));
+  const GrpoPolicy<double> batched_ref = batched.snapshot();
+  const SingleCallView single_ref = single.snapshot();
+  const auto prompts = batch_test_prompts<double>();
+  const std::vector<TokenId> targets = {3, 5, 7};
+  lrft::rl::GrpoStepOptions step;
+  step.group_size = 4;
+  step.num_iterations = 2;
+  step.grpo.kl_coef = 0.02;
+  Rng rng_a(21), rng_b(21);
+  for (int s = 0; s < 4; ++s) {
+    const auto a = lrft::rl::grpo_step(batched, batched_ref, BelowReward{}, std::span(prompts), std::span(targets), rng_a, step);
+    const auto b = lrft::rl::grpo_step(single, single_ref, BelowReward{}, std::span(prompts), std::span(targets), rng_b, step);
+    ASSERT_TRUE(a) << a.error().message;
+    ASSERT_TRUE(b) << b.error().message;
+    // The same completions (hence rewards and lengths), the same losses to rounding.
+    EXPECT_EQ(a->mean_reward, b->mean_reward) << "step " << s;
+    EXPECT_EQ(a->mean_length, b->mean_length) << "step " << s;
+    EXPECT_NEAR(a->loss, b->loss, 1e-9);
+    EXPECT_NEAR(a->kl, b->kl, 1e-9);
+    EXPECT_NEAR(a->clip_fraction, b->clip_fraction, 1e-12);
+    EXPECT_TRUE(batched.model().parameters().isApprox(single.inner().model().parameters(), 1e-9)) << "step " << s;
+  }
+  EXPECT_FALSE(batched.model().parameters().isApprox(batched_ref.model().parameters(), 1e-6));
+}
+
+}  // namespace
