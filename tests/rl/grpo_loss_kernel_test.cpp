@@ -19,7 +19,8 @@
 #include <tuple>
 #include <vector>
 
-namespace lrft::rl {
+// A namespace of its own: the unity build (asan preset) puts several test files in one unit.
+namespace lrft::rl::grpo_loss_kernel_test {
 namespace {
 
 using core::Index;
@@ -347,4 +348,4 @@ INSTANTIATE_TEST_SUITE_P(EveryEstimator, GrpoLossNonFinite,
                                             ::testing::Range(0, 3), ::testing::Range(0, 3)));
 
 }  // namespace
-}  // namespace lrft::rl
+}  // namespace lrft::rl::grpo_loss_kernel_test
