@@ -148,6 +148,29 @@ def run_shape(args, h, d, n, rng):
         node_fast = json.loads(subprocess.run(["node", "-e", NODE], input=json.dumps(fast_job), env=env, check=True,
                                               capture_output=True, text=True).stdout)
         ours_fast = lrft_times(args.bench, tmp, tokenizer="lrft_tok", pattern="BM_Compare(Encode|Decode)")
+        # FAST+'s layout: its fixed min_token -354 puts each coefficient near 0 on a two-byte
+        # character (U+0100 and up from coefficient -98); Hugging Face trains a vocabulary on those
+        # strings (train() defaults) and both sides encode and decode with it.
+        plus_min = -354
+        plus_train = os.path.join(tmp, "train_plus.txt")
+        with open(plus_train, "w", encoding="utf-8") as f:
+            f.write("\n".join(reference_strings(chunks[: args.train_chunks], scale, plus_min)))
+        plusdir = os.path.join(tmp, "plus")
+        os.makedirs(plusdir)
+        plus_job = dict(job, train_file=plus_train, tokenizer=os.path.join(plusdir, "tokenizer.json"),
+                        strings=reference_strings(sample, scale, plus_min))
+        node_plus = json.loads(subprocess.run(["node", "-e", NODE], input=json.dumps(plus_job), env=env, check=True,
+                                              capture_output=True, text=True).stdout)
+        with open(job["decoded"], encoding="utf-8") as f:
+            plus_texts = json.load(f)
+        t0 = clock()
+        reference_decode(plus_texts, h, d, scale, plus_min)
+        py_decode_plus = (clock() - t0) / n
+        with open(os.path.join(plusdir, "processor_config.json"), "w") as f:
+            json.dump({"action_dim": d, "auto_map": {"AutoProcessor": "processing_action_tokenizer.UniversalActionProcessor"},
+                       "min_token": plus_min, "processor_class": "UniversalActionProcessor", "scale": scale,
+                       "time_horizon": h, "vocab_size": 30000}, f)
+        ours_plus = lrft_times(args.bench, tmp, tokenizer="plus", pattern="BM_Compare(Encode|Decode)")
     ref_encode = py_encode + node["encode_s"] / n
     ref_decode = py_decode + node["decode_s"] / n
     rows = [
@@ -155,6 +178,8 @@ def run_shape(args, h, d, n, rng):
         ("decode / chunk (HF-default vocab)", ref_decode, ours["BM_CompareDecode"]),
         ("encode / chunk (FAST vocab 1024)", py_encode + node_fast["encode_s"] / n, ours_fast["BM_CompareEncode"]),
         ("decode / chunk (FAST vocab 1024)", py_decode + node_fast["decode_s"] / n, ours_fast["BM_CompareDecode"]),
+        ("encode / chunk (FAST+ layout, HF vocab)", py_encode + node_plus["encode_s"] / n, ours_plus["BM_CompareEncode"]),
+        ("decode / chunk (FAST+ layout, HF vocab)", py_decode_plus + node_plus["decode_s"] / n, ours_plus["BM_CompareDecode"]),
         (f"train ({args.train_chunks} chunks, HF defaults)", node["train_s"], ours["BM_CompareTrainDefaults"]),
         (f"lrft fit ({args.train_chunks} chunks, FAST options) vs HF train", node["train_s"], fit["BM_CompareFit"]),
     ]

@@ -278,6 +278,62 @@ TEST(BpeReference, EncodeAndDecodeMatchOnAnLrftTrainedTokenizerWithFastOptions) 
   expect_same_encoding({file}, texts);
 }
 
+TEST(BpeReference, CharactersWhoseBytesCanMergeOutwardFirstMatch) {
+  // The encoder starts a character from its token when no neighbour can take one of its bytes
+  // first (context-free tokens, and two-byte characters checked against their neighbours).
+  // Adversarial orders of an HF-trained FAST-like tokenizer's merges put merges of a
+  // continuation byte with a following lead byte (across two characters) before the rest: all
+  // of them, those of even continuation bytes into lead byte C5, and a random half. The orders
+  // stay monotone (the moved merges' parts are single bytes); each must encode as HF does.
+  TempDir dir;
+  std::mt19937 rng(23);
+  const auto hf_file = hf_train(dir, fast_corpus(rng, 300, 70, 354, 720), {});
+  const json doc = lrft::core::read_json_file(hf_file);
+  const BpeTokenizer original = BpeTokenizer::load(hf_file);
+  const auto byte_of = [&](const std::string& token) -> int {
+    const auto id = original.token_to_id(token);
+    std::string bytes;
+    if (!id || !original.decode_bytes(std::vector<lrft::core::TokenId>{*id}, bytes) || bytes.size() != 1) return -1;
+    return static_cast<std::uint8_t>(bytes[0]);
+  };
+  std::vector<std::filesystem::path> files = {hf_file};
+  std::bernoulli_distribution coin(0.5);
+  for (int variant = 0; variant < 3; ++variant) {
+    json front = json::array();
+    json rest = json::array();
+    for (const auto& m : doc["model"]["merges"]) {
+      const int a = byte_of(m[0]);
+      const int b = byte_of(m[1]);
+      bool outward = a >= 0x80 && a <= 0xBF && b >= 0xC0;
+      if (variant == 1) outward = outward && a % 2 == 0 && b == 0xC5;
+      if (variant == 2) outward = outward && coin(rng);
+      (outward ? front : rest).push_back(m);
+    }
+    ASSERT_GT(front.size(), 0u);
+    for (const auto& m : rest) front.push_back(m);
+    json reordered = doc;
+    reordered["model"]["merges"] = front;
+    const auto file = dir / ("outward_first" + std::to_string(variant) + ".json");
+    lrft::core::write_json_file(file, reordered);
+    ASSERT_TRUE(BpeTokenizer::load(file).monotone_merges());
+    files.push_back(file);
+  }
+  // A context-free token's bytes are its character's UTF-8.
+  for (char32_t cp = 0; cp < 0x800; ++cp) {
+    const auto token = original.character_token(cp);
+    if (!token) continue;
+    std::string bytes;
+    std::string expected;
+    lrft::tokenizer::detail::append_utf8(cp, expected);
+    ASSERT_TRUE(original.decode_bytes(std::vector<lrft::core::TokenId>{*token}, bytes));
+    EXPECT_EQ(bytes, expected) << "U+" << std::hex << static_cast<std::uint32_t>(cp);
+  }
+  std::vector<std::string> texts;
+  for (int i = 0; i < 1000; ++i) texts.push_back(fast_like_text(rng, 70, 354, 800));
+  for (int i = 0; i < 300; ++i) texts.push_back(mixed_text(rng, 1 + i % 50, 0x2FFF));
+  expect_same_encoding(files, texts);
+}
+
 TEST(BpeReference, OptionsAndMergeFormatsMatch) {
   // An HF-trained tokenizer rewritten with legacy "a b" merges, a Sequence pre-tokenizer, an unk
   // token (fused or not), byte fallback and ignore_merges; each must encode as HF does.

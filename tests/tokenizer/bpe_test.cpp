@@ -169,6 +169,37 @@ TEST(Bpe, FromVocabAndMergesChecksAgreement) {
   EXPECT_THROW((void)BpeTokenizer::from_vocab_and_merges({"a", "a"}, {}), lrft::core::InvalidArgument);
 }
 
+TEST(Bpe, CharacterStartsAsItsTokenOnlyWhenNoNeighbourCanTakeItsBytesFirst) {
+  // U+00E9 is UTF-8 C3 A9, byte-level characters U+00C3 "\u00c3" and U+00A9 "\u00a9".
+  const std::string lead = "\u00c3";
+  const std::string cont = "\u00a9";
+  const std::vector<std::string> vocab = {lead, cont, lead + cont, cont + lead};
+  const TokenIds expect_chars = {2, 2};
+  const TokenIds expect_outward = {0, 3, 1};
+  {
+    // Inside the character first: "\u00e9\u00e9" is two character tokens.
+    const std::vector<std::pair<std::string, std::string>> merges = {{lead, cont}, {cont, lead}};
+    const auto tok = BpeTokenizer::from_vocab_and_merges(vocab, merges);
+    EXPECT_EQ(tok.character_token(U'\u00e9'), lrft::core::TokenId{2});
+    EXPECT_EQ(tok.encode("\u00e9\u00e9"), expect_chars);
+  }
+  {
+    // Across the two characters first (C3 [A9 C3] A9), so the character's bytes must not be
+    // merged up front: the result keeps the middle merge.
+    const std::vector<std::pair<std::string, std::string>> merges = {{cont, lead}, {lead, cont}};
+    const auto tok = BpeTokenizer::from_vocab_and_merges(vocab, merges);
+    EXPECT_EQ(tok.character_token(U'\u00e9'), std::nullopt);
+    EXPECT_EQ(tok.encode("\u00e9\u00e9"), expect_outward);
+    EXPECT_EQ(tok.encode("\u00e9"), (TokenIds{2}));
+  }
+  // ASCII characters are their byte's token; a character with an unknown byte has none.
+  const auto tok = BpeTokenizer::from_vocab_and_merges({"a", "b", "ab"}, std::vector<std::pair<std::string, std::string>>{{"a", "b"}});
+  EXPECT_EQ(tok.character_token(U'a'), lrft::core::TokenId{0});
+  EXPECT_EQ(tok.character_token(U'c'), std::nullopt);
+  EXPECT_EQ(tok.character_token(U'\u00e9'), std::nullopt);
+  EXPECT_EQ(tok.character_token(U'\U0001F600'), std::nullopt);
+}
+
 // Expects from_json to throw a FileError naming `field`.
 void expect_file_error(const json& doc, const std::string& field) {
   try {

@@ -11,13 +11,16 @@
 /// queue keyed (rank, position), so equal pairs merge left to right, and a queued merge is
 /// applied only while the pair at its position still produces the same token.
 ///
-/// Two faster loops give exactly the same ids: a word seen before comes from a bounded word
-/// cache in the Scratch (Hugging Face's BPE model has one too), and when the merges are monotone
-/// (every merge's parts come only from merges of lower rank, as in every trained vocabulary) a
-/// word without unknown or byte-fallback symbols is merged rank by rank from per-rank buckets
-/// (detail/merge_buckets.hpp) instead of the priority queue: there a merge of rank r only
-/// creates pairs of rank above r, so the queue pops all pairs of one rank in a row, in position
-/// order, and a queued pair is still current exactly when both of its symbols are unchanged.
+/// Three shortcuts give exactly the same ids. A word seen before comes from a bounded word
+/// cache in the Scratch (Hugging Face's BPE model has one too). With monotone merges, a
+/// character whose bytes merge into one token in every context (see character_token; in FAST+
+/// strings nearly every character, two UTF-8 bytes) starts as that token, which halves the
+/// symbols of a word. And a word without unknown or byte-fallback symbols is merged rank by
+/// rank from per-rank buckets (detail/merge_buckets.hpp) instead of the priority queue when the
+/// merges are monotone (every merge's parts come only from merges of lower rank, as in every
+/// trained vocabulary): there a merge of rank r only creates pairs of rank above r, so the
+/// queue pops all pairs of one rank in a row, in position order, and a queued pair is still
+/// current exactly when both of its symbols are unchanged.
 
 #include "lrft/core/assert.hpp"
 #include "lrft/core/errors.hpp"
@@ -86,7 +89,6 @@ class BpeTokenizer {
     std::vector<Symbol> symbols;        ///< The word being merged.
     std::vector<QueuedMerge> queue;     ///< The merge priority queue (a binary heap).
     std::string word;                   ///< A pre-token in byte-level characters (ignore_merges).
-    std::vector<std::uint32_t> positions;  ///< The positions of the rank being merged (bucket loop).
     std::vector<std::uint32_t> touched;    ///< Positions whose pair that rank changed (bucket loop).
     detail::MergeBuckets buckets;       ///< The per-rank buckets of the monotone merge loop.
     detail::WordCache cache;            ///< Recently encoded words and their ids.
@@ -201,6 +203,15 @@ class BpeTokenizer {
   /// Whether every merge's parts are produced only by merges of lower rank (true of every
   /// trained vocabulary); such tokenizers encode with the faster rank-bucket merge loop.
   [[nodiscard]] bool monotone_merges() const noexcept { return monotone_; }
+
+  /// The token that character `cp`'s bytes merge into in every word, when there is one and the
+  /// encoder starts from it (monotone merges, cp in the basic multilingual plane, and no merge
+  /// can join one of its bytes to a neighbour first); std::nullopt otherwise, where encoding
+  /// starts from the character's bytes.
+  [[nodiscard]] std::optional<core::TokenId> character_token(char32_t cp) const noexcept {
+    if (cp >= char_ids_.size() || char_ids_[cp] < 0) return std::nullopt;
+    return char_ids_[cp];
+  }
 
   /// Encodes UTF-8 text exactly as Hugging Face does (invalid UTF-8 reads as U+FFFD, as a
   /// JavaScript or Python string reaching Hugging Face would); clears `out` first; no
@@ -339,8 +350,23 @@ class BpeTokenizer {
     std::uint32_t pending_len = 0;
     bool all_bytes = true;  // every symbol is a byte-level character's token (no unk, no fallback)
     char buf[4];
-    for (char32_t cp : cps) {
+    // The last byte of the previous character while it is a known byte (kNoByte at the start,
+    // kUnknownByte after a character whose last byte is not in the vocabulary).
+    std::int32_t last_byte = kNoByte;
+    for (std::size_t i = 0; i < cps.size(); ++i) {
+      const char32_t cp = cps[i];
+      // A character whose bytes merge into one token here starts as that token (see
+      // build_char_ids): the merges it skips are the ones its bytes would take anyway.
+      if (const auto id = starting_token(cp, last_byte, i + 1 < cps.size() ? cps[i + 1] : kNoNext); id >= 0) {
+        if (pending) push_symbol(symbols, static_cast<std::uint32_t>(*unk_id_), pending_len);
+        pending = false;
+        push_symbol(symbols, static_cast<std::uint32_t>(id), static_cast<std::uint32_t>(detail::utf8_length(cp)));
+        last_byte = static_cast<std::int32_t>(cp < 0x80 ? cp : 0x80 | (cp & 0x3F));
+        continue;
+      }
       const std::size_t n = detail::encode_utf8(cp, buf);
+      const auto final_byte = static_cast<std::uint8_t>(buf[n - 1]);
+      last_byte = byte_ids_[final_byte] >= 0 ? static_cast<std::int32_t>(final_byte) : kUnknownByte;
       for (std::size_t k = 0; k < n; ++k) {
         const auto b = static_cast<std::uint8_t>(buf[k]);
         const core::TokenId id = byte_ids_[b];
@@ -444,12 +470,11 @@ class BpeTokenizer {
         buckets.push(m->rank, static_cast<std::uint32_t>(i));
       }
     }
-    auto& positions = scratch.positions;
     auto& touched = scratch.touched;
     std::uint32_t from = 0;
     for (std::int64_t next = buckets.next_rank(from); next >= 0; next = buckets.next_rank(from)) {
       const auto rank = static_cast<std::uint32_t>(next);
-      buckets.take(rank, positions);
+      const auto& positions = buckets.take(rank);
       const MergeRule& rule = merges_[rank];
       touched.clear();
       for (const std::uint32_t pos : positions) {
@@ -476,6 +501,7 @@ class BpeTokenizer {
           buckets.push(m->rank, pos);
         }
       }
+      buckets.release(rank);
       from = rank + 1;
     }
     buckets.finish();
@@ -579,6 +605,148 @@ class BpeTokenizer {
     for (const std::string& token : tokens_) {
       append_byte_level_decoded(token, decoded_);
       decoded_offsets_.push_back(decoded_.size());
+    }
+    build_char_ids();
+  }
+
+  static constexpr std::int32_t kNoByte = -1;
+  static constexpr std::int32_t kUnknownByte = -2;
+  static constexpr char32_t kNoNext = 0x110000;  // past the last code point: no next character
+
+  // The token character `cp` starts as, or -1 for its bytes: its context-free token
+  // (char_ids_), or for a two-byte character whose bytes merge directly (pair_chars_) the
+  // result of that merge when neither neighbour can take one of its bytes at a lower rank:
+  // no merge below the pair's rank joins a left part ending in the previous character's last
+  // byte to the lead byte, or the trailing byte to a right part starting with the next
+  // character's first byte (outward_left_, outward_right_; an unknown neighbouring byte counts
+  // as a possible taker, the start or end of the word as none).
+  [[nodiscard]] core::TokenId starting_token(char32_t cp, std::int32_t last_byte, char32_t next) const noexcept {
+    if (cp < char_ids_.size() && char_ids_[cp] >= 0) return char_ids_[cp];
+    if (cp < 0x80 || cp >= pair_chars_.size()) return -1;
+    const PairChar& pc = pair_chars_[cp];
+    if (pc.id < 0 || last_byte == kUnknownByte) return -1;
+    const auto lead = static_cast<std::uint32_t>(0xC0 | (cp >> 6));
+    const auto trail = static_cast<std::uint32_t>(0x80 | (cp & 0x3F));
+    if (last_byte != kNoByte) {
+      if (const auto* m = outward_left_.find(lead, static_cast<std::uint32_t>(last_byte)); m && m->rank <= pc.rank) return -1;
+    }
+    if (next != kNoNext) {
+      char buf[4];
+      (void)detail::encode_utf8(next, buf);
+      const auto first = static_cast<std::uint8_t>(buf[0]);
+      if (byte_ids_[first] < 0) return -1;
+      if (const auto* m = outward_right_.find(trail, first); m && m->rank <= pc.rank) return -1;
+    }
+    return pc.id;
+  }
+
+  // Fills char_ids_: for each code point below kCharTableEnd, the token its UTF-8 bytes become
+  // in every context, or -1. With monotone merges that is the token the character alone merges
+  // into, provided its boundary symbols cannot merge outward first: while the character is
+  // being merged, no merge of rank at or below the next internal merge's rank may take its
+  // first symbol as a right part or its last symbol as a left part. Then, in any word, the
+  // character's bytes are merged by exactly the internal merges, at their ranks (no other merge
+  // touches them before), and every merge that involves the resulting token has a higher rank
+  // (monotone), so starting from that token changes nothing else. The table ends after the
+  // last code point that has an entry.
+  void build_char_ids() {
+    char_ids_.clear();
+    if (!monotone_) return;
+    constexpr std::uint32_t kNever = std::numeric_limits<std::uint32_t>::max();
+    std::vector<std::uint32_t> first_as_left(tokens_.size(), kNever);
+    std::vector<std::uint32_t> first_as_right(tokens_.size(), kNever);
+    for (std::size_t i = merges_.size(); i-- > 0;) {
+      first_as_left[merges_[i].left] = static_cast<std::uint32_t>(i);
+      first_as_right[merges_[i].right] = static_cast<std::uint32_t>(i);
+    }
+    std::vector<core::TokenId> ids(kCharTableEnd, -1);
+    std::size_t end = 0;
+    char buf[4];
+    for (char32_t cp = 0; cp < kCharTableEnd; ++cp) {
+      if (cp >= 0xD800 && cp <= 0xDFFF) continue;
+      std::array<std::uint32_t, 4> sym{};
+      std::size_t count = 0;
+      const std::size_t n = detail::encode_utf8(cp, buf);
+      for (std::size_t k = 0; k < n; ++k) {
+        const core::TokenId id = byte_ids_[static_cast<std::uint8_t>(buf[k])];
+        if (id < 0) break;
+        sym[count++] = static_cast<std::uint32_t>(id);
+      }
+      if (count != n) continue;
+      bool context_free = true;
+      while (count > 1 && context_free) {
+        std::size_t at = count;
+        detail::MergeValue best{kNever, 0};
+        for (std::size_t j = 0; j + 1 < count; ++j) {
+          if (const auto* m = pairs_.find(sym[j], sym[j + 1]); m && m->rank < best.rank) {
+            best = *m;
+            at = j;
+          }
+        }
+        if (at == count || first_as_right[sym[0]] <= best.rank || first_as_left[sym[count - 1]] <= best.rank) {
+          context_free = false;
+          break;
+        }
+        sym[at] = best.id;
+        std::copy(sym.begin() + static_cast<std::ptrdiff_t>(at) + 2, sym.begin() + static_cast<std::ptrdiff_t>(count),
+                  sym.begin() + static_cast<std::ptrdiff_t>(at) + 1);
+        --count;
+      }
+      if (!context_free) continue;
+      ids[cp] = static_cast<core::TokenId>(sym[0]);
+      end = static_cast<std::size_t>(cp) + 1;
+    }
+    ids.resize(end);
+    char_ids_ = std::move(ids);
+    build_pair_chars();
+  }
+
+  // Fills pair_chars_ (two-byte characters without a context-free token whose two byte tokens
+  // merge directly: the merge's result and rank) and the outward tables that starting_token
+  // consults, keyed (byte of the character, byte of the neighbour) -> the lowest rank of a merge
+  // that takes the character's byte token with a neighbour's token ending (left) or starting
+  // (right) with that byte.
+  void build_pair_chars() {
+    pair_chars_.clear();
+    std::vector<std::int32_t> byte_of_token(tokens_.size(), -1);
+    for (int b = 0; b < 256; ++b) {
+      if (byte_ids_[static_cast<std::size_t>(b)] >= 0) byte_of_token[static_cast<std::size_t>(byte_ids_[static_cast<std::size_t>(b)])] = b;
+    }
+    std::vector<PairChar> table(0x800);
+    bool any = false;
+    for (char32_t cp = 0x80; cp < 0x800; ++cp) {
+      if (cp < char_ids_.size() && char_ids_[cp] >= 0) continue;
+      const core::TokenId lead = byte_ids_[0xC0 | (cp >> 6)];
+      const core::TokenId trail = byte_ids_[0x80 | (cp & 0x3F)];
+      if (lead < 0 || trail < 0) continue;
+      if (const auto* m = pairs_.find(static_cast<std::uint32_t>(lead), static_cast<std::uint32_t>(trail))) {
+        // Only the neighbours can stop it: nothing inside the character merges first.
+        table[cp] = PairChar{static_cast<core::TokenId>(m->id), m->rank};
+        any = true;
+      }
+    }
+    if (!any) return;
+    pair_chars_ = std::move(table);
+    const auto token_bytes = [&](std::uint32_t id) {
+      return std::string_view(decoded_).substr(decoded_offsets_[id], decoded_offsets_[id + 1] - decoded_offsets_[id]);
+    };
+    const auto lower = [](detail::PairMap& map, std::uint32_t a, std::uint32_t b, std::uint32_t rank) {
+      if (const auto* m = map.find(a, b); m && m->rank <= rank) return;
+      map.insert_or_assign(a, b, detail::MergeValue{rank, 0});
+    };
+    outward_left_.reset(merges_.size());
+    outward_right_.reset(merges_.size());
+    for (std::size_t i = 0; i < merges_.size(); ++i) {
+      const MergeRule& m = merges_[i];
+      const auto rank = static_cast<std::uint32_t>(i);
+      if (const std::int32_t b = byte_of_token[m.right]; b >= 0) {
+        const std::string_view left = token_bytes(m.left);
+        if (!left.empty()) lower(outward_left_, static_cast<std::uint32_t>(b), static_cast<std::uint8_t>(left.back()), rank);
+      }
+      if (const std::int32_t b = byte_of_token[m.left]; b >= 0) {
+        const std::string_view right = token_bytes(m.right);
+        if (!right.empty()) lower(outward_right_, static_cast<std::uint32_t>(b), static_cast<std::uint8_t>(right.front()), rank);
+      }
     }
   }
 
@@ -722,6 +890,15 @@ class BpeTokenizer {
   std::array<std::uint8_t, 256> fallback_count_{};
   std::string decoded_;
   std::vector<std::size_t> decoded_offsets_;
+  static constexpr char32_t kCharTableEnd = 0x10000;  // the basic multilingual plane
+  std::vector<core::TokenId> char_ids_;  // per code point: its context-free token or -1 (build_char_ids)
+  struct PairChar {
+    core::TokenId id = -1;   // the token of the merge of the character's two bytes, or -1
+    std::uint32_t rank = 0;  // that merge's rank
+  };
+  std::vector<PairChar> pair_chars_;  // per two-byte code point (build_pair_chars), or empty
+  detail::PairMap outward_left_;      // (lead byte, previous byte) -> lowest rank taking the lead
+  detail::PairMap outward_right_;     // (trailing byte, next byte) -> lowest rank taking the trail
   bool monotone_ = true;
   detail::InstanceId instance_;
 };

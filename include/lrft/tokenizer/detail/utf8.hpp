@@ -82,6 +82,11 @@ inline bool is_valid_utf8(std::string_view text) noexcept {
   return true;
 }
 
+/// The number of UTF-8 bytes of `cp` (a Unicode scalar value).
+constexpr std::size_t utf8_length(char32_t cp) noexcept {
+  return cp < 0x80 ? 1 : cp < 0x800 ? 2 : cp < 0x10000 ? 3 : 4;
+}
+
 /// Writes the UTF-8 bytes of `cp` (a Unicode scalar value) into `buf`; returns how many.
 inline std::size_t encode_utf8(char32_t cp, char* buf) noexcept {
   if (cp < 0x80) {
