@@ -1,6 +1,7 @@
 // The example policy: training throughput (tokens/s) and the share of the machine's peak
-// FLOP/s that a forward + backward pass reaches, AdamW, and sampling throughput
-// (completions/s).
+// FLOP/s that a forward + backward pass reaches, AdamW, sampling throughput (completions/s),
+// and one generic GRPO step (rl::grpo_step) through GrpoPolicy, batched and one completion at
+// a time.
 //
 // FLOPs are counted analytically: only the matrix products, 2 flops per multiply-add, with
 // causal attention credited for the T(T+1)/2 query-key pairs it needs (not the T^2 it computes);
@@ -17,9 +18,11 @@
 // measures how many other jobs run, CPU time what our threads did with the cores they got.
 // peak_share = flops per CPU-second / per-core peak; with 2 threads this is the share of a
 // 2-core peak the run would reach if it had both cores to itself (spin-waits count against it).
+#include "policy/grpo_adapter.hpp"
 #include "policy/policy.hpp"
 
 #include <lrft/core/rng.hpp>
+#include <lrft/rl/grpo_step.hpp>
 
 #include <Eigen/Core>
 #include <benchmark/benchmark.h>
@@ -32,7 +35,10 @@
 #include <cstdint>
 #include <cstdlib>
 #include <ctime>
+#include <span>
 #include <string>
+#include <string_view>
+#include <utility>
 #include <vector>
 
 namespace {
@@ -99,6 +105,23 @@ PolicyConfig bench_config(Index layers) {
   c.action_vocab = 1024;
   c.word_vocab = 64;
   c.state_dim = 8;
+  return c;
+}
+
+// The trainer's default policy (examples/trainer: d_model 64, 2 layers, 4 heads, d_ff 256, a
+// FAST vocabulary of 512, the simulator's 46-dimensional state), with 12 word slots and room
+// for completions of 48 tokens.
+PolicyConfig policy_config_of_trainer() {
+  PolicyConfig c;
+  c.d_model = 64;
+  c.layers = 2;
+  c.heads = 4;
+  c.d_ff = 256;
+  c.action_vocab = 512;
+  c.word_vocab = 64;
+  c.state_dim = 46;
+  c.max_words = 12;
+  c.context = c.prefix_length() + 49;
   return c;
 }
 
@@ -339,6 +362,179 @@ BENCHMARK(BM_SampleParallel)
     ->ArgNames({"G", "L", "shards"})
     ->Args({8, 32, 2})
     ->Args({64, 32, 2})
+    ->Unit(benchmark::kMillisecond)
+    ->MeasureProcessCPUTime();
+
+// GrpoPolicy seen as a plain rl::Policy: grpo_step samples and scores one completion at a time
+// through it (its path before rl::BatchPolicy existed).
+class OneAtATime {
+ public:
+  using Prompt = GrpoPolicy<float>::Prompt;
+  explicit OneAtATime(GrpoPolicy<float> inner) : inner_(std::move(inner)) {}
+  void sample(const Prompt& p, double t, lrft::core::Rng& rng, lrft::rl::Completion& out) const {
+    inner_.sample(p, t, rng, out);
+  }
+  void log_probs(const Prompt& p, lrft::core::TokenSpan ids, double t, std::span<double> logp) const {
+    inner_.log_probs(p, ids, t, logp);
+  }
+  void backward(const Prompt& p, lrft::core::TokenSpan ids, double t, std::span<const double> J) {
+    inner_.backward(p, ids, t, J);
+  }
+  void step() { inner_.step(); }
+  [[nodiscard]] OneAtATime snapshot() const { return OneAtATime(inner_.snapshot()); }
+
+ private:
+  GrpoPolicy<float> inner_;
+};
+
+// A cheap reward (the share of tokens below a target id), so that the step's time is the
+// policy's: sampling, the reference's and the policy's log-probs, backward and AdamW.
+struct BelowTargetReward {
+  using Target = lrft::core::TokenId;
+  struct Breakdown {
+    double total = 0;
+    bool valid = true;
+    [[nodiscard]] std::vector<double> terms() const { return {total}; }
+  };
+  static std::vector<std::string_view> term_names() { return {"below"}; }
+  void score_group(const Target& target, std::span<const TokenIds> completions, std::span<Breakdown> out) const {
+    for (std::size_t i = 0; i < completions.size(); ++i) {
+      double hits = 0;
+      for (auto id : completions[i]) hits += id < target ? 1.0 : 0.0;
+      out[i].total = hits / static_cast<double>(std::max<std::size_t>(1, completions[i].size()));
+    }
+  }
+};
+
+// One GRPO step of the trainer's RFT stage: B prompts x G completions of exactly L tokens at
+// temperature 0.8, KL (k3, 0.001) to a frozen reference, one AdamW step, the trainer's default
+// policy (d_model 64, 2 layers, 4 heads, d_ff 256, 512 action tokens, a 46-dimensional state,
+// 12 word slots): args {batched, B, G, L, shards}; batched 0 is the per-completion path
+// (OneAtATime: its backward is batched over the shards all the same), 1 the rl::BatchPolicy path.
+template <class P>
+void run_grpo_steps(benchmark::State& state, P& policy, const P& reference, Index batch, Index group) {
+  PolicyConfig config = policy_config_of_trainer();
+  lrft::core::Rng rng(5);
+  std::vector<GrpoPolicy<float>::Prompt> prompts(static_cast<std::size_t>(batch));
+  std::vector<lrft::core::TokenId> targets;
+  for (auto& p : prompts) {
+    for (Index k = 0; k < config.state_dim; ++k) p.state.push_back(static_cast<float>(rng.normal()));
+    for (int w = 0; w < 9; ++w) p.words.push_back(static_cast<std::int32_t>(2 + rng.below(40)));
+    targets.push_back(static_cast<lrft::core::TokenId>(rng.below(512)));
+  }
+  lrft::rl::GrpoStepOptions options;
+  options.group_size = group;
+  options.temperature = 0.8;
+  options.grpo.kl_coef = 0.001;
+  const BelowTargetReward reward;
+  for (auto _ : state) {
+    auto stats = lrft::rl::grpo_step(policy, reference, reward, std::span<const GrpoPolicy<float>::Prompt>(prompts),
+                                     std::span<const lrft::core::TokenId>(targets), rng, options);
+    if (!stats) state.SkipWithError(stats.error().message.c_str());
+    benchmark::DoNotOptimize(stats);
+    benchmark::ClobberMemory();
+  }
+  using benchmark::Counter;
+  state.counters["completions/s"] = Counter(static_cast<double>(batch * group), Counter::kIsIterationInvariantRate);
+}
+
+void BM_GrpoStep(benchmark::State& state) {
+  const bool batched = state.range(0) != 0;
+  const Index batch = state.range(1), group = state.range(2), length = state.range(3);
+  const int shards = static_cast<int>(state.range(4));
+  Eigen::setNbThreads(1);
+  TransformerPolicy<float> model(policy_config_of_trainer(), 1);
+  model.set_threads(1);
+  GrpoPolicy<float>::Options options;
+  options.adamw = {.learning_rate = 3e-5, .weight_decay = 0.0};
+  options.min_tokens = length;
+  options.max_tokens = length;
+  options.shards = shards;
+  if (batched) {
+    GrpoPolicy<float> policy(model, options);
+    const GrpoPolicy<float> reference(model, options);
+    run_grpo_steps(state, policy, reference, batch, group);
+  } else {
+    OneAtATime policy(GrpoPolicy<float>(model, options));
+    const OneAtATime reference = policy.snapshot();
+    run_grpo_steps(state, policy, reference, batch, group);
+  }
+}
+BENCHMARK(BM_GrpoStep)
+    ->ArgNames({"batched", "B", "G", "L", "shards"})
+    ->Args({0, 8, 8, 16, 1})
+    ->Args({1, 8, 8, 16, 1})
+    ->Args({0, 8, 8, 16, 2})
+    ->Args({1, 8, 8, 16, 2})
+    ->Args({0, 16, 8, 16, 2})
+    ->Args({1, 16, 8, 16, 2})
+    ->Unit(benchmark::kMillisecond)
+    ->MeasureProcessCPUTime();
+
+// The two calls grpo_step makes of GrpoPolicy, for B 8 x G 8 completions of exactly L tokens
+// (the trainer's default policy): args {call, batched, L, shards}; call 0 samples the 64
+// completions (sample_batch, or sample per completion), call 1 teacher-forces them
+// (log_probs_batch, or log_probs per completion).
+void BM_GrpoPolicyCalls(benchmark::State& state) {
+  const bool log_probs = state.range(0) != 0, batched = state.range(1) != 0;
+  const Index length = state.range(2);
+  const int shards = static_cast<int>(state.range(3));
+  const std::size_t batch = 8, group = 8, n = batch * group;
+  Eigen::setNbThreads(1);
+  TransformerPolicy<float> model(policy_config_of_trainer(), 1);
+  model.set_threads(1);
+  GrpoPolicy<float>::Options options;
+  options.min_tokens = length;
+  options.max_tokens = length;
+  options.shards = shards;
+  const GrpoPolicy<float> policy(model, options);
+  lrft::core::Rng rng(9);
+  std::vector<GrpoPolicy<float>::Prompt> prompts(batch);
+  for (auto& p : prompts) {
+    for (Index k = 0; k < model.config().state_dim; ++k) p.state.push_back(static_cast<float>(rng.normal()));
+    for (int w = 0; w < 9; ++w) p.words.push_back(static_cast<std::int32_t>(2 + rng.below(40)));
+  }
+  std::vector<lrft::rl::Completion> completions(n);
+  std::vector<lrft::core::Rng> streams(n);
+  policy.sample_batch(std::span<const GrpoPolicy<float>::Prompt>(prompts), group, 0.8, std::span(streams),
+                      std::span(completions));
+  std::vector<TokenIds> ids(n);
+  std::vector<std::vector<double>> storage(n);
+  std::vector<std::span<double>> logp(n);
+  for (std::size_t i = 0; i < n; ++i) {
+    ids[i] = completions[i].ids;
+    storage[i].resize(ids[i].size());
+    logp[i] = storage[i];
+  }
+  for (auto _ : state) {
+    for (std::size_t i = 0; i < n; ++i) streams[i] = rng.split(i);
+    if (log_probs && batched) {
+      policy.log_probs_batch(std::span<const GrpoPolicy<float>::Prompt>(prompts), group, std::span<const TokenIds>(ids),
+                             0.8, std::span<const std::span<double>>(logp));
+    } else if (log_probs) {
+      for (std::size_t i = 0; i < n; ++i) policy.log_probs(prompts[i / group], ids[i], 0.8, logp[i]);
+    } else if (batched) {
+      policy.sample_batch(std::span<const GrpoPolicy<float>::Prompt>(prompts), group, 0.8, std::span(streams),
+                          std::span(completions));
+    } else {
+      for (std::size_t i = 0; i < n; ++i) policy.sample(prompts[i / group], 0.8, streams[i], completions[i]);
+    }
+    (void)rng();
+    benchmark::DoNotOptimize(completions.data());
+    benchmark::DoNotOptimize(storage.data());
+    benchmark::ClobberMemory();
+  }
+  using benchmark::Counter;
+  state.counters["completions/s"] = Counter(static_cast<double>(n), Counter::kIsIterationInvariantRate);
+}
+BENCHMARK(BM_GrpoPolicyCalls)
+    ->ArgNames({"log_probs", "batched", "L", "shards"})
+    ->Args({0, 0, 16, 1})
+    ->Args({0, 1, 16, 1})
+    ->Args({0, 1, 16, 2})
+    ->Args({1, 0, 16, 1})
+    ->Args({1, 1, 16, 1})
+    ->Args({1, 1, 16, 2})
     ->Unit(benchmark::kMillisecond)
     ->MeasureProcessCPUTime();
 

@@ -125,6 +125,43 @@ typename TransformerPolicy<Scalar>::Matrix data_parallel_log_probs(const Transfo
   return logp;
 }
 
+/// backward_log_probs over the shards of the data_parallel_log_probs pass still held in `state`
+/// (the parameters unchanged since): the gradient of sum_bj J_bj logp_bj into `gradient`, for
+/// J_loss_logp of B x L (B the pass's sequences, L at least its longest completion). The same
+/// bits as data_parallel_log_prob_backward over the same sequences and shards, without
+/// recomputing the forward pass.
+template <typename Scalar>
+void data_parallel_backward_log_probs(const TransformerPolicy<Scalar>& policy, ShardedTape<Scalar>& state,
+                                      const Eigen::Ref<const typename TransformerPolicy<Scalar>::Matrix>& J_loss_logp,
+                                      typename TransformerPolicy<Scalar>::Vector& gradient) {
+  using Matrix = typename TransformerPolicy<Scalar>::Matrix;
+  const std::size_t k = state.tapes.size();
+  std::vector<Index> first(k + 1, 0);
+  for (std::size_t s = 0; s < k; ++s) {
+    first[s + 1] = first[s] + state.tapes[s].batch;
+    if (state.tapes[s].outputs > J_loss_logp.cols()) {
+      throw core::InvalidArgument("data_parallel_backward_log_probs: J_loss_logp has " +
+                                  std::to_string(J_loss_logp.cols()) + " columns, shard " + std::to_string(s) +
+                                  " has completions of " + std::to_string(state.tapes[s].outputs));
+    }
+  }
+  if (k == 0 || J_loss_logp.rows() != first[k]) {
+    throw core::InvalidArgument("data_parallel_backward_log_probs: J_loss_logp has " +
+                                std::to_string(J_loss_logp.rows()) + " rows, the pass " + std::to_string(first[k]));
+  }
+  state.gradients.resize(k);
+  core::parallel_for(
+      static_cast<Index>(k),
+      [&](Index s, int) {
+        auto& tape = state.tapes[static_cast<std::size_t>(s)];
+        const Matrix J = J_loss_logp.block(first[static_cast<std::size_t>(s)], 0, tape.batch, tape.outputs);
+        policy.backward_log_probs(tape, J, state.gradients[static_cast<std::size_t>(s)]);
+      },
+      static_cast<int>(k));
+  gradient.setZero(policy.parameter_count());
+  for (std::size_t s = 0; s < k; ++s) gradient += state.gradients[s];
+}
+
 /// log_probs followed by backward_log_probs over `shards` shards in parallel: the gradient of
 /// sum_bj J_bj logp_bj (J_loss_logp is B x L, L the longest completion) into `gradient`; returns
 /// the B x L log-probabilities at `temperature`.

@@ -12,7 +12,10 @@
 /// (prompt, ids, J_loss_logp); step() runs all recorded completions as one batched
 /// teacher-forced pass (the same chunks and shards) and one backward pass, which is exact
 /// because the parameters do not change between backward() and step() and the gradient is
-/// linear in J_loss_logp. Then it clips the gradient by its global norm and takes one AdamW step.
+/// linear in J_loss_logp. When the last log_probs_batch() ran exactly the recorded completions
+/// as one pass (what grpo_step does in each iteration), step() backpropagates through that
+/// pass's activations instead of recomputing them (the same bits). Then it clips the gradient
+/// by its global norm and takes one AdamW step.
 /// With a fixed shard count (not 0) the results do not depend on the machine's core count.
 ///
 /// Ids: action tokens are 0 .. action_vocab - 1 and eos is PolicyConfig::eos_id() (=
@@ -141,6 +144,7 @@ class GrpoPolicy {
       if (!ids[i].empty()) rows.push_back(i);
     }
     const auto chunk = static_cast<std::size_t>(options_.backward_batch);
+    retained_.valid = false;
     std::vector<Sequence<Scalar>> batch;
     for (std::size_t begin = 0; begin < rows.size(); begin += chunk) {
       const std::size_t end = std::min(rows.size(), begin + chunk);
@@ -154,6 +158,11 @@ class GrpoPolicy {
           out[t] = static_cast<double>(values(static_cast<Index>(r - begin), static_cast<Index>(t)));
         }
       }
+    }
+    if (!rows.empty() && rows.size() <= chunk) {  // one pass: its tapes can serve step()
+      retained_.sequences.clear();
+      for (const std::size_t r : rows) retained_.sequences.push_back({prompts[r / group], ids[r], {}, temperature});
+      retained_.valid = true;
     }
   }
 
@@ -179,6 +188,7 @@ class GrpoPolicy {
                           ? clip_grad_norm<Scalar>(gradient_, options_.max_grad_norm)
                           : std::sqrt(gradient_.template cast<double>().squaredNorm());
     optimizer_.step(policy_.parameters(), gradient_);
+    retained_.valid = false;
     gradient_.setZero();
     has_gradient_ = false;
   }
@@ -189,11 +199,15 @@ class GrpoPolicy {
     copy.pending_.clear();
     copy.gradient_.setZero();
     copy.has_gradient_ = false;
+    copy.retained_ = {};
     return copy;
   }
 
   /// The wrapped transformer.
-  [[nodiscard]] TransformerPolicy<Scalar>& model() noexcept { return policy_; }
+  [[nodiscard]] TransformerPolicy<Scalar>& model() noexcept {
+    retained_.valid = false;  // the caller may change the parameters
+    return policy_;
+  }
   /// The wrapped transformer.
   [[nodiscard]] const TransformerPolicy<Scalar>& model() const noexcept { return policy_; }
   /// The optimizer.
@@ -231,6 +245,25 @@ class GrpoPolicy {
     if (pending_.empty()) return;
     if (gradient_.size() != policy_.parameter_count()) gradient_.setZero(policy_.parameter_count());
     const auto chunk = static_cast<std::size_t>(options_.backward_batch);
+    if (forward_retained()) {
+      // The last log_probs_batch ran exactly these sequences as one pass with these parameters:
+      // backpropagate through its tapes (the same bits as recomputing them).
+      Index longest = 0;
+      for (const Pending& p : pending_) longest = std::max(longest, static_cast<Index>(p.ids.size()));
+      typename TransformerPolicy<Scalar>::Matrix J =
+          TransformerPolicy<Scalar>::Matrix::Zero(static_cast<Index>(pending_.size()), longest);
+      for (std::size_t i = 0; i < pending_.size(); ++i) {
+        for (std::size_t t = 0; t < pending_[i].J.size(); ++t) {
+          J(static_cast<Index>(i), static_cast<Index>(t)) = static_cast<Scalar>(pending_[i].J[t]);
+        }
+      }
+      data_parallel_backward_log_probs<Scalar>(policy_, forward_shards_, J, chunk_gradient_);
+      gradient_ += chunk_gradient_;
+      pending_.clear();
+      retained_.valid = false;
+      has_gradient_ = true;
+      return;
+    }
     for (std::size_t begin = 0; begin < pending_.size(); begin += chunk) {
       const std::size_t end = std::min(pending_.size(), begin + chunk);
       std::vector<Sequence<Scalar>> batch;
@@ -252,7 +285,23 @@ class GrpoPolicy {
       gradient_ += chunk_gradient_;
     }
     pending_.clear();
+    retained_.valid = false;
     has_gradient_ = true;
+  }
+
+  // Whether the tapes of the last log_probs_batch hold the forward pass of exactly the recorded
+  // completions, in order, at their temperature, with the current parameters.
+  [[nodiscard]] bool forward_retained() const {
+    if (!retained_.valid || retained_.sequences.size() != pending_.size()) return false;
+    for (std::size_t i = 0; i < pending_.size(); ++i) {
+      const Pending& a = pending_[i];
+      const Pending& b = retained_.sequences[i];
+      if (a.temperature != b.temperature || a.ids != b.ids || a.prompt.state != b.prompt.state ||
+          a.prompt.words != b.prompt.words) {
+        return false;
+      }
+    }
+    return true;
   }
 
   TransformerPolicy<Scalar> policy_;
@@ -266,6 +315,12 @@ class GrpoPolicy {
   mutable Tape<Scalar> tape_;
   ShardedTape<Scalar> shards_;
   mutable ShardedTape<Scalar> forward_shards_;
+  // What the tapes of forward_shards_ hold (valid until the parameters change).
+  struct Retained {
+    bool valid = false;
+    std::vector<Pending> sequences;
+  };
+  mutable Retained retained_;
   mutable KvCache<Scalar> cache_;
   mutable std::vector<KvCache<Scalar>> caches_;
 };

@@ -146,6 +146,56 @@ TEST(GrpoPolicyBatch, LogProbsBatchEqualsLogProbsForEveryChunkAndShardCount) {
   }
 }
 
+// Runs log_probs_batch over `forward_ids` (unless empty), then backward over `ids` with fixed
+// gradients and one step; returns the parameters.
+Eigen::VectorXd step_after_forward(GrpoPolicy<double>& policy, const std::vector<TokenIds>& forward_ids,
+                                   const std::vector<TokenIds>& ids, bool nudge_parameters = false) {
+  const auto prompts = batch_test_prompts<double>();
+  const std::size_t group = ids.size() / prompts.size();
+  if (!forward_ids.empty()) {
+    std::vector<std::vector<double>> storage(forward_ids.size());
+    std::vector<std::span<double>> out;
+    for (std::size_t i = 0; i < forward_ids.size(); ++i) {
+      storage[i].resize(forward_ids[i].size());
+      out.emplace_back(storage[i]);
+    }
+    policy.log_probs_batch(std::span(prompts), group, std::span<const TokenIds>(forward_ids), 0.8,
+                           std::span<const std::span<double>>(out));
+  }
+  if (nudge_parameters) policy.model().parameters()(3) += 0.25;
+  Rng rng(17);
+  for (std::size_t i = 0; i < ids.size(); ++i) {
+    std::vector<double> J(ids[i].size());
+    for (double& x : J) x = rng.normal();
+    policy.backward(prompts[i / group], ids[i], 0.8, J);
+  }
+  policy.step();
+  return policy.model().parameters();
+}
+
+TEST(GrpoPolicyBatch, StepThroughTheLastBatchedPassGivesTheSameBitsAsRecomputingIt) {
+  const std::vector<TokenIds> ids = {{1, 2, 3}, {4}, {0, 0, 5, 9}, {}, {8, 8}, {2, 6, 1}};
+  std::vector<TokenIds> other = ids;
+  other[4] = {8, 7};
+  GrpoPolicy<double>::Options options;
+  options.shards = 2;
+  options.max_grad_norm = 0;
+  const auto model = scrambled_policy<double>(6);
+  GrpoPolicy<double> recomputed(model, options), reused(model, options), stale(model, options);
+  const Eigen::VectorXd want = step_after_forward(recomputed, {}, ids);
+  EXPECT_FALSE(want.isApprox(model.parameters(), 1e-6));
+  EXPECT_EQ(step_after_forward(reused, ids, ids), want);
+  // A pass over other completions, or parameters changed since, is not reused.
+  EXPECT_EQ(step_after_forward(stale, other, ids), want);
+  GrpoPolicy<double> nudged_a(model, options), nudged_b(model, options);
+  nudged_b.model().parameters()(3) += 0.25;
+  EXPECT_EQ(step_after_forward(nudged_a, ids, ids, true), step_after_forward(nudged_b, {}, ids));
+  // One chunk too small for the pass: recomputed in chunks, as without the pass.
+  options.backward_batch = 2;
+  GrpoPolicy<double> chunked_a(model, options), chunked_b(model, options);
+  EXPECT_EQ(step_after_forward(chunked_a, ids, ids), step_after_forward(chunked_b, {}, ids));
+}
+
 TEST(GrpoPolicyBatch, RefusesSizesThatDisagree) {
   const auto prompts = batch_test_prompts<float>();
   const GrpoPolicy<float> policy(scrambled_policy<float>(2));

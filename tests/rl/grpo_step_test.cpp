@@ -8,6 +8,7 @@
 
 #include <cmath>
 #include <numeric>
+#include <string>
 #include <vector>
 
 namespace lrft::rl {
@@ -146,6 +147,8 @@ TEST(GrpoStep, RewardRisesOnATablePolicy) {
   const double first = std::accumulate(means.begin(), means.begin() + 10, 0.0) / 10.0;
   const double last = std::accumulate(means.end() - 10, means.end(), 0.0) / 10.0;
   EXPECT_GT(last, first + 0.3) << "first 10 steps " << first << ", last 10 " << last;
+  RecordProperty("mean_reward_first_10_steps", std::to_string(first));  // the figures docs/grpo.md quotes
+  RecordProperty("mean_reward_last_10_steps", std::to_string(last));
   // The policy now prefers the target's token at every position.
   for (std::size_t l = 0; l < 6; ++l) {
     const auto want = static_cast<std::size_t>(target_ids[l]);
