@@ -39,6 +39,9 @@ EIGEN_STRONG_INLINE Eigen::internal::Packet8d scale_by_pow2(const Eigen::interna
 }
 #endif
 
+/// 1.5 * 2^52: x + this - this is x rounded to an integer (to nearest) for |x| < 2^51.
+inline constexpr double kRoundShifter = 6755399441055744.0;
+
 #if defined(EIGEN_VECTORIZE_SSE2) || defined(EIGEN_VECTORIZE_AVX2)
 /// 2^k for integer-valued doubles k in [-1022, 1023]: k + 1023 lands in the low mantissa bits
 /// of k + (2^52 + 1023), and a 64-bit shift by 52 moves it into the exponent field.
@@ -46,13 +49,14 @@ inline constexpr double kPow2Magic = 4503599627370496.0 + 1023.0;
 #endif
 
 #if defined(EIGEN_VECTORIZE_AVX2)
-/// p * 2^n as p * 2^h * 2^(n - h), h = floor(n / 2): both factors normal, each product exact
-/// unless the result is subnormal.
+/// p * 2^n as p * 2^h * 2^(n - h), h = n / 2 rounded to an integer: both factors normal, each
+/// product exact unless the result is subnormal.
 EIGEN_STRONG_INLINE Eigen::internal::Packet4d scale_by_pow2(const Eigen::internal::Packet4d& p,
                                                             const Eigen::internal::Packet4d& n) {
   namespace ei = Eigen::internal;
   const ei::Packet4d magic = ei::pset1<ei::Packet4d>(kPow2Magic);
-  const ei::Packet4d h = ei::pfloor(ei::pmul(n, ei::pset1<ei::Packet4d>(0.5)));
+  const ei::Packet4d shifter = ei::pset1<ei::Packet4d>(kRoundShifter);
+  const ei::Packet4d h = ei::psub(ei::pmadd(n, ei::pset1<ei::Packet4d>(0.5), shifter), shifter);
   const auto pow2 = [&](const ei::Packet4d& k) {
     return _mm256_castsi256_pd(_mm256_slli_epi64(_mm256_castpd_si256(ei::padd(k, magic)), 52));
   };
@@ -61,12 +65,13 @@ EIGEN_STRONG_INLINE Eigen::internal::Packet4d scale_by_pow2(const Eigen::interna
 #endif
 
 #if defined(EIGEN_VECTORIZE_SSE2)
-/// p * 2^n as p * 2^h * 2^(n - h), h = floor(n / 2) (SSE2: two doubles per packet).
+/// p * 2^n as p * 2^h * 2^(n - h), h = n / 2 rounded to an integer (SSE2: two doubles per packet).
 EIGEN_STRONG_INLINE Eigen::internal::Packet2d scale_by_pow2(const Eigen::internal::Packet2d& p,
                                                             const Eigen::internal::Packet2d& n) {
   namespace ei = Eigen::internal;
   const ei::Packet2d magic = ei::pset1<ei::Packet2d>(kPow2Magic);
-  const ei::Packet2d h = ei::pfloor(ei::pmul(n, ei::pset1<ei::Packet2d>(0.5)));
+  const ei::Packet2d shifter = ei::pset1<ei::Packet2d>(kRoundShifter);
+  const ei::Packet2d h = ei::psub(ei::pmadd(n, ei::pset1<ei::Packet2d>(0.5), shifter), shifter);
   const auto pow2 = [&](const ei::Packet2d& k) {
     return _mm_castsi128_pd(_mm_slli_epi64(_mm_castpd_si128(ei::padd(k, magic)), 52));
   };
@@ -81,7 +86,7 @@ EIGEN_STRONG_INLINE Packet packet_exp(const Packet& x) {
   // Eigen's pmin / pmax return their first argument when a lane is NaN, so NaN passes through.
   const Packet xc = ei::pmin(ei::pmax(x, ei::pset1<Packet>(-746.0)), ei::pset1<Packet>(710.0));
   // Round to nearest: adding 1.5 * 2^52 leaves no fraction bits (|x / ln 2| < 1077).
-  const Packet shifter = ei::pset1<Packet>(6755399441055744.0);
+  const Packet shifter = ei::pset1<Packet>(kRoundShifter);
   const Packet n = ei::psub(ei::pmadd(xc, ei::pset1<Packet>(1.4426950408889634074), shifter), shifter);
   // C1 has 15 significant bits, so n * C1 is exact with or without a fused multiply-add.
   Packet r = ei::pmadd(n, ei::pset1<Packet>(-0.693145751953125), xc);
