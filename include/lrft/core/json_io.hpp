@@ -193,11 +193,12 @@ class JsonObjectReader {
             fail_type(field, "an integer in range", value);
           }
           return static_cast<T>(u);
+        } else {
+          if (u > static_cast<unsigned long long>(std::numeric_limits<long long>::max())) {
+            fail_type(field, "an integer in range", value);
+          }
+          return checked_integer<T>(static_cast<long long>(u), field, value);
         }
-        if (u > static_cast<unsigned long long>(std::numeric_limits<long long>::max())) {
-          fail_type(field, "an integer in range", value);
-        }
-        return checked_integer<T>(static_cast<long long>(u), field, value);
       }
       return checked_integer<T>(value.get<long long>(), field, value);
     } else if constexpr (std::is_floating_point_v<T>) {
