@@ -10,11 +10,13 @@
 ///    task of the suite.
 /// 3. Multi-task: "mt_sft" (SFT) and "mt_rft" (GRPO with the process reward; one unit per
 ///    ablation, "mt_rft_no_qacr", ...), both from the pretrained checkpoint, trained on all the
-///    suite's tasks and evaluated on each.
+///    suite's tasks and evaluated on each; with --sft-then-rft also "mt_sft_rft", RFT from mt_sft.
 /// 4. Continual learning: stage 0 learns the first cl_base_tasks tasks (cl_base_demos each),
 ///    stage j >= 1 the next task (cl_demos) plus cl_replay demonstrations of every earlier task;
 ///    after each stage the model is evaluated on every task learned so far: the success matrix.
-///    "cl_sft_j", "cl_rft_j" (and "cl_rft_no_qacr_j", ...) chain from the pretrained checkpoint.
+///    "cl_sft_j", "cl_rft_j" (and "cl_rft_no_qacr_j", ...) chain from the pretrained checkpoint;
+///    "cl_sft_rft_j" trains SFT ("cl_sft_rft_j_sft", with cl_sft_j's randomness; in stage 0
+///    cl_sft_0 itself) and then RFT in each stage.
 ///
 /// Each unit writes a checkpoint and then its record (units/<name>.json); a restarted run loads
 /// finished units and resumes the unfinished one from its mid-stage checkpoint.
@@ -126,7 +128,8 @@ class Experiment {
       auto sft = train_sft("mt_sft", pretrained_, data, sft_options(options_.sft_steps));
       evaluate_unit("mt_sft", sft.model, suite_, sft.log);
       for (const auto& variant : rft_variants()) {
-        auto rft = train_rft("mt_" + variant, pretrained_, data, rft_options(options_.rft_steps, variant));
+        const auto& start = variant == kSftThenRft ? sft.model : pretrained_;
+        auto rft = train_rft("mt_" + variant, start, data, rft_options(options_.rft_steps, variant));
         evaluate_unit("mt_" + variant, rft.model, suite_, rft.log);
       }
     }
@@ -142,6 +145,13 @@ class Experiment {
           std::vector<const sim::TaskSpec*> tasks(suite_.begin(), suite_.begin() + static_cast<std::ptrdiff_t>(learned));
           const int sft_steps = stage == 0 ? options_.cl_base_sft_steps : options_.cl_sft_steps;
           const int rft_steps = stage == 0 ? options_.cl_base_rft_steps : options_.cl_rft_steps;
+          if (method == kSftThenRft) {
+            // The SFT half draws what the "sft" method's stage draws, so the two differ only by
+            // the RFT; in stage 0 both start from the pretrained model and it is that stage.
+            const std::string sft_unit = "cl_sft_" + std::to_string(stage);
+            model = stage == 0 ? train_sft(sft_unit, model, data, sft_options(sft_steps)).model
+                               : train_sft(unit + "_sft", model, data, sft_options(sft_steps), sft_unit).model;
+          }
           auto trained = method == "sft" ? train_sft(unit, model, data, sft_options(sft_steps))
                                          : train_rft(unit, model, data, rft_options(rft_steps, method));
           evaluate_unit(unit, trained.model, tasks, trained.log);
@@ -168,9 +178,14 @@ class Experiment {
   }
   [[nodiscard]] bool bars() const { return flags_.progress && !flags_.quiet && Progress::terminal(); }
 
+  // The method that runs SFT and then RFT from its result (--sft-then-rft).
+  static constexpr const char* kSftThenRft = "sft_rft";
+
+  // The methods trained with RFT: "rft", each ablation, and "sft_rft" when asked for.
   [[nodiscard]] std::vector<std::string> rft_variants() const {
     std::vector<std::string> v = {"rft"};
     for (const auto& a : options_.ablation_list()) v.push_back("rft_" + a);
+    if (options_.sft_then_rft) v.emplace_back(kSftThenRft);
     return v;
   }
 
@@ -388,13 +403,14 @@ class Experiment {
     std::filesystem::remove(dir_.partial(unit), ec);
   }
 
+  // SFT as `unit`, its randomness drawn from the name `seed_unit` (default: the unit itself).
   Trained train_sft(const std::string& unit, const policy::TransformerPolicy<float>& start,
-                    const std::vector<Example>& data, const SftOptions& o) {
+                    const std::vector<Example>& data, const SftOptions& o, const std::string& seed_unit = {}) {
     if (auto done = load_trained(unit)) return std::move(*done);
     say(unit + ": SFT, " + std::to_string(o.steps) + " steps on " + std::to_string(data.size()) + " chunks");
     Trained t{start, nlohmann::json::array()};
     std::vector<double> losses;
-    run_sft(t.model, data, o, mix64(options_.seed ^ name_hash(unit)), control(unit), losses);
+    run_sft(t.model, data, o, mix64(options_.seed ^ name_hash(seed_unit.empty() ? unit : seed_unit)), control(unit), losses);
     t.log = losses;
     save_trained(unit, t);
     return t;

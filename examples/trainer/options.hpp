@@ -42,11 +42,11 @@ struct TrainerOptions {
   int d_ff = 256;                     ///< MLP width.
   int pretrain_steps = 600;           ///< Pretraining SFT steps.
   int sft_steps = 300;                ///< Multi-task SFT steps.
-  int rft_steps = 30;                 ///< Multi-task RFT (GRPO) steps.
+  int rft_steps = 90;                 ///< Multi-task RFT (GRPO) steps.
   int cl_base_sft_steps = 200;        ///< SFT steps of the continual-learning base stage.
-  int cl_base_rft_steps = 20;         ///< RFT steps of the continual-learning base stage.
+  int cl_base_rft_steps = 60;         ///< RFT steps of the continual-learning base stage.
   int cl_sft_steps = 80;              ///< SFT steps of each later continual-learning stage.
-  int cl_rft_steps = 10;              ///< RFT steps of each later continual-learning stage.
+  int cl_rft_steps = 30;              ///< RFT steps of each later continual-learning stage.
   int batch = 64;                     ///< SFT minibatch.
   double lr = 1e-3;                   ///< SFT peak learning rate.
   int rft_batch = 8;                  ///< RFT prompts per step (B).
@@ -60,6 +60,7 @@ struct TrainerOptions {
   double omega = 0.7;                 ///< QACR weight.
   double lambda = 0.1;                ///< FCR weight.
   std::string ablations;              ///< Comma list of no_qacr, no_ctar, no_fcr (extra RFT runs).
+  bool sft_then_rft = false;          ///< Also "sft_rft": RFT started from each stage's SFT model.
   std::string experiments = "multitask,continual";  ///< Which experiments to run.
   std::uint64_t seed = 0;             ///< The run seed.
   int shards = 2;                     ///< Data-parallel shards (fixed, so results do not depend on cores).
@@ -88,7 +89,8 @@ struct TrainerOptions {
             {"rft_lr", rft_lr},             {"kl", kl},
             {"alpha", alpha},               {"beta", beta},
             {"omega", omega},               {"lambda", lambda},
-            {"ablations", ablations},       {"experiments", experiments},
+            {"ablations", ablations},       {"sft_then_rft", sft_then_rft},
+            {"experiments", experiments},
             {"seed", seed},                 {"shards", shards},
             {"checkpoint_every", checkpoint_every}};
   }
@@ -196,7 +198,7 @@ struct RunFlags {
 /// The usage text.
 inline constexpr std::string_view kTrainerUsage =
     "usage: lrft_trainer [--out DIR] [--protocol reduced|full] [--suite NAME] [--seed S] [--quiet]\n"
-    "                    [--ablation no_qacr,no_ctar,no_fcr] [--experiments multitask,continual]\n"
+    "                    [--ablation no_qacr,no_ctar,no_fcr] [--sft-then-rft] [--experiments multitask,continual]\n"
     "                    [--stop-after-steps N] [any setting below as --name value]\n"
     "\n"
     "Runs the reference experiments of LifeLong-RFT in the simulator: pretraining (SFT on a broad\n"
@@ -205,6 +207,8 @@ inline constexpr std::string_view kTrainerUsage =
     "and a continual-learning experiment (a base stage on the first 6 tasks, then the others one\n"
     "after another with experience replay). Results go to DIR (results.json, CSV files, SVG\n"
     "plots); a killed run restarted with the same command continues from its last checkpoint.\n"
+    "--ablation adds RFT runs without one reward term; --sft-then-rft adds \"sft_rft\", RFT started\n"
+    "from the SFT model of the same experiment or stage (SFT, then RFT, in every stage).\n"
     "\n"
     "Settings (reduced defaults; --protocol full sets demos 50, cl-base-demos 50, episodes 50,\n"
     "pretrain-demos 20, rft-batch 16 and longer training): tasks, pretrain-tasks, pretrain-demos, demos,\n"
@@ -222,7 +226,7 @@ inline TrainerOptions parse_options(std::span<const std::string> argv, RunFlags&
       "cl-rft-steps", "batch", "lr", "rft-batch", "group", "temperature", "iterations", "rft-lr", "kl", "alpha",
       "beta", "omega", "lambda", "ablation", "experiments", "seed", "shards", "checkpoint-every",
       "stop-after-steps"};
-  const cli::Args args(argv, valued, {"quiet", "help"});
+  const cli::Args args(argv, valued, {"quiet", "help", "sft-then-rft"});
   if (args.flag("help")) throw cli::UsageError("");
   TrainerOptions o;
   o.protocol = args.get("protocol", o.protocol);
@@ -249,6 +253,7 @@ inline TrainerOptions parse_options(std::span<const std::string> argv, RunFlags&
   o.suite = args.get("suite", o.suite);
   o.pretrain_tasks = args.get("pretrain-tasks", o.pretrain_tasks);
   o.ablations = args.get("ablation", o.ablations);
+  o.sft_then_rft = args.flag("sft-then-rft");
   o.experiments = args.get("experiments", o.experiments);
   o.decode = args.get("decode", o.decode);
   i("tasks", o.tasks);

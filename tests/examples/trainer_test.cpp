@@ -288,6 +288,28 @@ TEST_F(TrainerRun, ResultsHoldEveryMethodAndTheMetricsLayerReadsThem) {
   EXPECT_EQ(csv.rfind("step,total,qacr,ctar,fcr,validity,kl,clip_fraction\n", 0), 0U);
 }
 
+TEST(Trainer, SftThenRftStartsFromTheSftModelOfEachStage) {
+  // With no RFT step, "sft_rft" must be exactly "sft": the RFT half starts from the SFT model
+  // of its experiment or stage, and each stage's SFT half draws what plain SFT draws.
+  TempDir dir;
+  TrainerOptions o = tiny_options();
+  o.ablations = "";
+  o.sft_then_rft = true;
+  o.rft_steps = 0;
+  o.cl_base_rft_steps = 0;
+  o.cl_rft_steps = 0;
+  const auto r = run_tiny(dir.path() / "run", -1, o);
+  ASSERT_TRUE(r["methods"].contains("sft_rft"));
+  EXPECT_EQ(r["methods"]["sft_rft"], r["methods"]["sft"]);
+  EXPECT_EQ(r["multitask"]["success"]["sft_rft"], r["multitask"]["success"]["sft"]);
+  EXPECT_TRUE(fs::exists(dir.path() / "run" / "checkpoints" / "cl_sft_rft_1_sft.ckpt"));
+  EXPECT_FALSE(fs::exists(dir.path() / "run" / "checkpoints" / "cl_sft_rft_0_sft.ckpt"));  // stage 0 is cl_sft_0
+  RunFlags flags;
+  const std::vector<std::string> args = {"--sft-then-rft"};
+  EXPECT_TRUE(parse_options(args, flags).sft_then_rft);
+  EXPECT_FALSE(parse_options(std::vector<std::string>{}, flags).sft_then_rft);
+}
+
 TEST_F(TrainerRun, TheSameCommandTwiceGivesByteIdenticalResults) {
   TempDir other;
   (void)run_tiny(other.path() / "run");
