@@ -93,6 +93,14 @@ def reference_decode(texts, h, d, scale, min_token):
     return out
 
 
+def write_processor_config(directory, h, d, scale, min_token):
+    # processor_config.json of a tokenizer directory whose BPE Hugging Face trained (vocab 30000).
+    with open(os.path.join(directory, "processor_config.json"), "w") as f:
+        json.dump({"action_dim": d, "auto_map": {"AutoProcessor": "processing_action_tokenizer.UniversalActionProcessor"},
+                   "min_token": min_token, "processor_class": "UniversalActionProcessor", "scale": scale,
+                   "time_horizon": h, "vocab_size": 30000}, f)
+
+
 def lrft_times(bench, compare_dir, tokenizer="tok", pattern="BM_Compare(Encode|Decode|Train)"):
     env = dict(os.environ, LRFT_COMPARE_DIR=compare_dir, LRFT_COMPARE_TOKENIZER=tokenizer)
     text = subprocess.run([bench, "--benchmark_filter=" + pattern, "--benchmark_format=json",
@@ -130,10 +138,7 @@ def run_shape(args, h, d, n, rng):
         t0 = clock()
         reference_decode(texts, h, d, scale, min_token)
         py_decode = (clock() - t0) / n
-        with open(os.path.join(tokdir, "processor_config.json"), "w") as f:
-            json.dump({"action_dim": d, "auto_map": {"AutoProcessor": "processing_action_tokenizer.UniversalActionProcessor"},
-                       "min_token": min_token, "processor_class": "UniversalActionProcessor", "scale": scale,
-                       "time_horizon": h, "vocab_size": 30000}, f)
+        write_processor_config(tokdir, h, d, scale, min_token)
         np.save(os.path.join(tmp, "chunks.npy"), sample.astype(np.float64))
         with open(os.path.join(tmp, "strings.json"), "w", encoding="utf-8") as f:
             json.dump([s.replace("\n", " ").replace("\r", " ") for s in train_strings], f)
@@ -166,10 +171,7 @@ def run_shape(args, h, d, n, rng):
         t0 = clock()
         reference_decode(plus_texts, h, d, scale, plus_min)
         py_decode_plus = (clock() - t0) / n
-        with open(os.path.join(plusdir, "processor_config.json"), "w") as f:
-            json.dump({"action_dim": d, "auto_map": {"AutoProcessor": "processing_action_tokenizer.UniversalActionProcessor"},
-                       "min_token": plus_min, "processor_class": "UniversalActionProcessor", "scale": scale,
-                       "time_horizon": h, "vocab_size": 30000}, f)
+        write_processor_config(plusdir, h, d, scale, plus_min)
         ours_plus = lrft_times(args.bench, tmp, tokenizer="plus", pattern="BM_Compare(Encode|Decode)")
     ref_encode = py_encode + node["encode_s"] / n
     ref_decode = py_decode + node["decode_s"] / n

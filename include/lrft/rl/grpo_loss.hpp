@@ -420,21 +420,28 @@ void throw_bad_mask_value(const GrpoBatch<Scalar>& b, core::Index i) {
   }
 }
 
+/// The weight every token shares for the loss types whose weight does not depend on the row:
+/// bnpo 1 / max(1, tokens), dr_grpo 1 / (rows * max_len), dapo 1 / num_items_in_batch (default
+/// the token count); 0 for grpo, whose weight is 1 / (rows * row length).
+template <typename Scalar>
+Scalar constant_token_weight(const GrpoBatch<Scalar>& b, const GrpoOptions& o, Scalar total, Scalar n_rows,
+                             core::Index max_len) {
+  switch (o.loss_type) {
+    case LossType::grpo: return Scalar(0);
+    case LossType::bnpo: return Scalar(1) / std::max(Scalar(1), total);
+    case LossType::dr_grpo: return Scalar(1) / (n_rows * static_cast<Scalar>(max_len));
+    case LossType::dapo: return Scalar(1) / b.num_items_in_batch.value_or(std::max(Scalar(1), total));
+  }
+  return Scalar(0);
+}
+
 /// The rows of the loss with one ratio per completion (sequence_row), in order.
 template <KlKind Kind, typename Scalar>
 core::Result<GrpoLoss<Scalar>> sequence_rows(const GrpoBatch<Scalar>& b, const GrpoOptions& o, Scalar* grad,
                                              core::Index grad_stride, Scalar total, core::Index max_len) {
   const core::Index rows = b.logp.rows();
   const auto n_rows = static_cast<Scalar>(rows);
-  Scalar constant_weight = 0;
-  switch (o.loss_type) {
-    case LossType::grpo: break;
-    case LossType::bnpo: constant_weight = Scalar(1) / std::max(Scalar(1), total); break;
-    case LossType::dr_grpo: constant_weight = Scalar(1) / (n_rows * static_cast<Scalar>(max_len)); break;
-    case LossType::dapo:
-      constant_weight = Scalar(1) / b.num_items_in_batch.value_or(std::max(Scalar(1), total));
-      break;
-  }
+  const Scalar constant_weight = constant_token_weight(b, o, total, n_rows, max_len);
   LossSums sums;
   for (core::Index i = 0; i < rows; ++i) {
     const Scalar len = b.mask.row(i).sum();
@@ -517,15 +524,7 @@ core::Result<GrpoLoss<Scalar>> token_rows(const GrpoBatch<Scalar>& b, const Grpo
   using Packet = typename ei::packet_traits<Scalar>::type;
   const core::Index rows = b.logp.rows();
   const auto n_rows = static_cast<Scalar>(rows);
-  Scalar constant_weight = 0;
-  switch (o.loss_type) {
-    case LossType::grpo: break;
-    case LossType::bnpo: constant_weight = Scalar(1) / std::max(Scalar(1), total); break;
-    case LossType::dr_grpo: constant_weight = Scalar(1) / (n_rows * static_cast<Scalar>(max_len)); break;
-    case LossType::dapo:
-      constant_weight = Scalar(1) / b.num_items_in_batch.value_or(std::max(Scalar(1), total));
-      break;
-  }
+  const Scalar constant_weight = constant_token_weight(b, o, total, n_rows, max_len);
   const auto beta = static_cast<Scalar>(o.kl_coef);
   const Scalar hi = Scalar(1) + static_cast<Scalar>(o.clip_high);
   const Scalar lo = Scalar(1) - static_cast<Scalar>(o.clip_low);
