@@ -93,6 +93,21 @@ def reference_decode(texts, h, d, scale, min_token):
     return out
 
 
+def run_node(job, env):
+    # The Hugging Face side of one job (NODE above): its timings and ids.
+    return json.loads(subprocess.run(["node", "-e", NODE], input=json.dumps(job), env=env, check=True,
+                                     capture_output=True, text=True).stdout)
+
+
+def time_reference_decode(job, h, d, scale, min_token):
+    # The numpy/scipy decode of the texts the job's Hugging Face decode wrote, in seconds.
+    with open(job["decoded"], encoding="utf-8") as f:
+        texts = json.load(f)
+    t0 = clock()
+    reference_decode(texts, h, d, scale, min_token)
+    return clock() - t0
+
+
 def write_processor_config(directory, h, d, scale, min_token):
     # processor_config.json of a tokenizer directory whose BPE Hugging Face trained (vocab 30000).
     with open(os.path.join(directory, "processor_config.json"), "w") as f:
@@ -131,13 +146,8 @@ def run_shape(args, h, d, n, rng):
         job = {"train_file": os.path.join(tmp, "train.txt"), "tokenizer": os.path.join(tokdir, "tokenizer.json"),
                "strings": strings, "decoded": os.path.join(tmp, "decoded.json"), "cpu": CPU}
         env = dict(os.environ, NODE_PATH=args.node_modules)
-        node = json.loads(subprocess.run(["node", "-e", NODE], input=json.dumps(job), env=env, check=True,
-                                         capture_output=True, text=True).stdout)
-        with open(job["decoded"], encoding="utf-8") as f:
-            texts = json.load(f)
-        t0 = clock()
-        reference_decode(texts, h, d, scale, min_token)
-        py_decode = (clock() - t0) / n
+        node = run_node(job, env)
+        py_decode = time_reference_decode(job, h, d, scale, min_token) / n
         write_processor_config(tokdir, h, d, scale, min_token)
         np.save(os.path.join(tmp, "chunks.npy"), sample.astype(np.float64))
         with open(os.path.join(tmp, "strings.json"), "w", encoding="utf-8") as f:
@@ -150,8 +160,7 @@ def run_shape(args, h, d, n, rng):
         with open(os.path.join(tmp, "lrft_tok", "processor_config.json")) as f:
             fast_min = json.load(f)["min_token"]
         fast_job["strings"] = reference_strings(sample, scale, fast_min)
-        node_fast = json.loads(subprocess.run(["node", "-e", NODE], input=json.dumps(fast_job), env=env, check=True,
-                                              capture_output=True, text=True).stdout)
+        node_fast = run_node(fast_job, env)
         ours_fast = lrft_times(args.bench, tmp, tokenizer="lrft_tok", pattern="BM_Compare(Encode|Decode)")
         # FAST+'s layout: its fixed min_token -354 puts each coefficient near 0 on a two-byte
         # character (U+0100 and up from coefficient -98); Hugging Face trains a vocabulary on those
@@ -164,13 +173,8 @@ def run_shape(args, h, d, n, rng):
         os.makedirs(plusdir)
         plus_job = dict(job, train_file=plus_train, tokenizer=os.path.join(plusdir, "tokenizer.json"),
                         strings=reference_strings(sample, scale, plus_min))
-        node_plus = json.loads(subprocess.run(["node", "-e", NODE], input=json.dumps(plus_job), env=env, check=True,
-                                              capture_output=True, text=True).stdout)
-        with open(job["decoded"], encoding="utf-8") as f:
-            plus_texts = json.load(f)
-        t0 = clock()
-        reference_decode(plus_texts, h, d, scale, plus_min)
-        py_decode_plus = (clock() - t0) / n
+        node_plus = run_node(plus_job, env)
+        py_decode_plus = time_reference_decode(plus_job, h, d, scale, plus_min) / n
         write_processor_config(plusdir, h, d, scale, plus_min)
         ours_plus = lrft_times(args.bench, tmp, tokenizer="plus", pattern="BM_Compare(Encode|Decode)")
     ref_encode = py_encode + node["encode_s"] / n
