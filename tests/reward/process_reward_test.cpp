@@ -1,3 +1,4 @@
+#include "support/tiny_decoder.hpp"
 #include "lrft/reward/concepts/chunk_decoder.hpp"
 #include "lrft/reward/ctar.hpp"
 #include "lrft/reward/format_check.hpp"
@@ -18,24 +19,7 @@ using core::ChunkShape;
 using core::Errc;
 using core::TokenIds;
 
-// A decoder small enough to compute by hand: 21 action tokens, token k is the value
-// (k - 10) / 10 in [-1, 1], laid out row by row; any count other than H * D fails.
-struct TinyDecoder {
-  struct Scratch {
-    int calls = 0;
-  };
-  core::Result<void> decode_into(core::TokenSpan ids, ChunkShape s, ActionChunk& out, Scratch& scratch) const {
-    ++scratch.calls;
-    if (static_cast<core::Index>(ids.size()) != s.size()) return core::fail(Errc::wrong_count, "wrong count");
-    out.resize(s.horizon, s.dim);
-    for (std::size_t i = 0; i < ids.size(); ++i) {
-      if (ids[i] < 0 || ids[i] >= 21) return core::fail(Errc::id_out_of_range, "id");
-      out(static_cast<core::Index>(i) / s.dim, static_cast<core::Index>(i) % s.dim) = (ids[i] - 10) / 10.0;
-    }
-    return core::ok();
-  }
-  [[nodiscard]] std::size_t vocab_size() const { return 21; }
-};
+using testing_support::TinyDecoder;
 static_assert(ChunkDecoder<TinyDecoder>);
 
 TEST(Qacr, HandComputed) {

@@ -1,6 +1,7 @@
 // grpo_step over a BatchPolicy: the batched calls are used, and they give bit for bit the same
 // step as the per-completion calls of the same policy; a batch policy that breaks the contract
 // (sizes, non-finite log-probs) gets the same errors as a plain one.
+#include "support/tiny_decoder.hpp"
 #include "lrft/rl/concepts/policy.hpp"
 #include "lrft/rl/concepts/reward.hpp"
 #include "lrft/rl/grpo_step.hpp"
@@ -157,19 +158,7 @@ class PlainView {
 static_assert(BatchPolicy<LoopBatchPolicy>);
 static_assert(Policy<PlainView> && !BatchPolicy<PlainView>);
 
-// Token k is the value (k - 10) / 10; any count other than H x D is invalid.
-struct BatchTestDecoder {
-  struct Scratch {};
-  core::Result<void> decode_into(core::TokenSpan ids, ChunkShape s, ActionChunk& out, Scratch&) const {
-    if (static_cast<core::Index>(ids.size()) != s.size()) return core::fail(core::Errc::wrong_count, "count");
-    out.resize(s.horizon, s.dim);
-    for (std::size_t i = 0; i < ids.size(); ++i) {
-      out(static_cast<core::Index>(i) / s.dim, static_cast<core::Index>(i) % s.dim) = (ids[i] - 10) / 10.0;
-    }
-    return core::ok();
-  }
-  [[nodiscard]] std::size_t vocab_size() const { return 21; }
-};
+using BatchTestDecoder = testing_support::TinyDecoder;
 using BatchTestReward = reward::ProcessReward<BatchTestDecoder>;
 
 struct BatchFixture {

@@ -1,3 +1,4 @@
+#include "support/tiny_decoder.hpp"
 #include "lrft/rl/concepts/policy.hpp"
 #include "lrft/rl/concepts/reward.hpp"
 #include "lrft/rl/grpo_step.hpp"
@@ -92,19 +93,7 @@ class TablePolicy {
   int steps_ = 0;
 };
 
-// The tiny decoder of the reward tests: token k is the value (k - 10) / 10, row by row.
-struct TinyDecoder {
-  struct Scratch {};
-  core::Result<void> decode_into(core::TokenSpan ids, ChunkShape s, ActionChunk& out, Scratch&) const {
-    if (static_cast<core::Index>(ids.size()) != s.size()) return core::fail(core::Errc::wrong_count, "count");
-    out.resize(s.horizon, s.dim);
-    for (std::size_t i = 0; i < ids.size(); ++i) {
-      out(static_cast<core::Index>(i) / s.dim, static_cast<core::Index>(i) % s.dim) = (ids[i] - 10) / 10.0;
-    }
-    return core::ok();
-  }
-  [[nodiscard]] std::size_t vocab_size() const { return 21; }
-};
+using testing_support::TinyDecoder;
 
 using TinyReward = reward::ProcessReward<TinyDecoder>;
 static_assert(Policy<TablePolicy>);
