@@ -3,9 +3,12 @@
 #   <thing>_test.cpp             lrft_<layer>_tests            label <layer>
 #   <thing>_reference_test.cpp   lrft_<layer>_reference_tests  label <layer>-reference
 #   <thing>_slow_test.cpp        lrft_<layer>_slow_tests       label <layer>-slow
+#   <thing>_native_test.cpp      lrft_<layer>_native_tests     label <layer>-native
 # Reference tests compare against the real reference implementations (scipy/numpy through
 # /usr/bin/python3, Hugging Face tokenizers from npm); slow tests are left out of the default
-# run of scripts/test (scripts/test --slow runs them).
+# run of scripts/test (scripts/test --slow runs them). Native tests are compiled with
+# -march=native in every preset, so that code with per-instruction-set paths (SIMD intrinsics)
+# is tested on the build machine's widest ones as well as on the preset's.
 #
 # The asan preset builds each binary as a unity build (up to 8 test files per translation unit),
 # so file-local helpers of two test files of one layer must not share a name, even inside
@@ -13,6 +16,8 @@
 
 find_package(GTest REQUIRED)
 include(GoogleTest)
+include(CheckCXXCompilerFlag)
+check_cxx_compiler_flag(-march=native LRFT_HAVE_MARCH_NATIVE)
 
 set(LRFT_TEST_SOURCE_DIR "${CMAKE_CURRENT_SOURCE_DIR}")
 set(LRFT_SHARED_DIR "${PROJECT_SOURCE_DIR}/../shared" CACHE PATH
@@ -54,6 +59,14 @@ function(lrft_add_test_binary name layer kind sources)
     LRFT_NODE_MODULES="${LRFT_NODE_DIR}/node_modules"
     LRFT_BINARY_DIR="${CMAKE_BINARY_DIR}")
   lrft_project_target(${name})
+  if(kind STREQUAL "native" AND LRFT_HAVE_MARCH_NATIVE)
+    target_compile_options(${name} PRIVATE -march=native)
+    if(CMAKE_CXX_COMPILER_ID STREQUAL "GNU" AND CMAKE_CXX_COMPILER_VERSION VERSION_LESS 13)
+      # GCC 12 reports its own _mm512_undefined_* intrinsics as uninitialized where Eigen's
+      # AVX-512 packets are inlined (GCC bug 105593, fixed in GCC 13).
+      target_compile_options(${name} PRIVATE -Wno-uninitialized -Wno-maybe-uninitialized)
+    endif()
+  endif()
   # One label per binary (gtest_discover_tests cannot carry a list): the layer, or
   # <layer>-<kind>, so that `ctest -L tokenizer` selects a whole layer and `-L reference` or
   # `-LE slow` a kind.
@@ -74,11 +87,14 @@ foreach(layer IN LISTS layers)
   set(unit_tests "")
   set(reference_tests "")
   set(slow_tests "")
+  set(native_tests "")
   foreach(source IN LISTS all_tests)
     if(source MATCHES "_reference_test\\.cpp$")
       list(APPEND reference_tests "${source}")
     elseif(source MATCHES "_slow_test\\.cpp$")
       list(APPEND slow_tests "${source}")
+    elseif(source MATCHES "_native_test\\.cpp$")
+      list(APPEND native_tests "${source}")
     else()
       list(APPEND unit_tests "${source}")
     endif()
@@ -91,6 +107,9 @@ foreach(layer IN LISTS layers)
   endif()
   if(slow_tests)
     lrft_add_test_binary(lrft_${layer}_slow_tests ${layer} slow "${slow_tests}")
+  endif()
+  if(native_tests)
+    lrft_add_test_binary(lrft_${layer}_native_tests ${layer} native "${native_tests}")
   endif()
 endforeach()
 
