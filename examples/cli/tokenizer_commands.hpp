@@ -51,12 +51,15 @@ int run_guarded(std::string_view name, std::string_view usage, Io io, Body&& bod
 inline constexpr std::string_view kFitUsage =
     "usage: lrft fit --actions FILE --out DIR [--vocab-size N] [--scale S|S1,S2,...]\n"
     "                [--min-frequency F] [--initial-alphabet range|none] [--max-token-length L]\n"
+    "                [--alphabet-margin M]\n"
     "\n"
     "Fits a FAST tokenizer (as UniversalActionProcessor.fit: scale 10, vocab size 1024, min\n"
     "frequency 2, the whole coefficient range as initial alphabet, max token length 10000) to\n"
     "action chunks from FILE (.npy float32/float64 of shape N x H x D, or JSON Lines with one\n"
     "{\"actions\": [[D numbers] x H]} per line) and writes it to DIR in the Hugging Face layout.\n"
-    "A comma-separated --scale gives one scale per dimension. Prints a summary.\n";
+    "A comma-separated --scale gives one scale per dimension. --alphabet-margin M (default 0,\n"
+    "the reference's) widens the alphabet by M coefficients on each side, so that chunks a little\n"
+    "outside the fitting data still decode. Prints a summary.\n";
 
 /// The options of `lrft fit`, parsed; later stages (scale tuning) add their own fields here.
 struct FitCommandOptions {
@@ -69,7 +72,7 @@ struct FitCommandOptions {
 inline std::set<std::string, std::less<>> fit_valued_options() {
   std::set<std::string, std::less<>> options = {"actions",          "out",           "vocab-size",
                                                 "scale",            "min-frequency", "initial-alphabet",
-                                                "max-token-length"};
+                                                "max-token-length", "alphabet-margin"};
 #if defined(LRFT_CLI_WITH_CERES)
   options.merge(scale_tuning_valued_options());  // scale tuning
 #endif
@@ -113,6 +116,12 @@ inline FitCommandOptions parse_fit_options(const Args& args) {
   const long long max_len = args.get_int("max-token-length", 10000);
   if (max_len <= 0) throw UsageError("--max-token-length must be positive");
   o.fit.max_token_length = static_cast<std::size_t>(max_len);
+  const long long margin = args.get_int("alphabet-margin", 0);
+  if (margin < 0) throw UsageError("--alphabet-margin must not be negative");
+  if (margin > 0 && o.fit.initial_alphabet != tokenizer::InitialAlphabet::range) {
+    throw UsageError("--alphabet-margin needs --initial-alphabet range");
+  }
+  o.fit.alphabet_margin = margin;
   return o;
 }
 

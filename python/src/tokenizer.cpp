@@ -100,13 +100,15 @@ void bind_tokenizer(py::module_& m) {
       .def_static(
           "fit",
           [](py::handle chunks, std::size_t vocab_size, py::object scale, std::uint64_t min_frequency,
-             const std::string& initial_alphabet, std::optional<std::size_t> max_token_length, int threads) {
+             const std::string& initial_alphabet, std::optional<std::size_t> max_token_length,
+             std::int64_t alphabet_margin, int threads) {
             const auto a = require_typed<double>(chunks, "chunks", 3);
             if (a.shape(0) == 0) throw py::value_error("chunks is empty (shape[0] == 0)");
             tokenizer::FastFitOptions options;
             options.vocab_size = vocab_size;
             options.min_frequency = min_frequency;
             options.max_token_length = max_token_length;
+            options.alphabet_margin = alphabet_margin;
             options.threads = threads;
             if (scale.is_none()) throw py::type_error("scale must be a float or a sequence of floats, got None");
             if (py::isinstance<py::float_>(scale) || py::isinstance<py::int_>(scale)) {
@@ -131,9 +133,11 @@ void bind_tokenizer(py::module_& m) {
           },
           py::arg("chunks"), py::kw_only(), py::arg("vocab_size") = 1024, py::arg("scale") = 10.0,
           py::arg("min_frequency") = 2, py::arg("initial_alphabet") = "range", py::arg("max_token_length") = 10000,
-          py::arg("threads") = 0,
+          py::arg("alphabet_margin") = 0, py::arg("threads") = 0,
           "Fits a tokenizer to an N x H x D float64 array as UniversalActionProcessor.fit does (the BPE "
-          "trained with Hugging Face's BpeTrainer semantics). scale: one float or one per dimension.")
+          "trained with Hugging Face's BpeTrainer semantics). scale: one float or one per dimension. "
+          "alphabet_margin: coefficients added to the alphabet on each side (0, the reference's), so "
+          "that chunks a little outside the fitting data still encode and decode exactly.")
       .def_property_readonly(
           "shape",
           [](const FastTokenizer& t) -> py::object {

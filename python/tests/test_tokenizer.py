@@ -181,6 +181,14 @@ def test_bad_input_raises(tokenizer, chunks):
         lrft.FastTokenizer.fit(chunks, vocab_size=2)
     with pytest.raises(ValueError, match="initial_alphabet"):
         lrft.FastTokenizer.fit(chunks, initial_alphabet="bogus")
+    with pytest.raises(ValueError, match="alphabet_margin"):
+        lrft.FastTokenizer.fit(chunks, alphabet_margin=-1)
+
+
+def test_fit_alphabet_margin_widens_the_alphabet(chunks):
+    plain = lrft.FastTokenizer.fit(chunks, vocab_size=512)
+    wide = lrft.FastTokenizer.fit(chunks, vocab_size=512, alphabet_margin=5)
+    assert wide.min_token == plain.min_token - 5
 
 
 def test_unreadable_directories_raise_file_error(tmp_path, tokenizer_dir):

@@ -88,12 +88,22 @@ TEST_F(Cli, FitReadsNpyAndHonoursOptions) {
     ASSERT_TRUE(lrft::tokenizer::decode_utf8(tok.bpe().id_to_token(id), lrft::tokenizer::Utf8Errors::reject, cps));
     EXPECT_LE(cps.size(), 4U);
   }
+  const auto m = run(lrft::cli::run_fit, {"--actions", (dir_ / "a.npy").string(), "--out", (dir_ / "t3").string(),
+                                          "--vocab-size", "600", "--alphabet-margin", "4"});
+  ASSERT_EQ(m.status, 0) << m.err;
+  const auto plain = run(lrft::cli::run_fit, {"--actions", (dir_ / "a.npy").string(), "--out", (dir_ / "t4").string(),
+                                              "--vocab-size", "600"});
+  ASSERT_EQ(plain.status, 0) << plain.err;
+  EXPECT_EQ(lrft::tokenizer::FastTokenizer::load(dir_ / "t3").min_token(),
+            lrft::tokenizer::FastTokenizer::load(dir_ / "t4").min_token() - 4);
 }
 
 TEST_F(Cli, FitUsageAndDataErrors) {
   EXPECT_EQ(run(lrft::cli::run_fit, {}).status, 2);
   EXPECT_EQ(run(lrft::cli::run_fit, {"--actions", "x.npy"}).status, 2);
   EXPECT_EQ(run(lrft::cli::run_fit, {"--actions", "x", "--out", "y", "--initial-alphabet", "all"}).status, 2);
+  EXPECT_EQ(run(lrft::cli::run_fit, {"--actions", "x", "--out", "y", "--alphabet-margin", "-1"}).status, 2);
+  EXPECT_EQ(run(lrft::cli::run_fit, {"--actions", "x", "--out", "y", "--alphabet-margin", "3", "--initial-alphabet", "none"}).status, 2);
   EXPECT_EQ(run(lrft::cli::run_fit, {"--actions", "x", "--out", "y", "--vocab-size", "ten"}).status, 2);
   EXPECT_EQ(run(lrft::cli::run_fit, {"--actions", "x", "--out", "y", "--bogus", "1"}).status, 2);
   const auto missing = run(lrft::cli::run_fit, {"--actions", (dir_ / "none.jsonl").string(), "--out", tok()});

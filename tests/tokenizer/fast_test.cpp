@@ -342,6 +342,36 @@ TEST(FastTokenizerFit, PerDimensionScale) {
   EXPECT_LE((back->col(1) - chunks[0].col(1)).norm(), 0.5 / 50.0 * std::sqrt(5.0) + 1e-12);
 }
 
+TEST(FastTokenizerFit, AlphabetMarginKeepsChunksBeyondTheFittingDataExact) {
+  const auto chunks = smooth_chunks(200, 10, 3, 21);
+  const auto plain = FastTokenizer::fit(chunks, FastFitOptions{.vocab_size = 512});
+  const auto wide = FastTokenizer::fit(chunks, FastFitOptions{.vocab_size = 512, .alphabet_margin = 6});
+  ASSERT_TRUE(plain.max_token() && wide.max_token());
+  EXPECT_EQ(wide.min_token(), plain.min_token() - 6);
+  EXPECT_EQ(*wide.max_token(), *plain.max_token() + 6);
+  // A chunk whose first DC coefficient lies 5 steps above the fitting data's largest: the
+  // reference's alphabet has no character for it, the widened one does.
+  ActionChunk beyond = chunks[0];
+  Eigen::MatrixXd q(10, 3);
+  scale_and_round<double>(dct_ortho<double>(beyond), std::vector<double>{10.0}, q);
+  const double shift = (static_cast<double>(*plain.max_token()) + 5.0 - q(0, 0)) / 10.0 / std::sqrt(10.0);
+  beyond.col(0).array() += shift;  // the DC coefficient of column 0 grows by shift * sqrt(H) * scale
+  const auto strict_plain = plain.encode(beyond);
+  ASSERT_TRUE(strict_plain);
+  EXPECT_FALSE(plain.decode(*strict_plain, {10, 3})) << "outside the reference's alphabet";
+  const auto ids = wide.encode(beyond);
+  ASSERT_TRUE(ids);
+  const auto back = wide.decode(*ids, {10, 3});
+  ASSERT_TRUE(back) << back.error().message;
+  EXPECT_LE((*back - beyond).norm(), 0.5 / 10.0 * std::sqrt(30.0) + 1e-12);
+  // Every training chunk still round-trips with the margin.
+  for (const auto& c : chunks) {
+    const auto i = wide.encode(c);
+    ASSERT_TRUE(i);
+    EXPECT_TRUE(wide.decode(*i, {10, 3}));
+  }
+}
+
 TEST(FastTokenizerFit, RejectsBadInput) {
   EXPECT_THROW((void)FastTokenizer::fit({}), lrft::core::InvalidArgument);
   auto chunks = smooth_chunks(10, 4, 2, 1);
@@ -353,6 +383,11 @@ TEST(FastTokenizerFit, RejectsBadInput) {
   chunks[4](1, 1) = 0;
   EXPECT_THROW((void)FastTokenizer::fit(chunks, FastFitOptions{.scale = {1.0, 2.0, 3.0}}), lrft::core::InvalidArgument);
   EXPECT_THROW((void)FastTokenizer::fit(chunks, FastFitOptions{.vocab_size = 2}), lrft::core::InvalidArgument);
+  EXPECT_THROW((void)FastTokenizer::fit(chunks, FastFitOptions{.alphabet_margin = -1}), lrft::core::InvalidArgument);
+  EXPECT_THROW((void)FastTokenizer::fit(chunks, FastFitOptions{.initial_alphabet = InitialAlphabet::none, .alphabet_margin = 2}),
+               lrft::core::InvalidArgument);
+  EXPECT_THROW((void)FastTokenizer::fit(chunks, FastFitOptions{.vocab_size = 64, .alphabet_margin = 40}),
+               lrft::core::InvalidArgument);
   const std::vector<ActionChunk> empty_shape{ActionChunk(0, 2)};
   EXPECT_THROW((void)FastTokenizer::fit(empty_shape), lrft::core::InvalidArgument);
 }

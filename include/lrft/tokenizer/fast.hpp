@@ -56,6 +56,11 @@ struct FastFitOptions {
   std::uint64_t min_frequency = 2;                         ///< Merges need at least this count.
   InitialAlphabet initial_alphabet = InitialAlphabet::range;  ///< The BPE's seed alphabet.
   std::optional<std::size_t> max_token_length = 10000;     ///< Longest token, in characters.
+  /// Coefficients added below the smallest and above the largest of the fitting data (0, the
+  /// reference's choice): min_token moves down by the margin and the initial alphabet covers
+  /// the wider range, so chunks whose coefficients exceed the fitting data's by up to the
+  /// margin still encode and decode exactly. Needs InitialAlphabet::range.
+  std::int64_t alphabet_margin = 0;
   int threads = 0;                                         ///< Workers for the DCT pass (0: all).
 };
 
@@ -155,14 +160,24 @@ class FastTokenizer {
 
   /// Fits a tokenizer to chunks as UniversalActionProcessor.fit does (see the file comment).
   /// Throws InvalidArgument when chunks is empty, shapes differ or are empty, a value is not
-  /// finite, the scale does not fit D, the coefficient range exceeds vocab_size, or the
-  /// alphabet would reach the surrogates.
+  /// finite, the scale does not fit D, the coefficient range (with the margin) exceeds
+  /// vocab_size, the alphabet would reach the surrogates, or alphabet_margin is negative or
+  /// given without the range alphabet.
   [[nodiscard]] static FastTokenizer fit(std::span<const core::ActionChunk> chunks, const FastFitOptions& options = {}) {
     if (chunks.empty()) throw core::InvalidArgument("FastTokenizer::fit: no chunks");
     const core::Index h = chunks.front().rows();
     const core::Index d = chunks.front().cols();
     if (h <= 0 || d <= 0) throw core::InvalidArgument("FastTokenizer::fit: chunks of shape " + shape_text(h, d));
     check_scale(options.scale, d);
+    if (options.alphabet_margin < 0) {
+      throw core::InvalidArgument("FastTokenizer::fit: alphabet_margin " + std::to_string(options.alphabet_margin) +
+                                  " is negative");
+    }
+    if (options.alphabet_margin > 0 && options.initial_alphabet != InitialAlphabet::range) {
+      throw core::InvalidArgument(
+          "FastTokenizer::fit: alphabet_margin needs the range initial alphabet (the margin's characters "
+          "would not be in the vocabulary)");
+    }
     std::vector<core::Chunk<double>> quantized(chunks.size());
     core::parallel_for(
         static_cast<core::Index>(chunks.size()),
@@ -188,6 +203,8 @@ class FastTokenizer {
       lo = std::min(lo, q.minCoeff());
       hi = std::max(hi, q.maxCoeff());
     }
+    lo -= static_cast<double>(options.alphabet_margin);
+    hi += static_cast<double>(options.alphabet_margin);
     if (hi - lo > static_cast<double>(options.vocab_size)) {
       throw core::InvalidArgument("FastTokenizer::fit: vocab_size " + std::to_string(options.vocab_size) +
                                   " is too small for the range of coefficients " + std::to_string(hi - lo) +
