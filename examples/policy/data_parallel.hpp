@@ -1,11 +1,14 @@
 #pragma once
 /// \file
-/// Data-parallel training passes: the batch is split into one shard of sequences per worker,
-/// each worker runs the whole forward and backward pass of its shard single-threaded (Eigen
+/// Data-parallel training passes: the batch is split into shards of sequences, the shards run
+/// on core::parallel_for's workers (as many as it has threads, OMP_NUM_THREADS included, at
+/// most one per shard), each shard's whole forward and backward pass single-threaded (Eigen
 /// does not start threads inside a parallel region) with its own tape, and the shard gradients
-/// are summed once at the end. One join per pass instead of one per matrix product: on a small
-/// machine shared with other jobs, fine-grained threading (Eigen's parallel GEMM spins while it
-/// waits for a descheduled thread) costs more than it gains; see docs/policy.md.
+/// are summed once at the end, in shard order: the result depends on the shard count only,
+/// never on how many threads run the shards. One join per pass instead of one per matrix
+/// product: on a small machine shared with other jobs, fine-grained threading (Eigen's
+/// parallel GEMM spins while it waits for a descheduled thread) costs more than it gains; see
+/// docs/policy.md.
 
 #include "policy/transformer.hpp"
 
@@ -78,8 +81,7 @@ Scalar data_parallel_cross_entropy(const TransformerPolicy<Scalar>& policy,
             shard, gradient != nullptr ? &state.gradients[static_cast<std::size_t>(s)] : nullptr,
             state.tapes[static_cast<std::size_t>(s)]);
         state.losses[static_cast<std::size_t>(s)] = loss * weight;
-      },
-      static_cast<int>(k));
+      });
   Scalar total_weight = 0, total_loss = 0;
   for (std::size_t s = 0; s < k; ++s) {
     total_weight += state.weights[s];
@@ -120,8 +122,7 @@ typename TransformerPolicy<Scalar>::Matrix data_parallel_log_probs(const Transfo
         const Matrix part =
             policy.log_probs(batch.subspan(b0, b1 - b0), temperature, state.tapes[static_cast<std::size_t>(s)]);
         logp.block(static_cast<Index>(b0), 0, part.rows(), part.cols()) = part;
-      },
-      static_cast<int>(k));
+      });
   return logp;
 }
 
@@ -156,8 +157,7 @@ void data_parallel_backward_log_probs(const TransformerPolicy<Scalar>& policy, S
         auto& tape = state.tapes[static_cast<std::size_t>(s)];
         const Matrix J = J_loss_logp.block(first[static_cast<std::size_t>(s)], 0, tape.batch, tape.outputs);
         policy.backward_log_probs(tape, J, state.gradients[static_cast<std::size_t>(s)]);
-      },
-      static_cast<int>(k));
+      });
   gradient.setZero(policy.parameter_count());
   for (std::size_t s = 0; s < k; ++s) gradient += state.gradients[s];
 }
@@ -192,8 +192,7 @@ typename TransformerPolicy<Scalar>::Matrix data_parallel_log_prob_backward(
         logp.block(static_cast<Index>(b0), 0, part.rows(), part.cols()) = part;
         const Matrix J = J_loss_logp.block(static_cast<Index>(b0), 0, part.rows(), part.cols());
         policy.backward_log_probs(tape, J, state.gradients[static_cast<std::size_t>(s)]);
-      },
-      static_cast<int>(k));
+      });
   gradient.setZero(policy.parameter_count());
   for (std::size_t s = 0; s < k; ++s) gradient += state.gradients[s];
   return logp;

@@ -296,8 +296,7 @@ std::vector<Completion<Scalar>> sample_parallel(const TransformerPolicy<Scalar>&
         parts[static_cast<std::size_t>(s)] = detail::sample_shard(
             policy, prompts.subspan(b0, b1 - b0), options, streams.subspan(b0, b1 - b0), static_cast<Index>(b0),
             caches[static_cast<std::size_t>(s)]);
-      },
-      static_cast<int>(k));
+      });
   std::vector<Completion<Scalar>> out;
   out.reserve(prompts.size());
   for (auto& part : parts) {

@@ -14,6 +14,7 @@
 #include <cstdint>
 #include <filesystem>
 #include <string>
+#include <tuple>
 #include <vector>
 
 namespace {
@@ -202,6 +203,34 @@ TEST(PolicyForward, IsCausalAndConditionedOnStateAndWords) {
   batch[0].prompt.words = other_words;
   EXPECT_GT(std::abs(policy.log_probs(std::span(batch.data(), 1), 1.0, tape)(0, 0) - base(0, 0)), 1e-9);
 }
+
+#if defined(LRFT_HAVE_OPENMP)
+TEST(PolicyDataParallel, ResultsDependOnTheShardCountNotOnTheThreads) {
+  TransformerPolicy<double> policy(tiny_config(), 33);
+  randomize(policy, 34);
+  Fixture<double> fx;
+  const auto batch = fx.batch();
+  Rng rng(35);
+  const Eigen::MatrixXd J = Eigen::MatrixXd::NullaryExpr(3, 6, [&] { return rng.normal(); });
+  const int threads_before = omp_get_max_threads();
+  const auto pass = [&](int threads) {
+    omp_set_num_threads(threads);
+    ShardedTape<double> state;
+    Eigen::VectorXd ce_gradient;
+    Eigen::VectorXd logp_gradient;
+    const double loss = data_parallel_cross_entropy(policy, std::span(batch), &ce_gradient, state, 3);
+    const Eigen::MatrixXd logp = data_parallel_log_prob_backward(policy, std::span(batch), 0.7, J, logp_gradient, state, 3);
+    return std::tuple{loss, ce_gradient, logp, logp_gradient};
+  };
+  const auto one = pass(1);
+  const auto two = pass(2);
+  omp_set_num_threads(threads_before);
+  EXPECT_EQ(std::get<0>(one), std::get<0>(two));
+  EXPECT_TRUE(std::get<1>(one) == std::get<1>(two));
+  EXPECT_TRUE(std::get<2>(one) == std::get<2>(two));
+  EXPECT_TRUE(std::get<3>(one) == std::get<3>(two));
+}
+#endif
 
 TEST(PolicyDataParallel, ShardedPassesEqualTheSingleBatchPass) {
   TransformerPolicy<double> policy(tiny_config(), 30);
