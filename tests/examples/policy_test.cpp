@@ -13,7 +13,10 @@
 #include <cmath>
 #include <cstdint>
 #include <filesystem>
+#include <mutex>
+#include <set>
 #include <string>
+#include <thread>
 #include <tuple>
 #include <vector>
 
@@ -229,6 +232,25 @@ TEST(PolicyDataParallel, ResultsDependOnTheShardCountNotOnTheThreads) {
   EXPECT_TRUE(std::get<1>(one) == std::get<1>(two));
   EXPECT_TRUE(std::get<2>(one) == std::get<2>(two));
   EXPECT_TRUE(std::get<3>(one) == std::get<3>(two));
+  // With one thread the shards run on the calling thread (no count forced per shard).
+  TransformerPolicy<float> sampler_policy(tiny_config(), 36);
+  randomize(sampler_policy, 37, 0.6);
+  Fixture<float> fs;
+  const auto prompts = fs.prompts();
+  std::mutex mutex;
+  std::set<std::thread::id> seen;
+  SamplingOptions<float> options;
+  options.temperature = 1.0;
+  options.logits_processor = [&](Index, lrft::core::TokenSpan, std::span<float>) {
+    const std::lock_guard lock(mutex);
+    seen.insert(std::this_thread::get_id());
+  };
+  omp_set_num_threads(1);
+  Rng rng_sample(38);
+  std::vector<KvCache<float>> caches;
+  (void)sample_parallel(sampler_policy, std::span(prompts), options, rng_sample, caches, 3);
+  omp_set_num_threads(threads_before);
+  EXPECT_EQ(seen, (std::set<std::thread::id>{std::this_thread::get_id()}));
 }
 #endif
 
