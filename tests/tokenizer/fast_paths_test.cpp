@@ -27,6 +27,7 @@ using lrft::core::TokenIds;
 using namespace lrft::tokenizer;
 using lrft::testing_support::fast_like_text;
 using lrft::testing_support::mixed_text;
+using lrft::testing_support::naive_encode;
 
 std::vector<std::string> fast_corpus(std::uint32_t seed, int count, int length, int center, int span) {
   std::mt19937 rng(seed);
@@ -34,49 +35,6 @@ std::vector<std::string> fast_corpus(std::uint32_t seed, int count, int length, 
   std::vector<std::string> texts;
   for (int i = 0; i < count; ++i) texts.push_back(fast_like_text(rng, len(rng), center, span));
   return texts;
-}
-
-// The merge rule Hugging Face applies, written the slow and obvious way for byte-level
-// symbols: while some adjacent pair has a merge, merge the one of lowest rank, leftmost first.
-TokenIds naive_encode_word(const BpeTokenizer& tok, const std::string& byte_level_word,
-                           const std::vector<std::pair<std::string, std::string>>& merges) {
-  std::vector<std::string> symbols;
-  std::size_t pos = 0;
-  while (pos < byte_level_word.size()) {
-    const std::size_t start = pos;
-    (void)detail::decode_utf8_at(byte_level_word, pos);
-    std::string piece = byte_level_word.substr(start, pos - start);
-    if (tok.token_to_id(piece)) symbols.push_back(std::move(piece));  // dropped when unknown (no unk)
-  }
-  while (true) {
-    std::size_t best = std::numeric_limits<std::size_t>::max();
-    std::size_t at = 0;
-    for (std::size_t i = 0; i + 1 < symbols.size(); ++i) {
-      for (std::size_t r = 0; r < merges.size() && r < best; ++r) {
-        if (merges[r].first == symbols[i] && merges[r].second == symbols[i + 1]) {
-          best = r;
-          at = i;
-          break;
-        }
-      }
-    }
-    if (best == std::numeric_limits<std::size_t>::max()) break;
-    symbols[at] += symbols[at + 1];
-    symbols.erase(symbols.begin() + static_cast<std::ptrdiff_t>(at) + 1);
-  }
-  TokenIds ids;
-  for (const auto& s : symbols) ids.push_back(*tok.token_to_id(s));
-  return ids;
-}
-
-TokenIds naive_encode(const BpeTokenizer& tok, const std::string& text) {
-  const auto merges = tok.merges();
-  TokenIds ids;
-  for (const std::string& word : pre_tokenize(text, tok.options().byte_level)) {
-    const TokenIds part = naive_encode_word(tok, word, merges);
-    ids.insert(ids.end(), part.begin(), part.end());
-  }
-  return ids;
 }
 
 TEST(BpeFastPaths, TrainedVocabulariesAreMonotoneAndMergeAsTheNaiveRule) {

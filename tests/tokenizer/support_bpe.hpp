@@ -1,9 +1,15 @@
 #pragma once
-// Test support for the byte-level BPE tests: FAST-like random strings and small helpers.
+// Test support for the byte-level BPE tests: FAST-like random strings, small helpers and the
+// merge rule written the slow and obvious way.
 
+#include <lrft/core/types.hpp>
+#include <lrft/tokenizer/bpe.hpp>
 #include <lrft/tokenizer/detail/utf8.hpp>
 
+#include <cstddef>
 #include <cstdint>
+#include <limits>
+#include <utility>
 #include <random>
 #include <string>
 #include <vector>
@@ -77,6 +83,50 @@ inline std::vector<std::string> lines_with_ending(const std::string& text) {
     start = end;
   }
   return lines;
+}
+
+/// The merge rule Hugging Face applies, written the slow and obvious way for byte-level
+/// symbols: while some adjacent pair has a merge, merge the one of lowest rank, leftmost first.
+inline core::TokenIds naive_encode_word(const tokenizer::BpeTokenizer& tok, const std::string& byte_level_word,
+                                        const std::vector<std::pair<std::string, std::string>>& merges) {
+  std::vector<std::string> symbols;
+  std::size_t pos = 0;
+  while (pos < byte_level_word.size()) {
+    const std::size_t start = pos;
+    (void)tokenizer::detail::decode_utf8_at(byte_level_word, pos);
+    std::string piece = byte_level_word.substr(start, pos - start);
+    if (tok.token_to_id(piece)) symbols.push_back(std::move(piece));  // dropped when unknown (no unk)
+  }
+  while (true) {
+    std::size_t best = std::numeric_limits<std::size_t>::max();
+    std::size_t at = 0;
+    for (std::size_t i = 0; i + 1 < symbols.size(); ++i) {
+      for (std::size_t r = 0; r < merges.size() && r < best; ++r) {
+        if (merges[r].first == symbols[i] && merges[r].second == symbols[i + 1]) {
+          best = r;
+          at = i;
+          break;
+        }
+      }
+    }
+    if (best == std::numeric_limits<std::size_t>::max()) break;
+    symbols[at] += symbols[at + 1];
+    symbols.erase(symbols.begin() + static_cast<std::ptrdiff_t>(at) + 1);
+  }
+  core::TokenIds ids;
+  for (const auto& s : symbols) ids.push_back(*tok.token_to_id(s));
+  return ids;
+}
+
+/// naive_encode_word over the pre-tokens of `text`: the ids Hugging Face gives.
+inline core::TokenIds naive_encode(const tokenizer::BpeTokenizer& tok, const std::string& text) {
+  const auto merges = tok.merges();
+  core::TokenIds ids;
+  for (const std::string& word : tokenizer::pre_tokenize(text, tok.options().byte_level)) {
+    const core::TokenIds part = naive_encode_word(tok, word, merges);
+    ids.insert(ids.end(), part.begin(), part.end());
+  }
+  return ids;
 }
 
 }  // namespace lrft::testing_support

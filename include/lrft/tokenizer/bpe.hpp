@@ -29,6 +29,7 @@
 #include "lrft/core/types.hpp"
 #include "lrft/tokenizer/byte_level.hpp"
 #include "lrft/tokenizer/detail/merge_buckets.hpp"
+#include "lrft/tokenizer/detail/merge_pass.hpp"
 #include "lrft/tokenizer/detail/pair_map.hpp"
 #include "lrft/tokenizer/detail/utf8.hpp"
 #include "lrft/tokenizer/detail/word_cache.hpp"
@@ -37,6 +38,7 @@
 
 #include <algorithm>
 #include <array>
+#include <bit>
 #include <cstddef>
 #include <cstdint>
 #include <filesystem>
@@ -73,7 +75,7 @@ class BpeTokenizer {
     std::uint32_t id;    ///< Token id.
     std::int32_t prev;   ///< Index of the previous live symbol, -1 at the start.
     std::int32_t next;   ///< Index of the next live symbol, -1 at the end.
-    std::uint32_t len;   ///< Bytes covered; 0 marks a symbol merged into its left neighbour.
+    std::uint32_t len;   ///< Bytes covered (1 after merge_lowest_ranks); 0 marks a symbol merged into its left neighbour.
   };
   /// One queued merge (word.rs's Merge): the queue pops the lowest (rank, pos) first.
   struct QueuedMerge {
@@ -89,6 +91,7 @@ class BpeTokenizer {
     std::vector<Symbol> symbols;        ///< The word being merged.
     std::vector<QueuedMerge> queue;     ///< The merge priority queue (a binary heap).
     std::string word;                   ///< A pre-token in byte-level characters (ignore_merges).
+    std::vector<std::uint32_t> ids;        ///< A long word's ids during its first ranks.
     std::vector<std::uint32_t> touched;    ///< Positions whose pair that rank changed (bucket loop).
     detail::MergeBuckets buckets;       ///< The per-rank buckets of the monotone merge loop.
     detail::WordCache cache;            ///< Recently encoded words and their ids.
@@ -453,6 +456,37 @@ class BpeTokenizer {
     }
   }
 
+  // The first ranks of a long word by plain passes over its ids: rank by rank from 0, every
+  // occurrence of the rank's pair left to right, as merge_by_rank would merge them. In FAST
+  // strings the lowest ranks are the pairs of the most common coefficients (runs of zeros
+  // first), which make up most of a long word's merges, and a pass over a compact array costs
+  // far less per merge than the buckets. Stops after the first pass that merged few pairs;
+  // rewrites `symbols` as the merged word and returns the first rank not merged yet.
+  std::uint32_t merge_lowest_ranks(std::vector<Symbol>& symbols, std::vector<std::uint32_t>& ids) const {
+    if (symbols.size() < kPassWordLength) return 0;
+    ids.clear();
+    for (const Symbol& s : symbols) ids.push_back(s.id);
+    ids.push_back(kNoToken);  // a sentinel: no pair ends past the word
+    std::size_t n = symbols.size();
+    std::uint32_t rank = 0;
+    // Merges of about the last kPassWindow passes (a decaying sum), starting in credit: in FAST+
+    // strings the lowest ranks include characters' own byte merges, which starting_token has
+    // done already, so the first passes may merge nothing.
+    std::size_t recent = kPassCredit * kPassWindow * kPassYield;
+    while (rank < merges_.size() && n >= 2) {
+      const MergeRule& rule = merges_[rank++];
+      const std::size_t w = detail::merge_pass(rule.left, rule.right, rule.result, ids.data(), n);
+      ids[w] = kNoToken;
+      const std::size_t merged = n - w;
+      n = w;
+      recent = recent - recent / kPassWindow + merged;
+      if (recent < kPassWindow * kPassYield) break;
+    }
+    symbols.clear();
+    for (std::size_t i = 0; i < n; ++i) push_symbol(symbols, ids[i], 1);
+    return rank;
+  }
+
   // The same merges as merge_all for monotone merges and symbols that are all byte-level
   // characters' tokens (see the file comment): ranks in increasing order from the buckets, the
   // positions of one rank left to right; a position is merged when its pair is still the
@@ -463,15 +497,17 @@ class BpeTokenizer {
   // changed again within the rank would only be skipped later (a pair that changed never
   // becomes current again: symbols only grow).
   void merge_by_rank(std::vector<Symbol>& symbols, Scratch& scratch) const {
+    const std::uint32_t from_rank = merge_lowest_ranks(symbols, scratch.ids);
     auto& buckets = scratch.buckets;
     buckets.prepare(merges_.size());
     for (std::size_t i = 0; i + 1 < symbols.size(); ++i) {
       if (const auto* m = pairs_.find(symbols[i].id, symbols[i + 1].id)) {
+        LRFT_ASSERT(m->rank >= from_rank, "merge_by_rank: merges are not monotone");
         buckets.push(m->rank, static_cast<std::uint32_t>(i));
       }
     }
     auto& touched = scratch.touched;
-    std::uint32_t from = 0;
+    std::uint32_t from = from_rank;
     for (std::int64_t next = buckets.next_rank(from); next >= 0; next = buckets.next_rank(from)) {
       const auto rank = static_cast<std::uint32_t>(next);
       const auto& positions = buckets.take(rank);
@@ -609,6 +645,11 @@ class BpeTokenizer {
     build_char_ids();
   }
 
+  static constexpr std::size_t kPassWordLength = 128;  // words from here start with passes
+  static constexpr std::size_t kPassYield = 2;         // passes go on while they merge this many pairs
+  static constexpr std::size_t kPassWindow = 8;        // on average over about this many passes
+  static constexpr std::size_t kPassCredit = 3;        // the first passes start with 3 x that in credit
+  static constexpr std::uint32_t kNoToken = ~std::uint32_t{0};
   static constexpr std::int32_t kNoByte = -1;
   static constexpr std::int32_t kUnknownByte = -2;
   static constexpr char32_t kNoNext = 0x110000;  // past the last code point: no next character

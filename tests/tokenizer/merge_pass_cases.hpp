@@ -1,0 +1,107 @@
+#pragma once
+// Cases for the BPE encoder's whole-word merge pass (lrft/tokenizer/detail/merge_pass.hpp),
+// compiled twice: merge_pass_test.cpp with the build's flags (the SSE2 or plain loops) and
+// merge_pass_native_test.cpp with -march=native (AVX-512 where the machine has it).
+#include "support_bpe.hpp"
+
+#include <lrft/tokenizer/bpe_trainer.hpp>
+#include <lrft/tokenizer/detail/merge_pass.hpp>
+
+#include <gtest/gtest.h>
+
+#include <cstdint>
+#include <random>
+#include <string>
+#include <vector>
+
+namespace lrft::tokenizer::merge_pass_test {
+namespace {
+
+using testing_support::fast_like_text;
+using testing_support::naive_encode;
+
+constexpr std::uint32_t kSentinel = ~std::uint32_t{0};
+
+// The pass written the obvious way: left to right, a matching pair merges and is skipped.
+std::vector<std::uint32_t> naive_pass(std::uint32_t left, std::uint32_t right, std::uint32_t result,
+                                      const std::vector<std::uint32_t>& ids) {
+  std::vector<std::uint32_t> out;
+  for (std::size_t i = 0; i < ids.size();) {
+    if (i + 1 < ids.size() && ids[i] == left && ids[i + 1] == right) {
+      out.push_back(result);
+      i += 2;
+    } else {
+      out.push_back(ids[i++]);
+    }
+  }
+  return out;
+}
+
+std::vector<std::uint32_t> pass(std::uint32_t left, std::uint32_t right, std::uint32_t result,
+                                std::vector<std::uint32_t> ids) {
+  const std::size_t n = ids.size();
+  ids.push_back(kSentinel);
+  ids.resize(detail::merge_pass(left, right, result, ids.data(), n));
+  return ids;
+}
+
+TEST(MergePass, LeftmostPairsPairRunsFromTheirStart) {
+  static_assert(detail::leftmost_pairs(0) == 0);
+  static_assert(detail::leftmost_pairs(0b1) == 0b1);
+  static_assert(detail::leftmost_pairs(0b11) == 0b01);
+  static_assert(detail::leftmost_pairs(0b111) == 0b101);
+  static_assert(detail::leftmost_pairs(0b1110) == 0b1010);
+  static_assert(detail::leftmost_pairs(0b1101101) == 0b0100101);
+  EXPECT_EQ(detail::leftmost_pairs(~std::uint64_t{0}), 0x5555555555555555ull);
+  EXPECT_EQ(detail::leftmost_pairs(~std::uint64_t{0} << 1), 0xAAAAAAAAAAAAAAAAull);
+  EXPECT_EQ(detail::leftmost_pairs(std::uint64_t{1} << 63), std::uint64_t{1} << 63);
+}
+
+TEST(MergePass, RunsOfOneTokenPairFromTheStartAcrossBlocks) {
+  // Runs of 0 with the rule 0 0 -> 9, ending and starting on both sides of the 64-id blocks.
+  for (std::size_t n : {0u, 1u, 2u, 3u, 15u, 16u, 17u, 63u, 64u, 65u, 66u, 127u, 128u, 129u, 200u}) {
+    const std::vector<std::uint32_t> run(n, 0);
+    EXPECT_EQ(pass(0, 0, 9, run), naive_pass(0, 0, 9, run)) << n;
+    for (std::size_t gap = 0; gap < n; gap += 7) {
+      auto ids = run;
+      ids[gap] = 1;
+      EXPECT_EQ(pass(0, 0, 9, ids), naive_pass(0, 0, 9, ids)) << n << " " << gap;
+    }
+  }
+}
+
+TEST(MergePass, EqualsTheObviousPassOnRandomWords) {
+  std::mt19937 rng(11);
+  std::uniform_int_distribution<std::uint32_t> token(0, 3);
+  std::uniform_int_distribution<std::size_t> length(0, 300);
+  for (int trial = 0; trial < 3000; ++trial) {
+    std::vector<std::uint32_t> ids(length(rng));
+    // Mostly token 0, as FAST words are mostly the zero coefficient.
+    for (auto& id : ids) id = rng() % 4 == 0 ? token(rng) : 0;
+    const std::uint32_t left = token(rng);
+    const std::uint32_t right = trial % 3 == 0 ? left : token(rng);
+    ASSERT_EQ(pass(left, right, 7, ids), naive_pass(left, right, 7, ids)) << trial;
+  }
+}
+
+TEST(MergePass, LongWordsEncodeAsTheNaiveRule) {
+  // Words of hundreds of characters go through the passes (and then the rank buckets): around
+  // an ASCII character, and around a two-byte one as in FAST+ strings (min_token -354), whose
+  // bytes merge before anything else (starting_token) so that the first passes merge nothing.
+  for (const int center : {70, 354}) {
+    std::mt19937 rng(static_cast<std::uint32_t>(center));
+    std::vector<std::string> corpus;
+    for (int i = 0; i < 200; ++i) corpus.push_back(fast_like_text(rng, 300, center, 2 * center));
+    BpeTrainerOptions options;
+    options.vocab_size = 700;
+    const BpeTokenizer tok = train_bpe(corpus, options);
+    ASSERT_TRUE(tok.monotone_merges());
+    for (int i = 0; i < 8; ++i) {
+      const std::string text = fast_like_text(rng, 150 + 80 * i, center, 2 * center);
+      EXPECT_EQ(tok.encode(text), naive_encode(tok, text)) << center << " " << i;
+    }
+  }
+}
+
+}  // namespace
+}  // namespace lrft::tokenizer::merge_pass_test

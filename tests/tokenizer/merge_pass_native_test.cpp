@@ -1,0 +1,21 @@
+// The whole-word merge pass compiled with -march=native (the native test kind,
+// tests/CMakeLists.txt), so that its AVX-512 path runs wherever the build machine has it; see
+// merge_pass_cases.hpp.
+#include "merge_pass_cases.hpp"
+
+namespace lrft::tokenizer::merge_pass_test {
+namespace {
+
+TEST(MergePassNative, CompiledForAvx512WhereTheMachineHasIt) {
+#if defined(__x86_64__) && defined(__GNUC__)
+  __builtin_cpu_init();
+  if (__builtin_cpu_supports("avx512f")) {
+#if !defined(__AVX512F__)
+    ADD_FAILURE() << "the machine has AVX-512 but this binary was not compiled for it";
+#endif
+  }
+#endif
+}
+
+}  // namespace
+}  // namespace lrft::tokenizer::merge_pass_test
