@@ -9,6 +9,9 @@ reference time per chunk = the numpy/scipy part (timed here) + the tokenizers pa
 
     benchmarks/compare/fast_compare.py --bench BUILD/bin/lrft_tokenizer_benchmarks \
         --node-modules BUILD/reference-node/node_modules [--chunks 2000] [--train-chunks 10000]
+
+Encode and decode times are the fastest of --repeat timed passes on both sides (3 by default),
+which makes the ratios steadier on a shared machine; training is timed once.
 """
 import argparse
 import json
@@ -44,14 +47,22 @@ const job = JSON.parse(fs.readFileSync(0, "utf8"));
     tok.save(job.tokenizer);
   }
   tok = Tokenizer.fromFile(job.tokenizer);
-  const ids = [];
-  t0 = now();
-  for (const s of job.strings) ids.push(Array.from((await tok.encode(s)).getIds()));
-  const encode_s = now() - t0;
-  const texts = [];
-  t0 = now();
-  for (const v of ids) texts.push(await tok.decode(v, false));
-  const decode_s = now() - t0;
+  // The fastest of job.repeat timed passes over the strings (the machine may be shared).
+  let ids = null, texts = null, encode_s = Infinity, decode_s = Infinity;
+  for (let r = 0; r < job.repeat; ++r) {
+    const these = [];
+    t0 = now();
+    for (const s of job.strings) these.push(Array.from((await tok.encode(s)).getIds()));
+    encode_s = Math.min(encode_s, now() - t0);
+    if (ids === null) ids = these;
+  }
+  for (let r = 0; r < job.repeat; ++r) {
+    const these = [];
+    t0 = now();
+    for (const v of ids) these.push(await tok.decode(v, false));
+    decode_s = Math.min(decode_s, now() - t0);
+    if (texts === null) texts = these;
+  }
   fs.writeFileSync(job.decoded, JSON.stringify(texts));
   process.stdout.write(JSON.stringify({ train_s, encode_s, decode_s, ids }));
 })().catch((e) => { console.error(e); process.exit(1); });
@@ -59,6 +70,7 @@ const job = JSON.parse(fs.readFileSync(0, "utf8"));
 
 
 CPU = False
+REPEAT = 3  # timed passes per measurement, on both sides; the fastest counts
 
 
 def clock():
@@ -99,13 +111,21 @@ def run_node(job, env):
                                      capture_output=True, text=True).stdout)
 
 
+def fastest(work):
+    # The fastest of REPEAT timed calls of work(), in seconds.
+    best = float("inf")
+    for _ in range(REPEAT):
+        t0 = clock()
+        work()
+        best = min(best, clock() - t0)
+    return best
+
+
 def time_reference_decode(job, h, d, scale, min_token):
     # The numpy/scipy decode of the texts the job's Hugging Face decode wrote, in seconds.
     with open(job["decoded"], encoding="utf-8") as f:
         texts = json.load(f)
-    t0 = clock()
-    reference_decode(texts, h, d, scale, min_token)
-    return clock() - t0
+    return fastest(lambda: reference_decode(texts, h, d, scale, min_token))
 
 
 def write_processor_config(directory, h, d, scale, min_token):
@@ -116,15 +136,20 @@ def write_processor_config(directory, h, d, scale, min_token):
                    "time_horizon": h, "vocab_size": 30000}, f)
 
 
-def lrft_times(bench, compare_dir, tokenizer="tok", pattern="BM_Compare(Encode|Decode|Train)"):
+def lrft_times(bench, compare_dir, tokenizer="tok", pattern="BM_Compare(Encode|Decode)", repeat=None):
+    # Per-item times of the benchmarks matching pattern, the fastest of `repeat` (REPEAT)
+    # repetitions each.
     env = dict(os.environ, LRFT_COMPARE_DIR=compare_dir, LRFT_COMPARE_TOKENIZER=tokenizer)
     text = subprocess.run([bench, "--benchmark_filter=" + pattern, "--benchmark_format=json",
-                           "--benchmark_min_time=0.3"], env=env, check=True, capture_output=True,
-                          text=True).stdout
+                           "--benchmark_min_time=0.3", f"--benchmark_repetitions={repeat or REPEAT}"], env=env,
+                          check=True, capture_output=True, text=True).stdout
     times = {}
     for b in json.loads(text)["benchmarks"]:
+        if b.get("run_type") == "aggregate":
+            continue
         unit = {"ns": 1e-9, "us": 1e-6, "ms": 1e-3, "s": 1.0}[b["time_unit"]]
-        times[b["name"].split("/")[0]] = b["cpu_time" if CPU else "real_time"] * unit
+        name = b["name"].split("/")[0]
+        times[name] = min(times.get(name, float("inf")), b["cpu_time" if CPU else "real_time"] * unit)
     return times
 
 
@@ -138,13 +163,13 @@ def run_shape(args, h, d, n, rng):
         with open(os.path.join(tmp, "train.txt"), "w", encoding="utf-8") as f:
             f.write("\n".join(s.replace("\n", " ").replace("\r", " ") for s in train_strings))
         sample = chunks[:n]
-        t0 = clock()
         strings = reference_strings(sample, scale, min_token)
-        py_encode = (clock() - t0) / n
+        py_encode = fastest(lambda: reference_strings(sample, scale, min_token)) / n
         tokdir = os.path.join(tmp, "tok")
         os.makedirs(tokdir)
         job = {"train_file": os.path.join(tmp, "train.txt"), "tokenizer": os.path.join(tokdir, "tokenizer.json"),
-               "strings": strings, "decoded": os.path.join(tmp, "decoded.json"), "cpu": CPU}
+               "strings": strings, "decoded": os.path.join(tmp, "decoded.json"), "cpu": CPU,
+               "repeat": REPEAT}
         env = dict(os.environ, NODE_PATH=args.node_modules)
         node = run_node(job, env)
         py_decode = time_reference_decode(job, h, d, scale, min_token) / n
@@ -153,15 +178,16 @@ def run_shape(args, h, d, n, rng):
         with open(os.path.join(tmp, "strings.json"), "w", encoding="utf-8") as f:
             json.dump([s.replace("\n", " ").replace("\r", " ") for s in train_strings], f)
         ours = lrft_times(args.bench, tmp)
+        ours.update(lrft_times(args.bench, tmp, pattern="BM_CompareTrain", repeat=1))
         # FAST's own vocabulary (fit with the reference's options by lrft), loaded by both sides.
         np.save(os.path.join(tmp, "train_chunks.npy"), chunks[: args.train_chunks].astype(np.float64))
-        fit = lrft_times(args.bench, tmp, pattern="BM_CompareFit")
+        fit = lrft_times(args.bench, tmp, pattern="BM_CompareFit", repeat=1)
         fast_job = dict(job, tokenizer=os.path.join(tmp, "lrft_tok", "tokenizer.json"), train_file=None)
         with open(os.path.join(tmp, "lrft_tok", "processor_config.json")) as f:
             fast_min = json.load(f)["min_token"]
         fast_job["strings"] = reference_strings(sample, scale, fast_min)
         node_fast = run_node(fast_job, env)
-        ours_fast = lrft_times(args.bench, tmp, tokenizer="lrft_tok", pattern="BM_Compare(Encode|Decode)")
+        ours_fast = lrft_times(args.bench, tmp, tokenizer="lrft_tok")
         # FAST+'s layout: its fixed min_token -354 puts each coefficient near 0 on a two-byte
         # character (U+0100 and up from coefficient -98); Hugging Face trains a vocabulary on those
         # strings (train() defaults) and both sides encode and decode with it.
@@ -176,7 +202,7 @@ def run_shape(args, h, d, n, rng):
         node_plus = run_node(plus_job, env)
         py_decode_plus = time_reference_decode(plus_job, h, d, scale, plus_min) / n
         write_processor_config(plusdir, h, d, scale, plus_min)
-        ours_plus = lrft_times(args.bench, tmp, tokenizer="plus", pattern="BM_Compare(Encode|Decode)")
+        ours_plus = lrft_times(args.bench, tmp, tokenizer="plus")
     ref_encode = py_encode + node["encode_s"] / n
     ref_decode = py_decode + node["decode_s"] / n
     rows = [
@@ -212,9 +238,11 @@ def main():
     parser.add_argument("--train-chunks", type=int, default=10000, help="chunks in the training corpus")
     parser.add_argument("--shapes", default="10x7,50x14", help="comma-separated HxD shapes")
     parser.add_argument("--cpu-time", action="store_true", help="CPU time on both sides rather than wall time (for a loaded machine)")
+    parser.add_argument("--repeat", type=int, default=3, help="timed passes per measurement on both sides; the fastest counts")
     args = parser.parse_args()
-    global CPU
+    global CPU, REPEAT
     CPU = args.cpu_time
+    REPEAT = max(1, args.repeat)
     rng = np.random.default_rng(0)
     for shape in args.shapes.split(","):
         h, d = (int(v) for v in shape.split("x"))

@@ -11,16 +11,19 @@
 /// queue keyed (rank, position), so equal pairs merge left to right, and a queued merge is
 /// applied only while the pair at its position still produces the same token.
 ///
-/// Three shortcuts give exactly the same ids. A word seen before comes from a bounded word
+/// Four shortcuts give exactly the same ids. A word seen before comes from a bounded word
 /// cache in the Scratch (Hugging Face's BPE model has one too). With monotone merges, a
 /// character whose bytes merge into one token in every context (see character_token; in FAST+
 /// strings nearly every character, two UTF-8 bytes) starts as that token, which halves the
-/// symbols of a word. And a word without unknown or byte-fallback symbols is merged rank by
-/// rank from per-rank buckets (detail/merge_buckets.hpp) instead of the priority queue when the
+/// symbols of a word. A word without unknown or byte-fallback symbols is merged rank by rank
+/// from per-rank buckets (detail/merge_buckets.hpp) instead of the priority queue when the
 /// merges are monotone (every merge's parts come only from merges of lower rank, as in every
 /// trained vocabulary): there a merge of rank r only creates pairs of rank above r, so the
 /// queue pops all pairs of one rank in a row, in position order, and a queued pair is still
-/// current exactly when both of its symbols are unchanged.
+/// current exactly when both of its symbols are unchanged. And a long word takes its lowest
+/// ranks (in FAST strings, the runs of the zero coefficient and its pairs with small ones: most
+/// of the merges) in whole-word passes over its packed ids (detail/merge_pass.hpp) before the
+/// buckets take the rest.
 
 #include "lrft/core/assert.hpp"
 #include "lrft/core/errors.hpp"
@@ -503,6 +506,7 @@ class BpeTokenizer {
     for (std::size_t i = 0; i + 1 < symbols.size(); ++i) {
       if (const auto* m = pairs_.find(symbols[i].id, symbols[i + 1].id)) {
         LRFT_ASSERT(m->rank >= from_rank, "merge_by_rank: merges are not monotone");
+        __builtin_prefetch(&merges_[m->rank]);
         buckets.push(m->rank, static_cast<std::uint32_t>(i));
       }
     }
@@ -534,10 +538,10 @@ class BpeTokenizer {
         if (left.len == 0 || left.next == -1) continue;
         if (const auto* m = pairs_.find(left.id, symbols[static_cast<std::size_t>(left.next)].id)) {
           LRFT_ASSERT(m->rank > rank, "merge_by_rank: merges are not monotone");
+          __builtin_prefetch(&merges_[m->rank]);
           buckets.push(m->rank, pos);
         }
       }
-      buckets.release(rank);
       from = rank + 1;
     }
     buckets.finish();

@@ -15,7 +15,9 @@ struct MergeValue {
   std::uint32_t id = 0;    ///< The merged token's id.
 };
 
-/// Linear-probing map (a, b) -> MergeValue with a fixed capacity chosen up front.
+/// Linear-probing map (a, b) -> MergeValue with a fixed capacity chosen up front. Each slot
+/// holds its key and value together (16 bytes, four to a cache line), so a lookup that misses
+/// the cache costs one line, not two.
 class PairMap {
  public:
   /// Empties the map and sizes it for `count` entries (load factor at most 1/2).
@@ -26,8 +28,7 @@ class PairMap {
       capacity *= 2;
       ++bits_;
     }
-    keys_.assign(capacity, kEmpty);
-    values_.assign(capacity, MergeValue{});
+    slots_.assign(capacity, Slot{});
     size_ = 0;
   }
 
@@ -35,22 +36,21 @@ class PairMap {
   void insert_or_assign(std::uint32_t a, std::uint32_t b, MergeValue value) {
     const std::uint64_t k = key(a, b);
     std::size_t slot = home(k);
-    while (keys_[slot] != kEmpty && keys_[slot] != k) slot = (slot + 1) & (keys_.size() - 1);
-    if (keys_[slot] == kEmpty) ++size_;
-    keys_[slot] = k;
-    values_[slot] = value;
+    while (slots_[slot].key != kEmpty && slots_[slot].key != k) slot = (slot + 1) & (slots_.size() - 1);
+    if (slots_[slot].key == kEmpty) ++size_;
+    slots_[slot] = Slot{k, value};
   }
 
   /// The value of (a, b), or nullptr.
   [[nodiscard]] const MergeValue* find(std::uint32_t a, std::uint32_t b) const noexcept {
-    if (keys_.empty()) return nullptr;
+    if (slots_.empty()) return nullptr;
     const std::uint64_t k = key(a, b);
     std::size_t slot = home(k);
     while (true) {
-      const std::uint64_t found = keys_[slot];
-      if (found == k) return &values_[slot];
-      if (found == kEmpty) return nullptr;
-      slot = (slot + 1) & (keys_.size() - 1);
+      const Slot& s = slots_[slot];
+      if (s.key == k) return &s.value;
+      if (s.key == kEmpty) return nullptr;
+      slot = (slot + 1) & (slots_.size() - 1);
     }
   }
 
@@ -59,6 +59,10 @@ class PairMap {
 
  private:
   static constexpr std::uint64_t kEmpty = ~std::uint64_t{0};
+  struct Slot {
+    std::uint64_t key = kEmpty;
+    MergeValue value;
+  };
   static std::uint64_t key(std::uint32_t a, std::uint32_t b) noexcept {
     return (std::uint64_t{a} << 32) | b;
   }
@@ -66,8 +70,7 @@ class PairMap {
     return static_cast<std::size_t>((k * 0x9E3779B97F4A7C15ull) >> (64 - bits_));
   }
 
-  std::vector<std::uint64_t> keys_;
-  std::vector<MergeValue> values_;
+  std::vector<Slot> slots_;
   std::size_t size_ = 0;
   unsigned bits_ = 4;
 };
