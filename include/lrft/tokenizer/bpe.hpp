@@ -78,7 +78,7 @@ class BpeTokenizer {
     std::uint32_t id;    ///< Token id.
     std::int32_t prev;   ///< Index of the previous live symbol, -1 at the start.
     std::int32_t next;   ///< Index of the next live symbol, -1 at the end.
-    std::uint32_t len;   ///< Bytes covered (1 after merge_lowest_ranks); 0 marks a symbol merged into its left neighbour.
+    std::uint32_t len;   ///< Initial symbols covered; 0 marks a symbol merged into its left neighbour.
   };
   /// One queued merge (word.rs's Merge): the queue pops the lowest (rank, pos) first.
   struct QueuedMerge {
@@ -94,7 +94,7 @@ class BpeTokenizer {
     std::vector<Symbol> symbols;        ///< The word being merged.
     std::vector<QueuedMerge> queue;     ///< The merge priority queue (a binary heap).
     std::string word;                   ///< A pre-token in byte-level characters (ignore_merges).
-    std::vector<std::uint32_t> ids;        ///< A long word's ids during its first ranks.
+    std::vector<std::uint32_t> ids;        ///< The word's initial symbols (then its passes).
     std::vector<std::uint32_t> touched;    ///< Positions whose pair that rank changed (bucket loop).
     detail::MergeBuckets buckets;       ///< The per-rank buckets of the monotone merge loop.
     detail::WordCache cache;            ///< Recently encoded words and their ids.
@@ -310,12 +310,6 @@ class BpeTokenizer {
 
   // --- encoding -------------------------------------------------------------------------
 
-  void push_symbol(std::vector<Symbol>& symbols, std::uint32_t id, std::uint32_t len) const {
-    const auto index = static_cast<std::int32_t>(symbols.size());
-    if (!symbols.empty()) symbols.back().next = index;
-    symbols.push_back(Symbol{id, index - 1, -1, len});
-  }
-
   void encode_pieces(std::span<const char32_t> all, core::TokenIds& out, Scratch& scratch) const {
     scratch.cache.bind(instance_.value());
     split_gpt2(all, options_.byte_level.use_regex, [&](std::size_t begin, std::size_t end) {
@@ -348,12 +342,13 @@ class BpeTokenizer {
         return;
       }
     }
-    auto& symbols = scratch.symbols;
-    symbols.clear();
+    // The word's initial symbols, as ids: one per byte-level character (or its token, see
+    // starting_token), unknowns and byte fallbacks.
+    auto& ids = scratch.ids;
+    ids.clear();
     // A pending unknown (model.rs's `unk`): its id and byte count, flushed before the next
     // known character or at the end.
     bool pending = false;
-    std::uint32_t pending_len = 0;
     bool all_bytes = true;  // every symbol is a byte-level character's token (no unk, no fallback)
     char buf[4];
     // The last byte of the previous character while it is a known byte (kNoByte at the start,
@@ -364,9 +359,9 @@ class BpeTokenizer {
       // A character whose bytes merge into one token here starts as that token (see
       // build_char_ids): the merges it skips are the ones its bytes would take anyway.
       if (const auto id = starting_token(cp, last_byte, i + 1 < cps.size() ? cps[i + 1] : kNoNext); id >= 0) {
-        if (pending) push_symbol(symbols, static_cast<std::uint32_t>(*unk_id_), pending_len);
+        if (pending) ids.push_back(static_cast<std::uint32_t>(*unk_id_));
         pending = false;
-        push_symbol(symbols, static_cast<std::uint32_t>(id), static_cast<std::uint32_t>(detail::utf8_length(cp)));
+        ids.push_back(static_cast<std::uint32_t>(id));
         last_byte = static_cast<std::int32_t>(cp < 0x80 ? cp : 0x80 | (cp & 0x3F));
         continue;
       }
@@ -377,41 +372,48 @@ class BpeTokenizer {
         const auto b = static_cast<std::uint8_t>(buf[k]);
         const core::TokenId id = byte_ids_[b];
         if (id >= 0) {
-          if (pending) push_symbol(symbols, static_cast<std::uint32_t>(*unk_id_), pending_len);
+          if (pending) ids.push_back(static_cast<std::uint32_t>(*unk_id_));
           pending = false;
-          push_symbol(symbols, static_cast<std::uint32_t>(id), 1);
+          ids.push_back(static_cast<std::uint32_t>(id));
           continue;
         }
         if (options_.byte_fallback && fallback_count_[b] > 0) {
           all_bytes = false;
           for (std::uint8_t f = 0; f < fallback_count_[b]; ++f) {
-            push_symbol(symbols, static_cast<std::uint32_t>(fallback_ids_[b][f]), 1);
+            ids.push_back(static_cast<std::uint32_t>(fallback_ids_[b][f]));
           }
           continue;
         }
         if (!unk_id_) continue;  // no unk token: the character is dropped silently
         all_bytes = false;
-        if (pending && options_.fuse_unk) {
-          ++pending_len;
-        } else {
-          if (pending) push_symbol(symbols, static_cast<std::uint32_t>(*unk_id_), pending_len);
+        if (!(pending && options_.fuse_unk)) {
+          if (pending) ids.push_back(static_cast<std::uint32_t>(*unk_id_));
           pending = true;
-          pending_len = 1;
         }
       }
     }
-    if (pending) push_symbol(symbols, static_cast<std::uint32_t>(*unk_id_), pending_len);
-    if (symbols.size() >= 2) {
-      if (monotone_ && all_bytes) {
-        merge_by_rank(symbols, scratch);
-      } else {
-        merge_all(symbols, scratch.queue);
-      }
+    if (pending) ids.push_back(static_cast<std::uint32_t>(*unk_id_));
+    if (ids.size() >= 2 && monotone_ && all_bytes) {
+      merge_by_rank(scratch);
+    } else {
+      to_symbols(ids, scratch.symbols);
+      if (ids.size() >= 2) merge_all(scratch.symbols, scratch.queue);
     }
-    for (const Symbol& s : symbols) {
+    for (const Symbol& s : scratch.symbols) {
       if (s.len != 0) out.push_back(static_cast<core::TokenId>(s.id));
     }
   }
+
+  // The linked symbols of a word's ids, each covering one initial symbol.
+  static void to_symbols(std::span<const std::uint32_t> ids, std::vector<Symbol>& symbols) {
+    symbols.resize(ids.size());
+    const auto n = static_cast<std::int32_t>(ids.size());
+    for (std::int32_t i = 0; i < n; ++i) {
+      symbols[static_cast<std::size_t>(i)] = Symbol{ids[static_cast<std::size_t>(i)], i - 1, i + 1 < n ? i + 1 : -1, 1};
+    }
+  }
+
+
 
   // word.rs merge_all without dropout: a min-queue on (rank, pos).
   void merge_all(std::vector<Symbol>& symbols, std::vector<QueuedMerge>& queue) const {
@@ -464,13 +466,11 @@ class BpeTokenizer {
   // strings the lowest ranks are the pairs of the most common coefficients (runs of zeros
   // first), which make up most of a long word's merges, and a pass over a compact array costs
   // far less per merge than the buckets. Stops after the first pass that merged few pairs;
-  // rewrites `symbols` as the merged word and returns the first rank not merged yet.
-  std::uint32_t merge_lowest_ranks(std::vector<Symbol>& symbols, std::vector<std::uint32_t>& ids) const {
-    if (symbols.size() < kPassWordLength) return 0;
-    ids.clear();
-    for (const Symbol& s : symbols) ids.push_back(s.id);
+  // leaves `ids` as the merged word and returns the first rank not merged yet.
+  std::uint32_t merge_lowest_ranks(std::vector<std::uint32_t>& ids) const {
+    if (ids.size() < kPassWordLength) return 0;
+    std::size_t n = ids.size();
     ids.push_back(kNoToken);  // a sentinel: no pair ends past the word
-    std::size_t n = symbols.size();
     std::uint32_t rank = 0;
     // Merges of about the last kPassWindow passes (a decaying sum), starting in credit: in FAST+
     // strings the lowest ranks include characters' own byte merges, which starting_token has
@@ -485,8 +485,7 @@ class BpeTokenizer {
       recent = recent - recent / kPassWindow + merged;
       if (recent < kPassWindow * kPassYield) break;
     }
-    symbols.clear();
-    for (std::size_t i = 0; i < n; ++i) push_symbol(symbols, ids[i], 1);
+    ids.resize(n);
     return rank;
   }
 
@@ -499,8 +498,10 @@ class BpeTokenizer {
   // the positions whose pair changed: merge_all would queue them at each merge, and the ones
   // changed again within the rank would only be skipped later (a pair that changed never
   // becomes current again: symbols only grow).
-  void merge_by_rank(std::vector<Symbol>& symbols, Scratch& scratch) const {
-    const std::uint32_t from_rank = merge_lowest_ranks(symbols, scratch.ids);
+  void merge_by_rank(Scratch& scratch) const {
+    const std::uint32_t from_rank = merge_lowest_ranks(scratch.ids);
+    auto& symbols = scratch.symbols;
+    to_symbols(scratch.ids, symbols);
     auto& buckets = scratch.buckets;
     buckets.prepare(merges_.size());
     for (std::size_t i = 0; i + 1 < symbols.size(); ++i) {
@@ -649,7 +650,7 @@ class BpeTokenizer {
     build_char_ids();
   }
 
-  static constexpr std::size_t kPassWordLength = 128;  // words from here start with passes
+  static constexpr std::size_t kPassWordLength = 16;   // words from here start with passes
   static constexpr std::size_t kPassYield = 2;         // passes go on while they merge this many pairs
   static constexpr std::size_t kPassWindow = 8;        // on average over about this many passes
   static constexpr std::size_t kPassCredit = 3;        // the first passes start with 3 x that in credit
