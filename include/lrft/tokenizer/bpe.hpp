@@ -41,7 +41,6 @@
 
 #include <algorithm>
 #include <array>
-#include <bit>
 #include <cstddef>
 #include <cstdint>
 #include <filesystem>
@@ -94,8 +93,8 @@ class BpeTokenizer {
     std::vector<Symbol> symbols;        ///< The word being merged.
     std::vector<QueuedMerge> queue;     ///< The merge priority queue (a binary heap).
     std::string word;                   ///< A pre-token in byte-level characters (ignore_merges).
-    std::vector<std::uint32_t> ids;        ///< The word's initial symbols (then its passes).
-    std::vector<std::uint32_t> touched;    ///< Positions whose pair that rank changed (bucket loop).
+    std::vector<std::uint32_t> ids;     ///< The word's initial symbols, then its passes' result.
+    std::vector<std::uint32_t> touched; ///< Positions whose pair that rank changed (bucket loop).
     detail::MergeBuckets buckets;       ///< The per-rank buckets of the monotone merge loop.
     detail::WordCache cache;            ///< Recently encoded words and their ids.
 
@@ -412,8 +411,6 @@ class BpeTokenizer {
       symbols[static_cast<std::size_t>(i)] = Symbol{ids[static_cast<std::size_t>(i)], i - 1, i + 1 < n ? i + 1 : -1, 1};
     }
   }
-
-
 
   // word.rs merge_all without dropout: a min-queue on (rank, pos).
   void merge_all(std::vector<Symbol>& symbols, std::vector<QueuedMerge>& queue) const {
