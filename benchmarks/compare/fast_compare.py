@@ -47,22 +47,27 @@ const job = JSON.parse(fs.readFileSync(0, "utf8"));
     tok.save(job.tokenizer);
   }
   tok = Tokenizer.fromFile(job.tokenizer);
-  // The fastest of job.repeat timed passes over the strings (the machine may be shared).
-  let ids = null, texts = null, encode_s = Infinity, decode_s = Infinity;
-  for (let r = 0; r < job.repeat; ++r) {
-    const these = [];
-    t0 = now();
-    for (const s of job.strings) these.push(Array.from((await tok.encode(s)).getIds()));
-    encode_s = Math.min(encode_s, now() - t0);
-    if (ids === null) ids = these;
-  }
-  for (let r = 0; r < job.repeat; ++r) {
-    const these = [];
-    t0 = now();
-    for (const v of ids) these.push(await tok.decode(v, false));
-    decode_s = Math.min(decode_s, now() - t0);
-    if (texts === null) texts = these;
-  }
+  // The fastest of job.repeat timed passes of work() (the machine may be shared), and what the
+  // last pass returned.
+  const fastest = async (work) => {
+    let best = Infinity, value = null;
+    for (let r = 0; r < job.repeat; ++r) {
+      const t = now();
+      value = await work();
+      best = Math.min(best, now() - t);
+    }
+    return [best, value];
+  };
+  const [encode_s, ids] = await fastest(async () => {
+    const out = [];
+    for (const s of job.strings) out.push(Array.from((await tok.encode(s)).getIds()));
+    return out;
+  });
+  const [decode_s, texts] = await fastest(async () => {
+    const out = [];
+    for (const v of ids) out.push(await tok.decode(v, false));
+    return out;
+  });
   fs.writeFileSync(job.decoded, JSON.stringify(texts));
   process.stdout.write(JSON.stringify({ train_s, encode_s, decode_s, ids }));
 })().catch((e) => { console.error(e); process.exit(1); });
@@ -112,20 +117,20 @@ def run_node(job, env):
 
 
 def fastest(work):
-    # The fastest of REPEAT timed calls of work(), in seconds.
-    best = float("inf")
+    # The fastest of REPEAT timed calls of work(), in seconds, and what the last call returned.
+    best, value = float("inf"), None
     for _ in range(REPEAT):
         t0 = clock()
-        work()
+        value = work()
         best = min(best, clock() - t0)
-    return best
+    return best, value
 
 
 def time_reference_decode(job, h, d, scale, min_token):
     # The numpy/scipy decode of the texts the job's Hugging Face decode wrote, in seconds.
     with open(job["decoded"], encoding="utf-8") as f:
         texts = json.load(f)
-    return fastest(lambda: reference_decode(texts, h, d, scale, min_token))
+    return fastest(lambda: reference_decode(texts, h, d, scale, min_token))[0]
 
 
 def write_processor_config(directory, h, d, scale, min_token):
@@ -163,8 +168,8 @@ def run_shape(args, h, d, n, rng):
         with open(os.path.join(tmp, "train.txt"), "w", encoding="utf-8") as f:
             f.write("\n".join(s.replace("\n", " ").replace("\r", " ") for s in train_strings))
         sample = chunks[:n]
-        strings = reference_strings(sample, scale, min_token)
-        py_encode = fastest(lambda: reference_strings(sample, scale, min_token)) / n
+        py_encode, strings = fastest(lambda: reference_strings(sample, scale, min_token))
+        py_encode /= n
         tokdir = os.path.join(tmp, "tok")
         os.makedirs(tokdir)
         job = {"train_file": os.path.join(tmp, "train.txt"), "tokenizer": os.path.join(tokdir, "tokenizer.json"),

@@ -345,8 +345,8 @@ class BpeTokenizer {
     // starting_token), unknowns and byte fallbacks.
     auto& ids = scratch.ids;
     ids.clear();
-    // A pending unknown (model.rs's `unk`): its id and byte count, flushed before the next
-    // known character or at the end.
+    // A pending unknown (model.rs's `unk`), flushed before the next known character or at the
+    // end; with fuse_unk, consecutive unknowns stay one.
     bool pending = false;
     bool all_bytes = true;  // every symbol is a byte-level character's token (no unk, no fallback)
     char buf[4];
@@ -462,7 +462,7 @@ class BpeTokenizer {
   // occurrence of the rank's pair left to right, as merge_by_rank would merge them. In FAST
   // strings the lowest ranks are the pairs of the most common coefficients (runs of zeros
   // first), which make up most of a long word's merges, and a pass over a compact array costs
-  // far less per merge than the buckets. Stops after the first pass that merged few pairs;
+  // far less per merge than the buckets. Stops once the passes merge too few pairs on average;
   // leaves `ids` as the merged word and returns the first rank not merged yet.
   std::uint32_t merge_lowest_ranks(std::vector<std::uint32_t>& ids) const {
     if (ids.size() < kPassWordLength) return 0;

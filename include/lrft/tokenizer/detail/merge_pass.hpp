@@ -38,6 +38,14 @@ namespace lrft::tokenizer::detail {
 /// sentinel); ids[new length, n) are left unspecified.
 inline std::size_t merge_pass(std::uint32_t left, std::uint32_t right, std::uint32_t result, std::uint32_t* ids,
                               std::size_t n) noexcept {
+#if defined(__AVX512F__)
+  const __m512i l = _mm512_set1_epi32(static_cast<int>(left));
+  const __m512i r = _mm512_set1_epi32(static_cast<int>(right));
+  const __m512i x = _mm512_set1_epi32(static_cast<int>(result));
+#elif defined(__SSE2__)
+  const __m128i l = _mm_set1_epi32(static_cast<int>(left));
+  const __m128i r = _mm_set1_epi32(static_cast<int>(right));
+#endif
   std::size_t w = 0;
   std::uint64_t carry = 0;  // 1 when the last pair of the previous block merged
   for (std::size_t i = 0; i < n; i += 64) {
@@ -45,16 +53,12 @@ inline std::size_t merge_pass(std::uint32_t left, std::uint32_t right, std::uint
     std::uint64_t match = 0;
     std::size_t k = 0;
 #if defined(__AVX512F__)
-    const __m512i l = _mm512_set1_epi32(static_cast<int>(left));
-    const __m512i r = _mm512_set1_epi32(static_cast<int>(right));
     for (; k + 16 <= m; k += 16) {
       const __m512i a = _mm512_loadu_si512(ids + i + k);
       const __m512i b = _mm512_loadu_si512(ids + i + k + 1);
       match |= static_cast<std::uint64_t>(_mm512_cmpeq_epi32_mask(a, l) & _mm512_cmpeq_epi32_mask(b, r)) << k;
     }
 #elif defined(__SSE2__)
-    const __m128i l = _mm_set1_epi32(static_cast<int>(left));
-    const __m128i r = _mm_set1_epi32(static_cast<int>(right));
     for (; k + 4 <= m; k += 4) {
       const __m128i a = _mm_loadu_si128(reinterpret_cast<const __m128i*>(ids + i + k));
       const __m128i b = _mm_loadu_si128(reinterpret_cast<const __m128i*>(ids + i + k + 1));
@@ -76,7 +80,6 @@ inline std::size_t merge_pass(std::uint32_t left, std::uint32_t right, std::uint
     }
     k = 0;
 #if defined(__AVX512F__)
-    const __m512i x = _mm512_set1_epi32(static_cast<int>(result));
     // Packed in a register, then one full store: the lanes past the packed ones land on ids
     // already read (w + packed <= i + k + 16).
     for (; k + 16 <= m; k += 16) {
