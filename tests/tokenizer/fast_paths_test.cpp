@@ -63,6 +63,31 @@ TEST(BpeFastPaths, LongWordsMergeAsTheNaiveRule) {
   }
 }
 
+TEST(BpeFastPaths, WordsThatLeaveTheContextFreeCharactersMidwayMergeAsTheNaiveRule) {
+  // A word's leading characters that start as one token by themselves take a shortcut; the
+  // rest of the word goes character by character. Words here start with ASCII letters and go on
+  // with two-byte letters (whose starting token depends on their neighbours) and with letters
+  // whose bytes the vocabulary lacks (dropped), at every length of the ASCII prefix.
+  std::mt19937 rng(12);
+  std::vector<std::string> corpus;
+  for (int i = 0; i < 200; ++i) corpus.push_back(fast_like_text(rng, 60, 70, 20) + fast_like_text(rng, 60, 300, 20));
+  BpeTrainerOptions options;
+  options.vocab_size = 500;
+  const BpeTokenizer tok = train_bpe(corpus, options);
+  ASSERT_TRUE(tok.monotone_merges());
+  std::string zhe;  // Cyrillic Zhe: its lead byte never occurs in training, so it is dropped
+  lrft::tokenizer::detail::append_utf8(0x416, zhe);
+  ASSERT_TRUE(tok.encode(zhe).empty());
+  for (int prefix = 0; prefix < 40; ++prefix) {
+    const std::string ascii = fast_like_text(rng, prefix, 70, 20);
+    for (const std::string& rest : {fast_like_text(rng, 30, 300, 20), zhe + fast_like_text(rng, 30, 70, 20),
+                                    fast_like_text(rng, 5, 300, 20) + zhe + fast_like_text(rng, 25, 300, 20)}) {
+      const std::string text = ascii + rest;
+      EXPECT_EQ(tok.encode(text), naive_encode(tok, text)) << "prefix " << prefix;
+    }
+  }
+}
+
 TEST(BpeFastPaths, NonMonotoneMergesUseThePriorityQueueAndMergeAsTheNaiveRule) {
   // "ab c" comes before "a b" creates ab: not monotone. After a b merges, ab c (rank 0) wins.
   const std::vector<std::string> vocab = {"a", "b", "c", "ab", "abc", "bc", "cc"};

@@ -344,7 +344,16 @@ class BpeTokenizer {
     // The word's initial symbols, as ids: one per byte-level character (or its token, see
     // starting_token), unknowns and byte fallbacks.
     auto& ids = scratch.ids;
-    ids.clear();
+    // First the leading characters that start as one token whatever their neighbours (all of a
+    // FAST string's, as a rule): one table read each.
+    ids.resize(cps.size());
+    std::size_t i = 0;
+    for (const std::size_t known = char_ids_.size(); i < cps.size(); ++i) {
+      const char32_t cp = cps[i];
+      if (cp >= known || char_ids_[cp] < 0) break;
+      ids[i] = static_cast<std::uint32_t>(char_ids_[cp]);
+    }
+    ids.resize(i);
     // A pending unknown (model.rs's `unk`), flushed before the next known character or at the
     // end; with fuse_unk, consecutive unknowns stay one.
     bool pending = false;
@@ -353,7 +362,8 @@ class BpeTokenizer {
     // The last byte of the previous character while it is a known byte (kNoByte at the start,
     // kUnknownByte after a character whose last byte is not in the vocabulary).
     std::int32_t last_byte = kNoByte;
-    for (std::size_t i = 0; i < cps.size(); ++i) {
+    if (i > 0) last_byte = static_cast<std::int32_t>(cps[i - 1] < 0x80 ? cps[i - 1] : 0x80 | (cps[i - 1] & 0x3F));
+    for (; i < cps.size(); ++i) {
       const char32_t cp = cps[i];
       // A character whose bytes merge into one token here starts as that token (see
       // build_char_ids): the merges it skips are the ones its bytes would take anyway.
