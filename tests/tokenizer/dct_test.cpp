@@ -31,7 +31,9 @@ Eigen::MatrixXd naive_dct(const Eigen::MatrixXd& x) {
 }
 
 TEST(Dct, MatchesTheDefinition) {
-  for (int h : {1, 2, 3, 5, 10, 16, 50, 100}) {
+  // Below kDctSplitHorizon the plain product, from it the symmetric one (odd and even H).
+  static_assert(lrft::tokenizer::kDctSplitHorizon == 48);
+  for (int h : {1, 2, 3, 5, 10, 16, 47, 48, 49, 50, 63, 99, 100}) {
     Eigen::MatrixXd x = Eigen::MatrixXd::Random(h, 7);
     Eigen::MatrixXd out(h, 7);
     dct_ortho<double>(x, out);
@@ -50,10 +52,12 @@ TEST(Dct, InverseRoundTripsAndBasisIsOrthonormal) {
 }
 
 TEST(Dct, ConstantSignalHasOnlyTheZeroFrequency) {
-  Eigen::MatrixXd x = Eigen::MatrixXd::Constant(10, 2, 0.5);
-  const Eigen::MatrixXd c = dct_ortho<double>(x);
-  EXPECT_NEAR(c(0, 0), 0.5 * std::sqrt(10.0), 1e-14);
-  EXPECT_LE(c.bottomRows(9).cwiseAbs().maxCoeff(), 1e-15);
+  for (int h : {10, 51, 64}) {
+    Eigen::MatrixXd x = Eigen::MatrixXd::Constant(h, 2, 0.5);
+    const Eigen::MatrixXd c = dct_ortho<double>(x);
+    EXPECT_NEAR(c(0, 0), 0.5 * std::sqrt(double(h)), 1e-14) << "H=" << h;
+    EXPECT_LE(c.bottomRows(h - 1).cwiseAbs().maxCoeff(), 1e-15) << "H=" << h;
+  }
 }
 
 TEST(Dct, FloatAgreesWithDouble) {
@@ -70,6 +74,12 @@ TEST(Dct, WorksOnBlocksOfLargerMatrices) {
   dct_ortho<double>(big.topLeftCorner(10, 4), out.bottomRightCorner(10, 4));
   EXPECT_LE((out.bottomRightCorner(10, 4) - naive_dct(big.topLeftCorner(10, 4))).cwiseAbs().maxCoeff(), 1e-13);
   EXPECT_EQ(out.topLeftCorner(10, 5).cwiseAbs().maxCoeff(), 0.0);
+  // The symmetric product on blocks: its halves and reversal go through the strides.
+  Eigen::MatrixXd tall = Eigen::MatrixXd::Random(130, 9);
+  Eigen::MatrixXd tall_out = Eigen::MatrixXd::Zero(130, 9);
+  dct_ortho<double>(tall.block(3, 2, 61, 5), tall_out.block(60, 4, 61, 5));
+  EXPECT_LE((tall_out.block(60, 4, 61, 5) - naive_dct(tall.block(3, 2, 61, 5))).cwiseAbs().maxCoeff(), 1e-13);
+  EXPECT_EQ(tall_out.topRows(60).cwiseAbs().maxCoeff(), 0.0);
 }
 
 TEST(Dct, RejectsBadShapes) {

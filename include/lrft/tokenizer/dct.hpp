@@ -12,7 +12,15 @@
 /// built once per H and scalar type, shared by all threads, and never reallocated. The
 /// products are Eigen's blocked matrix products (three times faster than coefficient-wise
 /// dot products at H = 50; Eigen itself switches to the coefficient-wise product for tiny
-/// shapes), whose packing buffers live on the stack at these sizes: nothing is allocated.
+/// shapes), whose packing buffers live on the stack at these sizes.
+///
+/// From H = kDctSplitHorizon the DCT-II uses the basis's symmetry, C(k, H-1-n) = (-1)^k C(k, n):
+/// the even frequencies are a product with the sums x[n] + x[H-1-n], the odd ones with the
+/// differences, two products of a quarter of the size each: half the multiplications, and
+/// measured 22 % less time at H = 50 and 30 % at H = 64 and 100, but no gain at H = 40 and
+/// below, hence the threshold. The result differs from the plain product only by rounding
+/// (about 1e-16 relative). The sums, differences and products live in per-thread buffers that
+/// grow once and are then reused.
 
 #include "lrft/core/errors.hpp"
 #include "lrft/core/types.hpp"
@@ -44,43 +52,77 @@ inline long double dct_basis_entry(std::int64_t k, std::int64_t n, std::int64_t 
   return s * std::cos(angle);
 }
 
-/// The H x H basis (rows: frequencies, columns: time steps) for Scalar, cached per H.
-/// H <= kDirect: a lock-free table of pointers filled once; larger H: a map under a mutex.
+/// The bases of one horizon H for Scalar: the H x H basis (rows: frequencies, columns: time
+/// steps) and its halves for the symmetric DCT-II (see the file comment).
+template <typename Scalar>
+struct DctBases {
+  using Matrix = Eigen::Matrix<Scalar, Eigen::Dynamic, Eigen::Dynamic>;
+  Matrix full;    ///< C, H x H.
+  Matrix even;    ///< C(2i, n) for n < H/2: ceil(H/2) x floor(H/2).
+  Matrix odd;     ///< C(2i+1, n) for n < H/2: floor(H/2) x floor(H/2).
+  Matrix middle;  ///< C(2i, (H-1)/2) for odd H (the odd rows are 0 there): ceil(H/2) x 1; empty for even H.
+
+  explicit DctBases(std::int64_t h) : full(h, h) {
+    for (std::int64_t k = 0; k < h; ++k) {
+      for (std::int64_t n = 0; n < h; ++n) full(k, n) = Scalar(static_cast<double>(dct_basis_entry(k, n, h)));
+    }
+    const std::int64_t half = h / 2;
+    const std::int64_t evens = (h + 1) / 2;
+    even = full(Eigen::seqN(0, evens, 2), Eigen::seqN(0, half));
+    odd = full(Eigen::seqN(1, half, 2), Eigen::seqN(0, half));
+    if (h % 2 == 1) middle = full(Eigen::seqN(0, evens, 2), Eigen::seqN(half, 1));
+  }
+};
+
+/// DctBases cached per H: H <= kDirect in a lock-free table of pointers filled once; larger H
+/// in a map under a mutex.
 template <typename Scalar>
 class DctBasisCache {
  public:
-  using Matrix = Eigen::Matrix<Scalar, Eigen::Dynamic, Eigen::Dynamic>;
   static constexpr std::int64_t kDirect = 128;
 
-  static const Matrix& get(std::int64_t h) {
+  static const DctBases<Scalar>& get(std::int64_t h) {
     static DctBasisCache cache;
     return cache.lookup(h);
   }
 
  private:
-  const Matrix& lookup(std::int64_t h) {
+  const DctBases<Scalar>& lookup(std::int64_t h) {
     if (h <= kDirect) {
-      const Matrix* found = direct_[static_cast<std::size_t>(h)].load(std::memory_order_acquire);
+      const DctBases<Scalar>* found = direct_[static_cast<std::size_t>(h)].load(std::memory_order_acquire);
       if (found != nullptr) return *found;
     }
     const std::lock_guard lock(mutex_);
     auto& slot = built_[h];
     if (!slot) {
-      slot = std::make_unique<Matrix>(h, h);
-      for (std::int64_t k = 0; k < h; ++k) {
-        for (std::int64_t n = 0; n < h; ++n) {
-          (*slot)(k, n) = Scalar(static_cast<double>(dct_basis_entry(k, n, h)));
-        }
-      }
+      slot = std::make_unique<DctBases<Scalar>>(h);
       if (h <= kDirect) direct_[static_cast<std::size_t>(h)].store(slot.get(), std::memory_order_release);
     }
     return *slot;
   }
 
-  std::array<std::atomic<const Matrix*>, kDirect + 1> direct_{};
+  std::array<std::atomic<const DctBases<Scalar>*>, kDirect + 1> direct_{};
   std::mutex mutex_;
-  std::map<std::int64_t, std::unique_ptr<Matrix>> built_;
+  std::map<std::int64_t, std::unique_ptr<DctBases<Scalar>>> built_;
 };
+
+/// The symmetric DCT-II's per-thread buffers (see the file comment).
+template <typename Scalar>
+struct DctSplitBuffers {
+  using Matrix = Eigen::Matrix<Scalar, Eigen::Dynamic, Eigen::Dynamic>;
+  Matrix sums, differences, even, odd;
+
+  static DctSplitBuffers& local() {
+    thread_local DctSplitBuffers buffers;
+    return buffers;
+  }
+};
+
+/// Resizes `m` only when its shape differs (its storage is reused).
+template <typename Matrix>
+void shape_to(Matrix& m, Eigen::Index rows, Eigen::Index cols) {
+  if (m.rows() != rows || m.cols() != cols) m.resize(rows, cols);
+}
 
 template <typename S>
 void check_dct_shapes(const Eigen::Ref<const core::Chunk<S>>& in, const Eigen::Ref<core::Chunk<S>>& out,
@@ -105,8 +147,11 @@ void check_dct_shapes(const Eigen::Ref<const core::Chunk<S>>& in, const Eigen::R
 template <typename Scalar = double>
 [[nodiscard]] const Eigen::Matrix<Scalar, Eigen::Dynamic, Eigen::Dynamic>& dct_basis(core::Index h) {
   if (h <= 0) throw core::InvalidArgument("dct_basis: horizon must be positive, got " + std::to_string(h));
-  return detail::DctBasisCache<Scalar>::get(static_cast<std::int64_t>(h));
+  return detail::DctBasisCache<Scalar>::get(static_cast<std::int64_t>(h)).full;
 }
+
+/// The horizon from which dct_ortho uses the basis's symmetry (see the file comment).
+inline constexpr core::Index kDctSplitHorizon = 48;
 
 /// out = DCT-II(in) along columns, orthonormal (scipy.fft.dct(in, norm="ortho", axis=0)).
 /// `out` must have in's shape and not alias it; throws InvalidArgument otherwise. Allocates
@@ -114,7 +159,28 @@ template <typename Scalar = double>
 template <typename S>
 void dct_ortho(const Eigen::Ref<const core::Chunk<S>>& in, Eigen::Ref<core::Chunk<S>> out) {
   detail::check_dct_shapes<S>(in, out, "dct_ortho");
-  out.noalias() = dct_basis<S>(in.rows()) * in;
+  const core::Index h = in.rows();
+  if (h < kDctSplitHorizon) {
+    out.noalias() = dct_basis<S>(h) * in;
+    return;
+  }
+  const auto& bases = detail::DctBasisCache<S>::get(static_cast<std::int64_t>(h));
+  auto& buf = detail::DctSplitBuffers<S>::local();
+  const core::Index half = h / 2;
+  const core::Index d = in.cols();
+  detail::shape_to(buf.sums, half, d);
+  detail::shape_to(buf.differences, half, d);
+  detail::shape_to(buf.even, bases.even.rows(), d);
+  detail::shape_to(buf.odd, half, d);
+  const auto top = in.topRows(half);
+  const auto bottom = in.bottomRows(half).colwise().reverse();
+  buf.sums.noalias() = top + bottom;
+  buf.differences.noalias() = top - bottom;
+  buf.even.noalias() = bases.even * buf.sums;
+  if (h % 2 == 1) buf.even.noalias() += bases.middle * in.row(half);
+  buf.odd.noalias() = bases.odd * buf.differences;
+  out(Eigen::seqN(0, bases.even.rows(), 2), Eigen::all) = buf.even;
+  out(Eigen::seqN(1, half, 2), Eigen::all) = buf.odd;
 }
 
 /// out = DCT-III(in) along columns, orthonormal: the inverse of dct_ortho

@@ -273,11 +273,13 @@ class FastTokenizer {
       return core::fail(core::Errc::shape_mismatch, "chunk has " + std::to_string(chunk.cols()) + " dimensions, the scale " +
                                                         std::to_string(config_.scale.size()));
     }
-    for (core::Index d = 0; d < chunk.cols(); ++d) {
-      for (core::Index t = 0; t < chunk.rows(); ++t) {
-        if (!std::isfinite(chunk(t, d))) {
-          return core::fail(core::Errc::non_finite,
-                            "action at step " + std::to_string(t) + ", dimension " + std::to_string(d) + " is not finite");
+    if (!all_finite(chunk)) {  // in SIMD packets; the first bad value is looked for only then
+      for (core::Index d = 0; d < chunk.cols(); ++d) {
+        for (core::Index t = 0; t < chunk.rows(); ++t) {
+          if (!std::isfinite(chunk(t, d))) {
+            return core::fail(core::Errc::non_finite,
+                              "action at step " + std::to_string(t) + ", dimension " + std::to_string(d) + " is not finite");
+          }
         }
       }
     }
