@@ -11,7 +11,9 @@ reference time per chunk = the numpy/scipy part (timed here) + the tokenizers pa
         --node-modules BUILD/reference-node/node_modules [--chunks 2000] [--train-chunks 10000]
 
 Encode and decode times are the fastest of --repeat timed passes on both sides (3 by default),
-which makes the ratios steadier on a shared machine; training is timed once.
+and the two sides take turns --rounds times (3 by default), each keeping its fastest, so that a
+slow phase of a shared machine falls on both sides rather than on whichever was timed then;
+training is timed once.
 """
 import argparse
 import json
@@ -76,6 +78,7 @@ const job = JSON.parse(fs.readFileSync(0, "utf8"));
 
 CPU = False
 REPEAT = 3  # timed passes per measurement, on both sides; the fastest counts
+ROUNDS = 3  # turns of reference and lrft measurements (see alternate)
 
 
 def clock():
@@ -126,6 +129,18 @@ def fastest(work):
     return best, value
 
 
+def alternate(reference, ours):
+    # ROUNDS turns of reference() then ours(), each returning a dict of times (other values are
+    # ignored); the fastest time per key on each side.
+    best = ({}, {})
+    for _ in range(ROUNDS):
+        for side, measure in zip(best, (reference, ours)):
+            for key, value in measure().items():
+                if isinstance(value, (int, float)):
+                    side[key] = min(side.get(key, float("inf")), value)
+    return best
+
+
 def time_reference_decode(job, h, d, scale, min_token):
     # The numpy/scipy decode of the texts the job's Hugging Face decode wrote, in seconds.
     with open(job["decoded"], encoding="utf-8") as f:
@@ -168,21 +183,28 @@ def run_shape(args, h, d, n, rng):
         with open(os.path.join(tmp, "train.txt"), "w", encoding="utf-8") as f:
             f.write("\n".join(s.replace("\n", " ").replace("\r", " ") for s in train_strings))
         sample = chunks[:n]
-        py_encode, strings = fastest(lambda: reference_strings(sample, scale, min_token))
-        py_encode /= n
+        strings = reference_strings(sample, scale, min_token)
         tokdir = os.path.join(tmp, "tok")
         os.makedirs(tokdir)
         job = {"train_file": os.path.join(tmp, "train.txt"), "tokenizer": os.path.join(tokdir, "tokenizer.json"),
                "strings": strings, "decoded": os.path.join(tmp, "decoded.json"), "cpu": CPU,
                "repeat": REPEAT}
         env = dict(os.environ, NODE_PATH=args.node_modules)
-        node = run_node(job, env)
-        py_decode = time_reference_decode(job, h, d, scale, min_token) / n
+        train_s = run_node(job, env)["train_s"]  # trains and saves the HF-default vocabulary
         write_processor_config(tokdir, h, d, scale, min_token)
         np.save(os.path.join(tmp, "chunks.npy"), sample.astype(np.float64))
         with open(os.path.join(tmp, "strings.json"), "w", encoding="utf-8") as f:
             json.dump([s.replace("\n", " ").replace("\r", " ") for s in train_strings], f)
-        ours = lrft_times(args.bench, tmp)
+        job = dict(job, train_file=None)
+
+        def reference_round():
+            # The reference's encode and decode with the HF-default vocabulary, both parts.
+            py_encode = fastest(lambda: reference_strings(sample, scale, min_token))[0] / n
+            times = run_node(job, env)
+            return dict(times, py_encode=py_encode, py_decode=time_reference_decode(job, h, d, scale, min_token) / n)
+
+        node, ours = alternate(reference_round, lambda: lrft_times(args.bench, tmp))
+        py_encode, py_decode = node["py_encode"], node["py_decode"]
         ours.update(lrft_times(args.bench, tmp, pattern="BM_CompareTrain", repeat=1))
         # FAST's own vocabulary (fit with the reference's options by lrft), loaded by both sides.
         np.save(os.path.join(tmp, "train_chunks.npy"), chunks[: args.train_chunks].astype(np.float64))
@@ -191,8 +213,8 @@ def run_shape(args, h, d, n, rng):
         with open(os.path.join(tmp, "lrft_tok", "processor_config.json")) as f:
             fast_min = json.load(f)["min_token"]
         fast_job["strings"] = reference_strings(sample, scale, fast_min)
-        node_fast = run_node(fast_job, env)
-        ours_fast = lrft_times(args.bench, tmp, tokenizer="lrft_tok")
+        node_fast, ours_fast = alternate(lambda: run_node(fast_job, env),
+                                         lambda: lrft_times(args.bench, tmp, tokenizer="lrft_tok"))
         # FAST+'s layout: its fixed min_token -354 puts each coefficient near 0 on a two-byte
         # character (U+0100 and up from coefficient -98); Hugging Face trains a vocabulary on those
         # strings (train() defaults) and both sides encode and decode with it.
@@ -204,10 +226,16 @@ def run_shape(args, h, d, n, rng):
         os.makedirs(plusdir)
         plus_job = dict(job, train_file=plus_train, tokenizer=os.path.join(plusdir, "tokenizer.json"),
                         strings=reference_strings(sample, scale, plus_min))
-        node_plus = run_node(plus_job, env)
-        py_decode_plus = time_reference_decode(plus_job, h, d, scale, plus_min) / n
+        run_node(plus_job, env)  # trains and saves the FAST+ layout's vocabulary
         write_processor_config(plusdir, h, d, scale, plus_min)
-        ours_plus = lrft_times(args.bench, tmp, tokenizer="plus")
+        plus_job = dict(plus_job, train_file=None)
+
+        def plus_round():
+            times = run_node(plus_job, env)
+            return dict(times, py_decode=time_reference_decode(plus_job, h, d, scale, plus_min) / n)
+
+        node_plus, ours_plus = alternate(plus_round, lambda: lrft_times(args.bench, tmp, tokenizer="plus"))
+        py_decode_plus = node_plus["py_decode"]
     ref_encode = py_encode + node["encode_s"] / n
     ref_decode = py_decode + node["decode_s"] / n
     rows = [
@@ -217,8 +245,8 @@ def run_shape(args, h, d, n, rng):
         ("decode / chunk (FAST vocab 1024)", py_decode + node_fast["decode_s"] / n, ours_fast["BM_CompareDecode"]),
         ("encode / chunk (FAST+ layout, HF vocab)", py_encode + node_plus["encode_s"] / n, ours_plus["BM_CompareEncode"]),
         ("decode / chunk (FAST+ layout, HF vocab)", py_decode_plus + node_plus["decode_s"] / n, ours_plus["BM_CompareDecode"]),
-        (f"train ({args.train_chunks} chunks, HF defaults)", node["train_s"], ours["BM_CompareTrainDefaults"]),
-        (f"lrft fit ({args.train_chunks} chunks, FAST options) vs HF train", node["train_s"], fit["BM_CompareFit"]),
+        (f"train ({args.train_chunks} chunks, HF defaults)", train_s, ours["BM_CompareTrainDefaults"]),
+        (f"lrft fit ({args.train_chunks} chunks, FAST options) vs HF train", train_s, fit["BM_CompareFit"]),
     ]
     print(f"H={h} D={d}  (reference encode: numpy/scipy {py_encode * 1e6:.1f} us + tokenizers "
           f"{node['encode_s'] / n * 1e6:.1f} us; decode: tokenizers {node['decode_s'] / n * 1e6:.1f} us + "
@@ -244,10 +272,12 @@ def main():
     parser.add_argument("--shapes", default="10x7,50x14", help="comma-separated HxD shapes")
     parser.add_argument("--cpu-time", action="store_true", help="CPU time on both sides rather than wall time (for a loaded machine)")
     parser.add_argument("--repeat", type=int, default=3, help="timed passes per measurement on both sides; the fastest counts")
+    parser.add_argument("--rounds", type=int, default=3, help="turns the two sides take at encode and decode; the fastest counts")
     args = parser.parse_args()
-    global CPU, REPEAT
+    global CPU, REPEAT, ROUNDS
     CPU = args.cpu_time
     REPEAT = max(1, args.repeat)
+    ROUNDS = max(1, args.rounds)
     rng = np.random.default_rng(0)
     for shape in args.shapes.split(","):
         h, d = (int(v) for v in shape.split("x"))
