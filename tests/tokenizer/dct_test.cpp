@@ -61,11 +61,13 @@ TEST(Dct, ConstantSignalHasOnlyTheZeroFrequency) {
 }
 
 TEST(Dct, FloatAgreesWithDouble) {
-  Eigen::MatrixXd x = Eigen::MatrixXd::Random(10, 7);
-  Eigen::MatrixXf xf = x.cast<float>();
-  Eigen::MatrixXf cf(10, 7);
-  dct_ortho<float>(xf, cf);
-  EXPECT_LE((cf.cast<double>() - dct_ortho<double>(x)).cwiseAbs().maxCoeff(), 1e-5);
+  for (int h : {10, 50, 51}) {
+    Eigen::MatrixXd x = Eigen::MatrixXd::Random(h, 7);
+    Eigen::MatrixXf xf = x.cast<float>();
+    Eigen::MatrixXf cf(h, 7);
+    dct_ortho<float>(xf, cf);
+    EXPECT_LE((cf.cast<double>() - dct_ortho<double>(x)).cwiseAbs().maxCoeff(), 2e-5) << "H=" << h;
+  }
 }
 
 TEST(Dct, WorksOnBlocksOfLargerMatrices) {

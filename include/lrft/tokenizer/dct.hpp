@@ -19,8 +19,8 @@
 /// differences, two products of a quarter of the size each: half the multiplications, and
 /// measured 22 % less time at H = 50 and 30 % at H = 64 and 100, but no gain at H = 40 and
 /// below, hence the threshold. The result differs from the plain product only by rounding
-/// (about 1e-16 relative). The sums, differences and products live in per-thread buffers that
-/// grow once and are then reused.
+/// (about 1e-16 relative). The sums, differences and products live in a per-thread buffer that
+/// only grows.
 
 #include "lrft/core/errors.hpp"
 #include "lrft/core/types.hpp"
@@ -35,6 +35,7 @@
 #include <memory>
 #include <mutex>
 #include <string>
+#include <vector>
 
 namespace lrft::tokenizer {
 
@@ -106,23 +107,32 @@ class DctBasisCache {
   std::map<std::int64_t, std::unique_ptr<DctBases<Scalar>>> built_;
 };
 
-/// The symmetric DCT-II's per-thread buffers (see the file comment).
+/// The symmetric DCT-II's per-thread storage (see the file comment): one buffer that only grows,
+/// viewed as the sums, the differences and the even and odd products of the current shape.
 template <typename Scalar>
-struct DctSplitBuffers {
-  using Matrix = Eigen::Matrix<Scalar, Eigen::Dynamic, Eigen::Dynamic>;
-  Matrix sums, differences, even, odd;
+class DctSplitBuffers {
+ public:
+  using Map = Eigen::Map<Eigen::Matrix<Scalar, Eigen::Dynamic, Eigen::Dynamic>>;
 
-  static DctSplitBuffers& local() {
+  /// This thread's storage, sized for a horizon h (half = h / 2, evens = (h + 1) / 2) and d dimensions.
+  static DctSplitBuffers& local(Eigen::Index half, Eigen::Index evens, Eigen::Index d) {
     thread_local DctSplitBuffers buffers;
+    buffers.storage_.resize(static_cast<std::size_t>((3 * half + evens) * d));
+    buffers.half_ = half;
+    buffers.evens_ = evens;
+    buffers.d_ = d;
     return buffers;
   }
-};
 
-/// Resizes `m` only when its shape differs (its storage is reused).
-template <typename Matrix>
-void shape_to(Matrix& m, Eigen::Index rows, Eigen::Index cols) {
-  if (m.rows() != rows || m.cols() != cols) m.resize(rows, cols);
-}
+  Map sums() { return Map(storage_.data(), half_, d_); }
+  Map differences() { return Map(storage_.data() + half_ * d_, half_, d_); }
+  Map odd() { return Map(storage_.data() + 2 * half_ * d_, half_, d_); }
+  Map even() { return Map(storage_.data() + 3 * half_ * d_, evens_, d_); }
+
+ private:
+  std::vector<Scalar> storage_;
+  Eigen::Index half_ = 0, evens_ = 0, d_ = 0;
+};
 
 template <typename S>
 void check_dct_shapes(const Eigen::Ref<const core::Chunk<S>>& in, const Eigen::Ref<core::Chunk<S>>& out,
@@ -155,7 +165,8 @@ inline constexpr core::Index kDctSplitHorizon = 48;
 
 /// out = DCT-II(in) along columns, orthonormal (scipy.fft.dct(in, norm="ortho", axis=0)).
 /// `out` must have in's shape and not alias it; throws InvalidArgument otherwise. Allocates
-/// nothing once the basis for this H exists.
+/// nothing once the basis for this H exists and (from kDctSplitHorizon) this thread has seen a
+/// chunk of this size or larger.
 template <typename S>
 void dct_ortho(const Eigen::Ref<const core::Chunk<S>>& in, Eigen::Ref<core::Chunk<S>> out) {
   detail::check_dct_shapes<S>(in, out, "dct_ortho");
@@ -165,22 +176,22 @@ void dct_ortho(const Eigen::Ref<const core::Chunk<S>>& in, Eigen::Ref<core::Chun
     return;
   }
   const auto& bases = detail::DctBasisCache<S>::get(static_cast<std::int64_t>(h));
-  auto& buf = detail::DctSplitBuffers<S>::local();
   const core::Index half = h / 2;
-  const core::Index d = in.cols();
-  detail::shape_to(buf.sums, half, d);
-  detail::shape_to(buf.differences, half, d);
-  detail::shape_to(buf.even, bases.even.rows(), d);
-  detail::shape_to(buf.odd, half, d);
+  const core::Index evens = bases.even.rows();
+  auto& buf = detail::DctSplitBuffers<S>::local(half, evens, in.cols());
+  auto sums = buf.sums();
+  auto differences = buf.differences();
+  auto even = buf.even();
+  auto odd = buf.odd();
   const auto top = in.topRows(half);
   const auto bottom = in.bottomRows(half).colwise().reverse();
-  buf.sums.noalias() = top + bottom;
-  buf.differences.noalias() = top - bottom;
-  buf.even.noalias() = bases.even * buf.sums;
-  if (h % 2 == 1) buf.even.noalias() += bases.middle * in.row(half);
-  buf.odd.noalias() = bases.odd * buf.differences;
-  out(Eigen::seqN(0, bases.even.rows(), 2), Eigen::all) = buf.even;
-  out(Eigen::seqN(1, half, 2), Eigen::all) = buf.odd;
+  sums.noalias() = top + bottom;
+  differences.noalias() = top - bottom;
+  even.noalias() = bases.even * sums;
+  if (h % 2 == 1) even.noalias() += bases.middle * in.row(half);
+  odd.noalias() = bases.odd * differences;
+  out(Eigen::seqN(0, evens, 2), Eigen::all) = even;
+  out(Eigen::seqN(1, half, 2), Eigen::all) = odd;
 }
 
 /// out = DCT-III(in) along columns, orthonormal: the inverse of dct_ortho
