@@ -362,7 +362,7 @@ class BpeTokenizer {
     // The last byte of the previous character while it is a known byte (kNoByte at the start,
     // kUnknownByte after a character whose last byte is not in the vocabulary).
     std::int32_t last_byte = kNoByte;
-    if (i > 0) last_byte = static_cast<std::int32_t>(cps[i - 1] < 0x80 ? cps[i - 1] : 0x80 | (cps[i - 1] & 0x3F));
+    if (i > 0) last_byte = detail::last_utf8_byte(cps[i - 1]);
     for (; i < cps.size(); ++i) {
       const char32_t cp = cps[i];
       // A character whose bytes merge into one token here starts as that token (see
@@ -371,7 +371,7 @@ class BpeTokenizer {
         if (pending) ids.push_back(static_cast<std::uint32_t>(*unk_id_));
         pending = false;
         ids.push_back(static_cast<std::uint32_t>(id));
-        last_byte = static_cast<std::int32_t>(cp < 0x80 ? cp : 0x80 | (cp & 0x3F));
+        last_byte = detail::last_utf8_byte(cp);
         continue;
       }
       const std::size_t n = detail::encode_utf8(cp, buf);

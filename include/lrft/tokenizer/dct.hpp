@@ -114,13 +114,13 @@ class DctSplitBuffers {
  public:
   using Map = Eigen::Map<Eigen::Matrix<Scalar, Eigen::Dynamic, Eigen::Dynamic>>;
 
-  /// This thread's storage, sized for a horizon h (half = h / 2, evens = (h + 1) / 2) and d dimensions.
-  static DctSplitBuffers& local(Eigen::Index half, Eigen::Index evens, Eigen::Index d) {
+  /// This thread's storage, viewed for an h x d chunk.
+  static DctSplitBuffers& local(Eigen::Index h, Eigen::Index d) {
     thread_local DctSplitBuffers buffers;
-    buffers.storage_.resize(static_cast<std::size_t>((3 * half + evens) * d));
-    buffers.half_ = half;
-    buffers.evens_ = evens;
+    buffers.half_ = h / 2;
+    buffers.evens_ = h - h / 2;
     buffers.d_ = d;
+    buffers.storage_.resize(static_cast<std::size_t>((3 * buffers.half_ + buffers.evens_) * d));
     return buffers;
   }
 
@@ -178,7 +178,7 @@ void dct_ortho(const Eigen::Ref<const core::Chunk<S>>& in, Eigen::Ref<core::Chun
   const auto& bases = detail::DctBasisCache<S>::get(static_cast<std::int64_t>(h));
   const core::Index half = h / 2;
   const core::Index evens = bases.even.rows();
-  auto& buf = detail::DctSplitBuffers<S>::local(half, evens, in.cols());
+  auto& buf = detail::DctSplitBuffers<S>::local(h, in.cols());
   auto sums = buf.sums();
   auto differences = buf.differences();
   auto even = buf.even();

@@ -87,6 +87,11 @@ constexpr std::size_t utf8_length(char32_t cp) noexcept {
   return cp < 0x80 ? 1 : cp < 0x800 ? 2 : cp < 0x10000 ? 3 : 4;
 }
 
+/// The last UTF-8 byte of `cp` (a Unicode scalar value).
+constexpr std::uint8_t last_utf8_byte(char32_t cp) noexcept {
+  return static_cast<std::uint8_t>(cp < 0x80 ? cp : 0x80 | (cp & 0x3F));
+}
+
 /// Writes the UTF-8 bytes of `cp` (a Unicode scalar value) into `buf`; returns how many.
 inline std::size_t encode_utf8(char32_t cp, char* buf) noexcept {
   if (cp < 0x80) {
