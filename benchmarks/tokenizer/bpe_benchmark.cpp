@@ -11,6 +11,7 @@
 
 #include <benchmark/benchmark.h>
 
+#include <algorithm>
 #include <cstdlib>
 #include <fstream>
 #include <map>
@@ -85,6 +86,35 @@ void BM_BpeEncode(benchmark::State& state) {
   state.SetBytesProcessed(bytes);
 }
 BENCHMARK(BM_BpeEncode)->Args({10, 7})->Args({50, 14});
+
+// One word of state.range(0) FAST-like characters, with a vocabulary whose merges are reversed
+// (not monotone: no passes, no character shortcuts), so that every merge goes through the
+// min-tree. Time per character should grow only with log n (O(n log n) per word).
+void BM_BpeLongWordNonMonotone(benchmark::State& state) {
+  static const BpeTokenizer tok = [] {
+    const BpeTokenizer trained = tokenizer_for(700);
+    auto merges = trained.merges();
+    std::reverse(merges.begin(), merges.end());
+    return BpeTokenizer::from_vocab_and_merges(trained.vocab(), merges);
+  }();
+  const int length = static_cast<int>(state.range(0));
+  std::mt19937 rng(3);
+  std::geometric_distribution<int> small(0.35);
+  std::uniform_int_distribution<int> coin(0, 1);
+  std::string text;  // Latin Extended letters around FAST+'s zero: one word, no pre-token splits
+  for (int i = 0; i < length; ++i) {
+    const int cp = std::clamp(354 + (coin(rng) != 0 ? 1 : -1) * small(rng), 0x100, 0x24F);
+    lrft::tokenizer::detail::append_utf8(static_cast<char32_t>(cp), text);
+  }
+  BpeTokenizer::Scratch scratch;
+  lrft::core::TokenIds ids;
+  for (auto _ : state) {
+    tok.encode(text, ids, scratch);
+    benchmark::DoNotOptimize(ids.data());
+  }
+  state.SetItemsProcessed(state.iterations() * length);
+}
+BENCHMARK(BM_BpeLongWordNonMonotone)->Arg(1000)->Arg(10000)->Arg(100000)->Unit(benchmark::kMicrosecond);
 
 void BM_BpeDecode(benchmark::State& state) {
   const int length = static_cast<int>(state.range(0) * state.range(1));

@@ -12,6 +12,7 @@
 #include <gtest/gtest.h>
 #include <nlohmann/json.hpp>
 
+#include <algorithm>
 #include <random>
 #include <string>
 #include <vector>
@@ -331,6 +332,50 @@ TEST(BpeReference, CharactersWhoseBytesCanMergeOutwardFirstMatch) {
   std::vector<std::string> texts;
   for (int i = 0; i < 1000; ++i) texts.push_back(fast_like_text(rng, 70, 354, 800));
   for (int i = 0; i < 300; ++i) texts.push_back(mixed_text(rng, 1 + i % 50, 0x2FFF));
+  expect_same_encoding(files, texts);
+}
+
+TEST(BpeReference, NonMonotoneMergeOrdersMatch) {
+  // An HF-trained tokenizer with its merges reversed, shuffled, rotated, and with three merges of
+  // multi-character tokens moved to the front: merges whose parts are made by later merges (or
+  // never), so no whole-word passes and no character shortcuts; every merge goes through the
+  // min-tree (a hand-made order that passes would get wrong is in fast_paths_test.cpp). Long
+  // FAST-like words and mixed text; each order must encode as HF does.
+  TempDir dir;
+  std::mt19937 rng(29);
+  const auto hf_file = hf_train(dir, fast_corpus(rng, 300, 120, 354, 200), {});
+  const json doc = lrft::core::read_json_file(hf_file);
+  std::vector<std::filesystem::path> files;
+  for (int variant = 0; variant < 4; ++variant) {
+    std::vector<json> merges(doc["model"]["merges"].begin(), doc["model"]["merges"].end());
+    if (variant == 0) std::reverse(merges.begin(), merges.end());
+    if (variant == 1) std::shuffle(merges.begin(), merges.end(), rng);
+    if (variant == 2) std::rotate(merges.begin(), merges.begin() + static_cast<std::ptrdiff_t>(merges.size() / 3), merges.end());
+    if (variant == 3) {  // the first three merges of two multi-character tokens, to the front
+      const auto characters = [](const json& part) {
+        std::vector<char32_t> cps;
+        lrft::tokenizer::detail::decode_utf8(part.get<std::string>(), cps);
+        return cps.size();
+      };
+      int moved = 0;
+      for (std::size_t k = 0; k < merges.size() && moved < 3; ++k) {
+        if (characters(merges[k][0]) > 2 && characters(merges[k][1]) > 2) {
+          std::rotate(merges.begin(), merges.begin() + static_cast<std::ptrdiff_t>(k), merges.begin() + static_cast<std::ptrdiff_t>(k) + 1);
+          ++moved;
+        }
+      }
+      ASSERT_EQ(moved, 3);
+    }
+    json reordered = doc;
+    reordered["model"]["merges"] = merges;
+    const auto file = dir / ("non_monotone" + std::to_string(variant) + ".json");
+    lrft::core::write_json_file(file, reordered);
+    ASSERT_FALSE(BpeTokenizer::load(file).monotone_merges()) << "variant " << variant;
+    files.push_back(file);
+  }
+  std::vector<std::string> texts;
+  for (int i = 0; i < 300; ++i) texts.push_back(fast_like_text(rng, 1 + i * 3, 354, i % 2 == 0 ? 200 : 10));
+  for (int i = 0; i < 200; ++i) texts.push_back(mixed_text(rng, 1 + i % 50, 0x2FFF));
   expect_same_encoding(files, texts);
 }
 

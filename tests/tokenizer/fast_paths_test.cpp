@@ -1,7 +1,7 @@
 // The tokenizer's fast paths give exactly the ids and chunks of the plain ones: the word cache
-// (hit, miss, full, reused across tokenizers), the rank-bucket merge loop against a naive
-// merge-by-rank written here, encode_code_points against encode, and decode's per-token code
-// point table against decoding the bytes.
+// (hit, miss, full, reused across tokenizers), the min-tree merge loop and the whole-word
+// passes against the naive merge rule (support_bpe.hpp), encode_code_points against encode,
+// and decode's per-token code point table against decoding the bytes.
 #include "support_bpe.hpp"
 
 #include <lrft/core/rng.hpp>
@@ -50,7 +50,7 @@ TEST(BpeFastPaths, TrainedVocabulariesAreMonotoneAndMergeAsTheNaiveRule) {
 
 TEST(BpeFastPaths, LongWordsMergeAsTheNaiveRule) {
   // Long runs around one character: a single pre-token of hundreds of characters, beyond the
-  // word cache's limit, merged by the bucket loop.
+  // word cache's limit, merged by the passes and then the min-tree.
   const auto corpus = fast_corpus(3, 200, 300, 70, 30);
   BpeTrainerOptions options;
   options.vocab_size = 600;
@@ -88,7 +88,7 @@ TEST(BpeFastPaths, WordsThatLeaveTheContextFreeCharactersMidwayMergeAsTheNaiveRu
   }
 }
 
-TEST(BpeFastPaths, NonMonotoneMergesUseThePriorityQueueAndMergeAsTheNaiveRule) {
+TEST(BpeFastPaths, NonMonotoneMergesMergeAsTheNaiveRule) {
   // "ab c" comes before "a b" creates ab: not monotone. After a b merges, ab c (rank 0) wins.
   const std::vector<std::string> vocab = {"a", "b", "c", "ab", "abc", "bc", "cc"};
   const std::vector<std::pair<std::string, std::string>> merges = {
@@ -99,6 +99,53 @@ TEST(BpeFastPaths, NonMonotoneMergesUseThePriorityQueueAndMergeAsTheNaiveRule) {
     EXPECT_EQ(tok.encode(text), naive_encode(tok, text)) << text;
   }
   EXPECT_EQ(tok.encode("abc"), (TokenIds{4}));
+  // Long words (no passes without monotone merges: the min-tree takes every merge).
+  std::mt19937 rng(13);
+  std::uniform_int_distribution<int> letter(0, 3);
+  for (int length : {20, 63, 64, 65, 300, 1000}) {
+    std::string text;
+    for (int i = 0; i < length; ++i) text += static_cast<char>('a' + letter(rng));
+    EXPECT_EQ(tok.encode(text), naive_encode(tok, text)) << text;
+  }
+  // ab c is made after its rank has gone by in rank order: "abcd" is "abc d", where merging rank
+  // by rank (a b, then c d) would give "ab cd". Words long enough for the passes.
+  const auto late = BpeTokenizer::from_vocab_and_merges(
+      {"a", "b", "c", "d", "ab", "abc", "cd"}, std::vector<std::pair<std::string, std::string>>{{"ab", "c"}, {"a", "b"}, {"c", "d"}});
+  EXPECT_FALSE(late.monotone_merges());
+  EXPECT_EQ(late.encode("abcd"), (TokenIds{5, 3}));
+  for (int length : {16, 40, 200}) {
+    std::string text;
+    for (int i = 0; i < length; ++i) text += static_cast<char>('a' + letter(rng));
+    for (const std::string& word : {text, std::string(static_cast<std::size_t>(length), 'a') + "bcd" + text}) {
+      EXPECT_EQ(late.encode(word), naive_encode(late, word)) << word;
+    }
+    std::string repeated;
+    for (int i = 0; i < length; ++i) repeated += "abcd";
+    EXPECT_EQ(late.encode(repeated), naive_encode(late, repeated));
+  }
+}
+
+TEST(BpeFastPaths, TrainedMergesInNonMonotoneOrdersMergeAsTheNaiveRule) {
+  // A trained vocabulary with its merges shuffled: merges whose parts come later, and words
+  // whose pairs of one rank are created after higher ranks merged.
+  const auto corpus = fast_corpus(14, 200, 200, 70, 30);
+  BpeTrainerOptions options;
+  options.vocab_size = 500;
+  const BpeTokenizer trained = train_bpe(corpus, options);
+  const std::vector<std::string>& vocab = trained.vocab();
+  auto merges = trained.merges();
+  std::mt19937 rng(15);
+  for (int variant = 0; variant < 3; ++variant) {
+    if (variant == 0) std::reverse(merges.begin(), merges.end());
+    if (variant == 1) std::shuffle(merges.begin(), merges.end(), rng);
+    if (variant == 2) std::rotate(merges.begin(), merges.begin() + static_cast<std::ptrdiff_t>(merges.size() / 3), merges.end());
+    const auto tok = BpeTokenizer::from_vocab_and_merges(vocab, merges);
+    ASSERT_FALSE(tok.monotone_merges()) << "variant " << variant;
+    for (int i = 0; i < 20; ++i) {
+      const std::string text = fast_like_text(rng, 1 + 20 * i, 70, 30);
+      EXPECT_EQ(tok.encode(text), naive_encode(tok, text)) << "variant " << variant << ": " << text;
+    }
+  }
 }
 
 TEST(BpeFastPaths, CacheHitAndMissGiveTheSameIds) {

@@ -15,15 +15,15 @@
 /// cache in the Scratch (Hugging Face's BPE model has one too). With monotone merges, a
 /// character whose bytes merge into one token in every context (see character_token; in FAST+
 /// strings nearly every character, two UTF-8 bytes) starts as that token, which halves the
-/// symbols of a word. A word without unknown or byte-fallback symbols is merged rank by rank
-/// from per-rank buckets (detail/merge_buckets.hpp) instead of the priority queue when the
-/// merges are monotone (every merge's parts come only from merges of lower rank, as in every
-/// trained vocabulary): there a merge of rank r only creates pairs of rank above r, so the
-/// queue pops all pairs of one rank in a row, in position order, and a queued pair is still
-/// current exactly when both of its symbols are unchanged. And a long word takes its lowest
-/// ranks (in FAST strings, the runs of the zero coefficient and its pairs with small ones: most
-/// of the merges) in whole-word passes over its packed ids (detail/merge_pass.hpp) before the
-/// buckets take the rest.
+/// symbols of a word. A word without unknown or byte-fallback symbols keeps, instead of the
+/// queue, a min-tree with one key per symbol, the (rank, position) of the pair that starts there
+/// (detail/min_tree.hpp): with byte-level symbols a queued merge still produces its token exactly
+/// when its pair is unchanged, so the queue's next valid entry is always the smallest current
+/// pair, and the tree holds only current pairs. And with monotone merges (every merge's parts
+/// come only from merges of lower rank, as in every trained vocabulary) a long word takes its
+/// lowest ranks (in FAST strings, the runs of the zero coefficient and its pairs with small
+/// ones: most of the merges) in whole-word passes over its packed ids (detail/merge_pass.hpp)
+/// before the tree takes the rest.
 
 #include "lrft/core/assert.hpp"
 #include "lrft/core/errors.hpp"
@@ -31,8 +31,8 @@
 #include "lrft/core/result.hpp"
 #include "lrft/core/types.hpp"
 #include "lrft/tokenizer/byte_level.hpp"
-#include "lrft/tokenizer/detail/merge_buckets.hpp"
 #include "lrft/tokenizer/detail/merge_pass.hpp"
+#include "lrft/tokenizer/detail/min_tree.hpp"
 #include "lrft/tokenizer/detail/pair_map.hpp"
 #include "lrft/tokenizer/detail/utf8.hpp"
 #include "lrft/tokenizer/detail/word_cache.hpp"
@@ -94,8 +94,8 @@ class BpeTokenizer {
     std::vector<QueuedMerge> queue;     ///< The merge priority queue (a binary heap).
     std::string word;                   ///< A pre-token in byte-level characters (ignore_merges).
     std::vector<std::uint32_t> ids;     ///< The word's initial symbols, then its passes' result.
-    std::vector<std::uint32_t> touched; ///< Positions whose pair that rank changed (bucket loop).
-    detail::MergeBuckets buckets;       ///< The per-rank buckets of the monotone merge loop.
+    std::vector<std::uint32_t> results; ///< Per symbol: the token its pair with the next makes.
+    detail::MinTree pair_tree;          ///< Per symbol: (rank << 32 | position) of that pair.
     detail::WordCache cache;            ///< Recently encoded words and their ids.
 
     /// Forgets the cached words (the ids are the same with or without them).
@@ -206,7 +206,8 @@ class BpeTokenizer {
   [[nodiscard]] const BpeModelOptions& options() const noexcept { return options_; }
 
   /// Whether every merge's parts are produced only by merges of lower rank (true of every
-  /// trained vocabulary); such tokenizers encode with the faster rank-bucket merge loop.
+  /// trained vocabulary); such tokenizers take a long word's lowest ranks in whole-word passes
+  /// and start characters from their tokens (see character_token).
   [[nodiscard]] bool monotone_merges() const noexcept { return monotone_; }
 
   /// The token that character `cp`'s bytes merge into in every word, when there is one and the
@@ -402,8 +403,8 @@ class BpeTokenizer {
       }
     }
     if (pending) ids.push_back(static_cast<std::uint32_t>(*unk_id_));
-    if (ids.size() >= 2 && monotone_ && all_bytes) {
-      merge_by_rank(scratch);
+    if (ids.size() >= 2 && all_bytes) {
+      merge_bytes(scratch);
     } else {
       to_symbols(ids, scratch.symbols);
       if (ids.size() >= 2) merge_all(scratch.symbols, scratch.queue);
@@ -468,14 +469,15 @@ class BpeTokenizer {
     }
   }
 
-  // The first ranks of a long word by plain passes over its ids: rank by rank from 0, every
-  // occurrence of the rank's pair left to right, as merge_by_rank would merge them. In FAST
-  // strings the lowest ranks are the pairs of the most common coefficients (runs of zeros
+  // The first ranks of a long word by plain passes over its ids, for monotone merges: rank by
+  // rank from 0, every occurrence of the rank's pair left to right. A merge of rank r then only
+  // creates pairs of higher rank, so this is the order in which merge_all would merge them. In
+  // FAST strings the lowest ranks are the pairs of the most common coefficients (runs of zeros
   // first), which make up most of a long word's merges, and a pass over a compact array costs
-  // far less per merge than the buckets. Stops once the passes merge too few pairs on average;
-  // leaves `ids` as the merged word and returns the first rank not merged yet.
-  std::uint32_t merge_lowest_ranks(std::vector<std::uint32_t>& ids) const {
-    if (ids.size() < kPassWordLength) return 0;
+  // far less per merge than the min-tree. Stops once the passes merge too few pairs on average;
+  // leaves `ids` as the merged word.
+  void merge_lowest_ranks(std::vector<std::uint32_t>& ids) const {
+    if (ids.size() < kPassWordLength) return;
     std::size_t n = ids.size();
     ids.push_back(kNoToken);  // a sentinel: no pair ends past the word
     std::uint32_t rank = 0;
@@ -493,66 +495,56 @@ class BpeTokenizer {
       if (recent < kPassWindow * kPassYield) break;
     }
     ids.resize(n);
-    return rank;
   }
 
-  // The same merges as merge_all for monotone merges and symbols that are all byte-level
-  // characters' tokens (see the file comment): ranks in increasing order from the buckets, the
-  // positions of one rank left to right; a position is merged when its pair is still the
-  // rank's pair (with byte-level symbols a pair yields a token only if it is the same pair, so
-  // this is merge_all's check that the pair still produces the queued token). The pairs that a
-  // rank's merges create all have higher ranks, so they are queued once the rank is done, for
-  // the positions whose pair changed: merge_all would queue them at each merge, and the ones
-  // changed again within the rank would only be skipped later (a pair that changed never
-  // becomes current again: symbols only grow).
-  void merge_by_rank(Scratch& scratch) const {
-    const std::uint32_t from_rank = merge_lowest_ranks(scratch.ids);
+  // The same merges as merge_all for a word whose symbols are all byte-level characters'
+  // tokens: each such token is the text of the bytes it covers, and symbols only grow, so a
+  // queued merge of merge_all that still produces its token is one whose pair is unchanged, and
+  // merge_all applies, each time, the current pair of lowest (rank, position). Here that pair is
+  // the smallest key of a min-tree with one key per symbol, (rank << 32 | position) of the pair
+  // starting there or none, kept current as each merge changes the pairs beside it: no expired
+  // entries, O(log n) per merge. (Positions fit the low 32 bits: a word of 2^32 symbols would
+  // need 64 GiB of them.) With monotone merges, a long word's lowest ranks go first in
+  // whole-word passes (merge_lowest_ranks).
+  void merge_bytes(Scratch& scratch) const {
+    if (monotone_) merge_lowest_ranks(scratch.ids);
+    const auto& ids = scratch.ids;
     auto& symbols = scratch.symbols;
-    to_symbols(scratch.ids, symbols);
-    auto& buckets = scratch.buckets;
-    buckets.prepare(merges_.size());
-    for (std::size_t i = 0; i + 1 < symbols.size(); ++i) {
-      if (const auto* m = pairs_.find(symbols[i].id, symbols[i + 1].id)) {
-        LRFT_ASSERT(m->rank >= from_rank, "merge_by_rank: merges are not monotone");
-        __builtin_prefetch(&merges_[m->rank]);
-        buckets.push(m->rank, static_cast<std::uint32_t>(i));
+    to_symbols(ids, symbols);
+    auto& results = scratch.results;
+    results.resize(ids.size());
+    detail::MinTree& tree = scratch.pair_tree;
+    const auto key = [&](std::uint32_t left, std::uint32_t right, std::size_t pos) {
+      const auto* m = pairs_.find(left, right);
+      if (m == nullptr) return detail::MinTree::kEmpty;
+      results[pos] = m->id;
+      return std::uint64_t{m->rank} << 32 | pos;
+    };
+    const std::span<std::uint64_t> keys = tree.assign(ids.size());
+    for (std::size_t i = 0; i + 1 < ids.size(); ++i) keys[i] = key(ids[i], ids[i + 1], i);
+    tree.build();
+    for (std::uint64_t top = tree.min(); top != detail::MinTree::kEmpty; top = tree.min()) {
+      const auto pos = static_cast<std::size_t>(top & 0xFFFFFFFFu);
+      Symbol& left = symbols[pos];
+      const auto right_pos = static_cast<std::size_t>(left.next);
+      const Symbol right = symbols[right_pos];
+      left.id = results[pos];
+      left.len += right.len;
+      left.next = right.next;
+      symbols[right_pos].len = 0;
+      tree.set(right_pos, detail::MinTree::kEmpty);
+      if (right.next >= 0) {
+        const auto next = static_cast<std::size_t>(right.next);
+        symbols[next].prev = static_cast<std::int32_t>(pos);
+        tree.set(pos, key(left.id, symbols[next].id, pos));
+      } else {
+        tree.set(pos, detail::MinTree::kEmpty);
+      }
+      if (left.prev >= 0) {
+        const auto prev = static_cast<std::size_t>(left.prev);
+        tree.set(prev, key(symbols[prev].id, left.id, prev));
       }
     }
-    auto& touched = scratch.touched;
-    std::uint32_t from = from_rank;
-    for (std::int64_t next = buckets.next_rank(from); next >= 0; next = buckets.next_rank(from)) {
-      const auto rank = static_cast<std::uint32_t>(next);
-      const auto& positions = buckets.take(rank);
-      const MergeRule& rule = merges_[rank];
-      touched.clear();
-      for (const std::uint32_t pos : positions) {
-        Symbol& left = symbols[pos];
-        if (left.len == 0 || left.next == -1 || left.id != rule.left) continue;
-        const auto right_pos = static_cast<std::size_t>(left.next);
-        const Symbol right = symbols[right_pos];
-        if (right.id != rule.right) continue;
-        left.id = rule.result;
-        left.len += right.len;
-        left.next = right.next;
-        symbols[right_pos].len = 0;
-        if (right.next >= 0) symbols[static_cast<std::size_t>(right.next)].prev = static_cast<std::int32_t>(pos);
-        if (left.prev >= 0 && (touched.empty() || touched.back() != static_cast<std::uint32_t>(left.prev))) {
-          touched.push_back(static_cast<std::uint32_t>(left.prev));
-        }
-        touched.push_back(pos);
-      }
-      for (const std::uint32_t pos : touched) {
-        const Symbol& left = symbols[pos];
-        if (left.len == 0 || left.next == -1) continue;
-        if (const auto* m = pairs_.find(left.id, symbols[static_cast<std::size_t>(left.next)].id)) {
-          LRFT_ASSERT(m->rank > rank, "merge_by_rank: merges are not monotone");
-          __builtin_prefetch(&merges_[m->rank]);
-          buckets.push(m->rank, pos);
-        }
-      }
-      from = rank + 1;
-    }
-    buckets.finish();
   }
 
   // --- building -------------------------------------------------------------------------
