@@ -2,9 +2,11 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cfenv>
 #include <limits>
 #include <string>
+#include <utility>
 #include <vector>
 
 namespace {
@@ -101,6 +103,51 @@ TEST(Quantize, NonScalarValuesAndNonFiniteAreErrors) {
   EXPECT_EQ(codes[0], 0U);
   q(0, 0) = 0x10FFFF;
   ASSERT_TRUE(to_code_points(q, 0, codes));
+}
+
+TEST(Quantize, OneBadValueAmongManyIsFoundAndNamed) {
+  // A chunk of values below the surrogates takes a path without per-value checks; one value
+  // anywhere that is not finite or not a scalar value once shifted must still fail, naming it.
+  Eigen::MatrixXd q(50, 14);
+  for (Eigen::Index d = 0; d < q.cols(); ++d) {
+    for (Eigen::Index k = 0; k < q.rows(); ++k) q(k, d) = static_cast<double>((k * 37 + d * 11) % 900) - 500.0;
+  }
+  std::vector<char32_t> codes;
+  ASSERT_TRUE(to_code_points(q, -354, codes));
+  for (Eigen::Index k = 0; k < q.rows(); ++k) {
+    for (Eigen::Index d = 0; d < q.cols(); ++d) {
+      EXPECT_EQ(codes[static_cast<std::size_t>(k * q.cols() + d)], static_cast<char32_t>(std::max(q(k, d) + 354.0, 0.0)));
+    }
+  }
+  const struct {
+    double value;
+    Errc code;
+  } bad[] = {{std::numeric_limits<double>::quiet_NaN(), Errc::non_finite},
+             {std::numeric_limits<double>::infinity(), Errc::non_finite},
+             {-std::numeric_limits<double>::infinity(), Errc::non_finite},
+             {0xD800 - 354.0, Errc::not_scalar_value},
+             {0x110000 - 354.0, Errc::not_scalar_value}};
+  for (const auto& [value, code] : bad) {
+    for (const auto& [k, d] : {std::pair<Eigen::Index, Eigen::Index>{0, 0}, {17, 5}, {49, 13}}) {
+      Eigen::MatrixXd with = q;
+      with(k, d) = value;
+      const auto r = to_code_points(with, -354, codes);
+      ASSERT_FALSE(r) << value;
+      EXPECT_EQ(r.error().code, code) << value;
+      EXPECT_NE(r.error().message.find("frequency " + std::to_string(k) + ", dimension " + std::to_string(d)),
+                std::string::npos)
+          << r.error().message;
+    }
+  }
+  // At the edges of the fast path: just below the surrogates, and past them at a valid value.
+  Eigen::MatrixXd edge = q;
+  edge(3, 4) = 0xD7FF - 354.0;
+  ASSERT_TRUE(to_code_points(edge, -354, codes));
+  EXPECT_EQ(codes[3 * 14 + 4], 0xD7FFu);
+  edge(3, 4) = 0xE000 - 354.0;
+  ASSERT_TRUE(to_code_points(edge, -354, codes));
+  EXPECT_EQ(codes[3 * 14 + 4], 0xE000u);
+  EXPECT_EQ(codes[0], static_cast<char32_t>(std::max(q(0, 0) + 354.0, 0.0)));
 }
 
 TEST(Quantize, Utf8EncodesEveryLength) {

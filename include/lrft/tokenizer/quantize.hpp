@@ -28,10 +28,12 @@ namespace lrft::tokenizer {
 
 /// The largest Unicode code point.
 inline constexpr std::int64_t kMaxCodePoint = 0x10FFFF;
+/// The first surrogate code point (U+D800..U+DFFF are not scalar values).
+inline constexpr std::int64_t kFirstSurrogate = 0xD800;
 
 /// Whether `v` is a Unicode scalar value: 0..U+10FFFF without the surrogates U+D800..U+DFFF.
 [[nodiscard]] constexpr bool is_scalar_value(std::int64_t v) noexcept {
-  return v >= 0 && v <= kMaxCodePoint && (v < 0xD800 || v > 0xDFFF);
+  return v >= 0 && v <= kMaxCodePoint && (v < kFirstSurrogate || v > 0xDFFF);
 }
 
 /// Throws InvalidArgument unless `scale` has 1 or `dim` entries, each finite and non-zero.
@@ -82,6 +84,30 @@ void scale_and_round(const Eigen::Ref<const core::Chunk<S>>& coeff, std::span<co
 inline core::Result<void> to_code_points(const Eigen::Ref<const core::Chunk<double>>& q, std::int64_t min_token,
                                          std::vector<char32_t>& out) {
   out.resize(static_cast<std::size_t>(q.size()));
+  if (q.size() == 0) return core::ok();
+  // Where every value is finite and shifts below the surrogates (a FAST chunk's, as a rule),
+  // the values need no check one by one: one pass for the bounds, one to convert.
+  const double shift = static_cast<double>(min_token);
+  double lowest = q(0, 0);
+  double highest = q(0, 0);
+  bool nan = false;
+  for (core::Index d = 0; d < q.cols(); ++d) {
+    for (core::Index k = 0; k < q.rows(); ++k) {
+      lowest = std::min(lowest, q(k, d));  // std::min and std::max skip a NaN: hence `nan`
+      highest = std::max(highest, q(k, d));
+      nan |= std::isnan(q(k, d));
+    }
+  }
+  if (!nan && std::isfinite(lowest) && std::isfinite(highest) &&
+      highest - shift < static_cast<double>(kFirstSurrogate)) {
+    std::size_t i = 0;
+    for (core::Index k = 0; k < q.rows(); ++k) {
+      for (core::Index d = 0; d < q.cols(); ++d) {
+        out[i++] = static_cast<char32_t>(static_cast<std::int32_t>(std::max(q(k, d) - shift, 0.0)));
+      }
+    }
+    return core::ok();
+  }
   std::size_t i = 0;
   for (core::Index k = 0; k < q.rows(); ++k) {
     for (core::Index d = 0; d < q.cols(); ++d, ++i) {
