@@ -8,8 +8,8 @@
 ///
 /// Each node holds the smallest key of its 8 children, so a level is 8 times shorter than the
 /// one below and a change walks up one block of 8 per level, stopping where a node's value
-/// stays the same. A block of 8 keys is one 64-byte line (one AVX-512 register): for the few
-/// hundred symbols of a long FAST word the tree has three levels above the keys.
+/// stays the same. A block of 8 keys is 64 bytes, about a cache line; for the few hundred
+/// symbols of a long FAST word the tree has three levels above the keys.
 
 #include "lrft/core/assert.hpp"
 
