@@ -116,7 +116,7 @@ inline core::Result<void> to_code_points(const Eigen::Ref<const core::Chunk<doub
         return core::fail(core::Errc::non_finite, "coefficient at frequency " + std::to_string(k) +
                                                       ", dimension " + std::to_string(d) + " is not finite");
       }
-      const double shifted = v - static_cast<double>(min_token);
+      const double shifted = v - shift;
       if (shifted > static_cast<double>(kMaxCodePoint)) {
         return core::fail(core::Errc::not_scalar_value,
                           "coefficient " + std::to_string(v) + " at frequency " + std::to_string(k) + ", dimension " +
