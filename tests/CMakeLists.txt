@@ -4,6 +4,9 @@
 #   <thing>_reference_test.cpp   lrft_<layer>_reference_tests  label <layer>-reference
 #   <thing>_slow_test.cpp        lrft_<layer>_slow_tests       label <layer>-slow
 #   <thing>_native_test.cpp      lrft_<layer>_native_tests     label <layer>-native
+# and the reference tests once more with -march=native (lrft_<layer>_reference_native_tests,
+# label <layer>-reference-native), so that the SIMD kernels are compared with the reference
+# implementations themselves, not only with the plain code paths.
 # Reference tests compare against the real reference implementations (scipy/numpy through
 # /usr/bin/python3, Hugging Face tokenizers from npm); slow tests are left out of the default
 # run of scripts/test (scripts/test --slow runs them). Native tests are compiled with
@@ -12,7 +15,8 @@
 #
 # The asan preset builds each binary as a unity build (up to 8 test files per translation unit),
 # so file-local helpers of two test files of one layer must not share a name, even inside
-# anonymous namespaces.
+# anonymous namespaces, and shared helpers live in lrft::testing_support alone (a second
+# testing_support namespace nested in a layer's namespace hides it there).
 
 find_package(GTest REQUIRED)
 include(GoogleTest)
@@ -59,7 +63,7 @@ function(lrft_add_test_binary name layer kind sources)
     LRFT_NODE_MODULES="${LRFT_NODE_DIR}/node_modules"
     LRFT_BINARY_DIR="${CMAKE_BINARY_DIR}")
   lrft_project_target(${name})
-  if(kind STREQUAL "native" AND LRFT_HAVE_MARCH_NATIVE)
+  if(kind MATCHES "native$" AND LRFT_HAVE_MARCH_NATIVE)
     target_compile_options(${name} PRIVATE -march=native)
     if(CMAKE_CXX_COMPILER_ID STREQUAL "GNU" AND CMAKE_CXX_COMPILER_VERSION VERSION_LESS 13)
       # GCC 12 reports its own _mm512_undefined_* intrinsics as uninitialized where Eigen's
@@ -74,9 +78,13 @@ function(lrft_add_test_binary name layer kind sources)
   if(NOT kind STREQUAL "unit")
     set(label ${layer}-${kind})
   endif()
+  set(prefix "${layer}/")
+  if(kind STREQUAL "reference-native")
+    set(prefix "${layer}/native/")  # the same test names as the reference binary's
+  endif()
   gtest_discover_tests(${name}
     WORKING_DIRECTORY "${CMAKE_CURRENT_BINARY_DIR}"
-    TEST_PREFIX "${layer}/"
+    TEST_PREFIX "${prefix}"
     PROPERTIES LABELS "${label}"
     DISCOVERY_TIMEOUT 120)
 endfunction()
@@ -104,6 +112,7 @@ foreach(layer IN LISTS layers)
   endif()
   if(reference_tests)
     lrft_add_test_binary(lrft_${layer}_reference_tests ${layer} reference "${reference_tests}")
+    lrft_add_test_binary(lrft_${layer}_reference_native_tests ${layer} reference-native "${reference_tests}")
   endif()
   if(slow_tests)
     lrft_add_test_binary(lrft_${layer}_slow_tests ${layer} slow "${slow_tests}")

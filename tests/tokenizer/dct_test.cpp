@@ -1,3 +1,5 @@
+#include "support_dct.hpp"
+
 #include <lrft/tokenizer/dct.hpp>
 
 #include <gtest/gtest.h>
@@ -9,26 +11,10 @@
 namespace {
 
 using lrft::core::Chunk;
+using lrft::testing_support::naive_dct;
+using lrft::testing_support::naive_idct;
 using lrft::tokenizer::dct_ortho;
 using lrft::tokenizer::idct_ortho;
-
-// The DCT-II written straight from its definition, summed in long double.
-Eigen::MatrixXd naive_dct(const Eigen::MatrixXd& x) {
-  const auto h = x.rows();
-  Eigen::MatrixXd out(h, x.cols());
-  const long double pi = std::acos(-1.0L);
-  for (Eigen::Index d = 0; d < x.cols(); ++d) {
-    for (Eigen::Index k = 0; k < h; ++k) {
-      long double sum = 0;
-      for (Eigen::Index n = 0; n < h; ++n) {
-        sum += x(n, d) * std::cos(pi * k * (2 * n + 1) / (2.0L * h));
-      }
-      const long double s = k == 0 ? std::sqrt(1.0L / h) : std::sqrt(2.0L / h);
-      out(k, d) = static_cast<double>(s * sum);
-    }
-  }
-  return out;
-}
 
 TEST(Dct, MatchesTheDefinition) {
   // Below kDctSplitHorizon the plain product, from it the symmetric one (odd and even H).
@@ -38,6 +24,13 @@ TEST(Dct, MatchesTheDefinition) {
     Eigen::MatrixXd out(h, 7);
     dct_ortho<double>(x, out);
     EXPECT_LE((out - naive_dct(x)).cwiseAbs().maxCoeff(), 1e-13) << "H=" << h;
+  }
+}
+
+TEST(Dct, InverseMatchesTheDefinition) {
+  for (int h : {1, 2, 3, 10, 47, 48, 49, 50, 100, 129}) {
+    const Eigen::MatrixXd x = Eigen::MatrixXd::Random(h, 5);
+    EXPECT_LE((idct_ortho<double>(x) - naive_idct(x)).cwiseAbs().maxCoeff(), 1e-13) << "H=" << h;
   }
 }
 

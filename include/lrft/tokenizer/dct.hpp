@@ -21,11 +21,31 @@
 /// below, hence the threshold. The result differs from the plain product only by rounding
 /// (about 1e-16 relative). The sums, differences and products live in a per-thread buffer that
 /// only grows.
+///
+/// Where the compiler targets AVX-512, the symmetric DCT-II in double precision (H from
+/// kDctSplitHorizon to 128) is one kernel instead of Eigen's two products: both halves of the
+/// basis are stored with each column padded to whole registers, and a pass over the time steps
+/// keeps the even and the odd frequencies of two dimensions in registers (one dimension from
+/// H = 97), then interleaves them into the output column. 2.1 times faster than the two
+/// products at H = 50, D = 14 (1 270 against 2 700 cycles). The DCT-III uses the same symmetry
+/// there, x[n] = E[n] + O[n] and x[H-1-n] = E[n] - O[n] with E and O the sums over the even and
+/// the odd frequencies: a pass over the frequency pairs keeps E and O of the first ceil(H/2)
+/// time steps of two dimensions in registers (transposed padded bases), then stores their sum
+/// and their reversed difference; it took FAST's 50 x 14 decode from about 7 500 to 4 500
+/// cycles per chunk (Eigen's product of the whole transposed basis before). Below
+/// kDctSplitHorizon both transforms are one more kernel there, the product with the padded
+/// columns of C (or of C^T) accumulated in registers for up to four dimensions at a time, in
+/// place of Eigen's product and its packing (FAST's 10 x 7 encode 9 % and decode 40 % less
+/// time). Past kDctKernelHorizon, in single precision and without AVX-512, Eigen's products.
 
 #include "lrft/core/errors.hpp"
 #include "lrft/core/types.hpp"
 
 #include <Eigen/Core>
+
+#if defined(__AVX512F__)
+#include <immintrin.h>
+#endif
 
 #include <array>
 #include <atomic>
@@ -35,9 +55,13 @@
 #include <memory>
 #include <mutex>
 #include <string>
+#include <type_traits>
 #include <vector>
 
 namespace lrft::tokenizer {
+
+/// The horizon from which dct_ortho uses the basis's symmetry (see the file comment).
+inline constexpr core::Index kDctSplitHorizon = 48;
 
 namespace detail {
 
@@ -53,8 +77,13 @@ inline long double dct_basis_entry(std::int64_t k, std::int64_t n, std::int64_t 
   return s * std::cos(angle);
 }
 
+/// The largest H with padded bases for the AVX-512 kernel: 64 even frequencies, 8 registers
+/// per column.
+inline constexpr std::int64_t kDctKernelHorizon = 128;
+
 /// The bases of one horizon H for Scalar: the H x H basis (rows: frequencies, columns: time
-/// steps) and its halves for the symmetric DCT-II (see the file comment).
+/// steps), its halves for the symmetric DCT-II, and the padded layouts the AVX-512 kernels
+/// read (see the file comment).
 template <typename Scalar>
 struct DctBases {
   using Matrix = Eigen::Matrix<Scalar, Eigen::Dynamic, Eigen::Dynamic>;
@@ -62,6 +91,24 @@ struct DctBases {
   Matrix even;    ///< C(2i, n) for n < H/2: ceil(H/2) x floor(H/2).
   Matrix odd;     ///< C(2i+1, n) for n < H/2: floor(H/2) x floor(H/2).
   Matrix middle;  ///< C(2i, (H-1)/2) for odd H (the odd rows are 0 there): ceil(H/2) x 1; empty for even H.
+  /// For the AVX-512 kernel (dct_split_kernel; double, H from kDctSplitHorizon to
+  /// kDctKernelHorizon, else empty): the even
+  /// rows as ceil(H/2) columns, the middle column last for odd H, each of padded_rows entries
+  /// (ceil(H/2) rounded up to 8, the rest zero) ...
+  std::vector<Scalar, Eigen::aligned_allocator<Scalar>> padded_even;
+  std::vector<Scalar, Eigen::aligned_allocator<Scalar>> padded_odd;  ///< ... and the odd rows alike (a zero last column for odd H).
+  /// For the AVX-512 DCT-III kernel (idct_split_kernel), the transposes: even row 2i as column
+  /// i over the ceil(H/2) first time steps (the middle one included for odd H), padded alike ...
+  std::vector<Scalar, Eigen::aligned_allocator<Scalar>> padded_inverse_even;
+  /// ... and odd row 2i+1 as column i over the floor(H/2) first time steps (zero past them,
+  /// and a zero last column for odd H).
+  std::vector<Scalar, Eigen::aligned_allocator<Scalar>> padded_inverse_odd;
+  /// For the AVX-512 product kernel below kDctSplitHorizon (product_kernel; double only, else
+  /// empty): C's columns, each of padded_rows entries (H rounded up to 8, the rest zero) ...
+  std::vector<Scalar, Eigen::aligned_allocator<Scalar>> padded_columns;
+  /// ... and C's rows alike (the columns of C^T, for the DCT-III).
+  std::vector<Scalar, Eigen::aligned_allocator<Scalar>> padded_inverse_columns;
+  std::int64_t padded_rows = 0;
 
   explicit DctBases(std::int64_t h) : full(h, h) {
     for (std::int64_t k = 0; k < h; ++k) {
@@ -72,6 +119,36 @@ struct DctBases {
     even = full(Eigen::seqN(0, evens, 2), Eigen::seqN(0, half));
     odd = full(Eigen::seqN(1, half, 2), Eigen::seqN(0, half));
     if (h % 2 == 1) middle = full(Eigen::seqN(0, evens, 2), Eigen::seqN(half, 1));
+    if (!std::is_same_v<Scalar, double> || h > kDctKernelHorizon) return;
+    if (h < kDctSplitHorizon) {
+      padded_rows = (h + 7) / 8 * 8;
+      padded_columns.assign(static_cast<std::size_t>(padded_rows * h), Scalar(0));
+      padded_inverse_columns.assign(static_cast<std::size_t>(padded_rows * h), Scalar(0));
+      for (std::int64_t k = 0; k < h; ++k) {
+        for (std::int64_t n = 0; n < h; ++n) {
+          padded_columns[static_cast<std::size_t>(n * padded_rows + k)] = full(k, n);
+          padded_inverse_columns[static_cast<std::size_t>(k * padded_rows + n)] = full(k, n);
+        }
+      }
+      return;
+    }
+    padded_rows = (evens + 7) / 8 * 8;
+    padded_even.assign(static_cast<std::size_t>(padded_rows * evens), Scalar(0));
+    padded_odd.assign(static_cast<std::size_t>(padded_rows * evens), Scalar(0));
+    padded_inverse_even.assign(static_cast<std::size_t>(padded_rows * evens), Scalar(0));
+    padded_inverse_odd.assign(static_cast<std::size_t>(padded_rows * evens), Scalar(0));
+    const auto at = [&](std::int64_t column, std::int64_t row) { return static_cast<std::size_t>(column * padded_rows + row); };
+    for (std::int64_t n = 0; n < evens; ++n) {
+      for (std::int64_t i = 0; i < evens; ++i) {
+        padded_even[at(n, i)] = full(2 * i, n);
+        padded_inverse_even[at(i, n)] = full(2 * i, n);
+      }
+      if (n == half) continue;  // the middle time step of odd H: no odd rows
+      for (std::int64_t i = 0; i < half; ++i) {
+        padded_odd[at(n, i)] = full(2 * i + 1, n);
+        padded_inverse_odd[at(i, n)] = full(2 * i + 1, n);
+      }
+    }
   }
 };
 
@@ -134,6 +211,206 @@ class DctSplitBuffers {
   Eigen::Index half_ = 0, evens_ = 0, d_ = 0;
 };
 
+#if defined(__AVX512F__)
+
+/// The accumulation both split kernels share: for m < terms, even[q][j] += column m of
+/// `even_basis` times even_value(j, m) and odd[q][j] += column m of `odd_basis` times
+/// odd_value(j, m), each column P registers of 8 rows (the padded layouts of DctBases).
+/// Always inlined: called out of line, the accumulators went through memory (decode 2 to 3 %
+/// slower).
+template <int P, int C, typename EvenValue, typename OddValue>
+[[gnu::always_inline]] inline void accumulate_halves(const double* even_basis, const double* odd_basis, Eigen::Index terms, EvenValue even_value,
+                       OddValue odd_value, __m512d (&even)[P][C], __m512d (&odd)[P][C]) {
+  for (int q = 0; q < P; ++q) {
+    for (int j = 0; j < C; ++j) even[q][j] = odd[q][j] = _mm512_setzero_pd();
+  }
+  for (Eigen::Index m = 0; m < terms; ++m) {
+    const double* e = even_basis + m * 8 * P;
+    const double* o = odd_basis + m * 8 * P;
+    __m512d s[C];
+    __m512d d[C];
+    for (int j = 0; j < C; ++j) {
+      s[j] = _mm512_set1_pd(even_value(j, m));
+      d[j] = _mm512_set1_pd(odd_value(j, m));
+    }
+    for (int q = 0; q < P; ++q) {
+      const __m512d ev = _mm512_loadu_pd(e + 8 * q);
+      const __m512d od = _mm512_loadu_pd(o + 8 * q);
+      for (int j = 0; j < C; ++j) {
+        even[q][j] = _mm512_fmadd_pd(ev, s[j], even[q][j]);
+        odd[q][j] = _mm512_fmadd_pd(od, d[j], odd[q][j]);
+      }
+    }
+  }
+}
+
+/// The symmetric DCT-II of C columns (x[j], stride-free, H = h) into y[j], with the padded
+/// bases of `b` (P registers of 8 rows per column): per time step n of the first half (and the
+/// middle one for odd H), the even frequencies take b.padded_even's column n times
+/// x[n] + x[h-1-n], the odd ones b.padded_odd's times x[n] - x[h-1-n]; then each output column
+/// is the two interleaved, stored under a mask past row h.
+template <int P, int C>
+void dct_split_kernel(const DctBases<double>& b, Eigen::Index h, const double* const* x, double* const* y) {
+  const Eigen::Index half = h / 2;
+  const Eigen::Index terms = h - half;
+  alignas(64) double sums[C][8 * P];
+  alignas(64) double differences[C][8 * P];
+  for (int j = 0; j < C; ++j) {
+    for (Eigen::Index n = 0; n < half; ++n) {
+      sums[j][n] = x[j][n] + x[j][h - 1 - n];
+      differences[j][n] = x[j][n] - x[j][h - 1 - n];
+    }
+    if (terms > half) {
+      sums[j][half] = x[j][half];
+      differences[j][half] = 0.0;
+    }
+  }
+  __m512d even[P][C];
+  __m512d odd[P][C];
+  accumulate_halves<P, C>(
+      b.padded_even.data(), b.padded_odd.data(), terms, [&](int j, Eigen::Index n) { return sums[j][n]; },
+      [&](int j, Eigen::Index n) { return differences[j][n]; }, even, odd);
+  // Rows 16q .. 16q+15 of a column are even[q] and odd[q] interleaved.
+  const __m512i low = _mm512_set_epi64(11, 3, 10, 2, 9, 1, 8, 0);
+  const __m512i high = _mm512_set_epi64(15, 7, 14, 6, 13, 5, 12, 4);
+  for (int j = 0; j < C; ++j) {
+    for (int q = 0; q < P; ++q) {
+      const Eigen::Index at = 16 * q;
+      if (at >= h) break;
+      const Eigen::Index left = h - at;
+      const auto first = static_cast<__mmask8>(left >= 8 ? 0xFF : (1u << left) - 1);
+      const auto second = static_cast<__mmask8>(left >= 16 ? 0xFF : left > 8 ? (1u << (left - 8)) - 1 : 0);
+      _mm512_mask_storeu_pd(y[j] + at, first, _mm512_permutex2var_pd(even[q][j], low, odd[q][j]));
+      _mm512_mask_storeu_pd(y[j] + at + 8, second, _mm512_permutex2var_pd(even[q][j], high, odd[q][j]));
+    }
+  }
+}
+
+/// The symmetric DCT-III of C columns (x[j], stride-free, H = h) into y[j], the inverse of
+/// dct_split_kernel with the transposed padded bases of `b`: the registers hold the even part
+/// E[n] = sum_i C(2i, n) X[2i] and the odd part O[n] = sum_i C(2i+1, n) X[2i+1] of the first
+/// ceil(H/2) time steps of two columns, one frequency pair at a time; then y[n] = E[n] + O[n]
+/// and y[h-1-n] = E[n] - O[n] (reversed in the register), stored under masks.
+template <int P, int C>
+void idct_split_kernel(const DctBases<double>& b, Eigen::Index h, const double* const* x, double* const* y) {
+  const Eigen::Index half = h / 2;
+  const Eigen::Index terms = h - half;
+  __m512d even[P][C];
+  __m512d odd[P][C];
+  accumulate_halves<P, C>(
+      b.padded_inverse_even.data(), b.padded_inverse_odd.data(), terms,
+      [&](int j, Eigen::Index i) { return x[j][2 * i]; },
+      [&](int j, Eigen::Index i) { return i < half ? x[j][2 * i + 1] : 0.0; },  // odd H: no frequency H
+      even, odd);
+  const __m512i reverse = _mm512_set_epi64(0, 1, 2, 3, 4, 5, 6, 7);
+  for (int j = 0; j < C; ++j) {
+    for (int q = 0; q < P; ++q) {
+      const Eigen::Index at = 8 * q;
+      if (at >= terms) break;
+      const auto first = static_cast<__mmask8>(terms - at >= 8 ? 0xFF : (1u << (terms - at)) - 1);
+      _mm512_mask_storeu_pd(y[j] + at, first, _mm512_add_pd(even[q][j], odd[q][j]));
+      if (at >= half) continue;
+      // Lane m of the reversed difference is time step h-8-at+m, mirror of n = at+7-m; only
+      // n < half is stored. (h-8-at >= 0: at < half and h >= kDctSplitHorizon.)
+      const Eigen::Index skip = at + 8 - half;
+      const auto second = static_cast<__mmask8>(skip <= 0 ? 0xFF : (0xFFu << skip) & 0xFFu);
+      _mm512_mask_storeu_pd(y[j] + (h - 8 - at), second,
+                            _mm512_permutexvar_pd(reverse, _mm512_sub_pd(even[q][j], odd[q][j])));
+    }
+  }
+}
+
+/// The product out = M in with the padded columns of M (C for the DCT-II, C^T for the
+/// DCT-III) below kDctSplitHorizon, for C columns (x[j], stride-free, H = h) into y[j]: per
+/// time step (or frequency) m, column m of M times x[j][m], accumulated in P registers per
+/// column; stored under a mask past row h.
+template <int P, int C>
+void product_kernel(const double* padded, Eigen::Index h, const double* const* x, double* const* y) {
+  __m512d sum[P][C];
+  for (int q = 0; q < P; ++q) {
+    for (int j = 0; j < C; ++j) sum[q][j] = _mm512_setzero_pd();
+  }
+  for (Eigen::Index m = 0; m < h; ++m) {
+    const double* column = padded + m * 8 * P;
+    __m512d v[C];
+    for (int j = 0; j < C; ++j) v[j] = _mm512_set1_pd(x[j][m]);
+    for (int q = 0; q < P; ++q) {
+      const __m512d c = _mm512_loadu_pd(column + 8 * q);
+      for (int j = 0; j < C; ++j) sum[q][j] = _mm512_fmadd_pd(c, v[j], sum[q][j]);
+    }
+  }
+  for (int j = 0; j < C; ++j) {
+    for (int q = 0; q < P; ++q) {
+      const Eigen::Index left = h - 8 * q;
+      _mm512_mask_storeu_pd(y[j] + 8 * q, static_cast<__mmask8>(left >= 8 ? 0xFF : (1u << left) - 1), sum[q][j]);
+    }
+  }
+}
+
+/// A kernel (given as `kernel(columns, x, y)` with columns a std::integral_constant) over all
+/// columns of `in`, Group at a time and the rest one by one.
+template <int Group, typename Kernel>
+void column_groups(const Eigen::Ref<const core::Chunk<double>>& in, Eigen::Ref<core::Chunk<double>> out,
+                   Kernel&& kernel) {
+  Eigen::Index c = 0;
+  for (; c + Group <= in.cols(); c += Group) {
+    const double* x[Group];
+    double* y[Group];
+    for (int j = 0; j < Group; ++j) {
+      x[j] = in.col(c + j).data();
+      y[j] = out.col(c + j).data();
+    }
+    kernel(std::integral_constant<int, Group>{}, x, y);
+  }
+  for (; c < in.cols(); ++c) {
+    const double* x[1] = {in.col(c).data()};
+    double* y[1] = {out.col(c).data()};
+    kernel(std::integral_constant<int, 1>{}, x, y);
+  }
+}
+
+/// The AVX-512 transform (the DCT-III when Inverse) of `in` into `out` with this H's kernel:
+/// product_kernel below kDctSplitHorizon, dct_split_kernel or idct_split_kernel from it to
+/// kDctKernelHorizon, each instantiated for the register count P per column and run on as many
+/// columns at a time as the registers hold; false where there is no kernel (H past
+/// kDctKernelHorizon).
+template <bool Inverse>
+bool dct_avx512(const DctBases<double>& b, const Eigen::Ref<const core::Chunk<double>>& in,
+                Eigen::Ref<core::Chunk<double>> out) {
+  const Eigen::Index h = in.rows();
+  const auto run = [&](auto registers) {
+    constexpr int P = decltype(registers)::value;
+    if (h < kDctSplitHorizon) {
+      const double* padded = Inverse ? b.padded_inverse_columns.data() : b.padded_columns.data();
+      column_groups<P <= 3 ? 4 : 2>(in, out, [&](auto columns, const double* const* x, double* const* y) {
+        product_kernel<P, decltype(columns)::value>(padded, h, x, y);
+      });
+      return true;
+    }
+    column_groups<P <= 6 ? 2 : 1>(in, out, [&](auto columns, const double* const* x, double* const* y) {
+      constexpr int C = decltype(columns)::value;
+      if constexpr (Inverse) {
+        idct_split_kernel<P, C>(b, h, x, y);
+      } else {
+        dct_split_kernel<P, C>(b, h, x, y);
+      }
+    });
+    return true;
+  };
+  switch (b.padded_rows / 8) {
+    case 1: return run(std::integral_constant<int, 1>{});
+    case 2: return run(std::integral_constant<int, 2>{});
+    case 3: return run(std::integral_constant<int, 3>{});
+    case 4: return run(std::integral_constant<int, 4>{});
+    case 5: return run(std::integral_constant<int, 5>{});
+    case 6: return run(std::integral_constant<int, 6>{});
+    case 7: return run(std::integral_constant<int, 7>{});
+    case 8: return run(std::integral_constant<int, 8>{});
+    default: return false;
+  }
+}
+#endif
+
 template <typename S>
 void check_dct_shapes(const Eigen::Ref<const core::Chunk<S>>& in, const Eigen::Ref<core::Chunk<S>>& out,
                       const char* what) {
@@ -160,9 +437,6 @@ template <typename Scalar = double>
   return detail::DctBasisCache<Scalar>::get(static_cast<std::int64_t>(h)).full;
 }
 
-/// The horizon from which dct_ortho uses the basis's symmetry (see the file comment).
-inline constexpr core::Index kDctSplitHorizon = 48;
-
 /// out = DCT-II(in) along columns, orthonormal (scipy.fft.dct(in, norm="ortho", axis=0)).
 /// `out` must have in's shape and not alias it; throws InvalidArgument otherwise. Allocates
 /// nothing once the basis for this H exists and (from kDctSplitHorizon) this thread has seen a
@@ -171,11 +445,16 @@ template <typename S>
 void dct_ortho(const Eigen::Ref<const core::Chunk<S>>& in, Eigen::Ref<core::Chunk<S>> out) {
   detail::check_dct_shapes<S>(in, out, "dct_ortho");
   const core::Index h = in.rows();
+  const auto& bases = detail::DctBasisCache<S>::get(static_cast<std::int64_t>(h));
+#if defined(__AVX512F__)
+  if constexpr (std::is_same_v<S, double>) {
+    if (detail::dct_avx512<false>(bases, in, out)) return;
+  }
+#endif
   if (h < kDctSplitHorizon) {
-    out.noalias() = dct_basis<S>(h) * in;
+    out.noalias() = bases.full * in;
     return;
   }
-  const auto& bases = detail::DctBasisCache<S>::get(static_cast<std::int64_t>(h));
   const core::Index half = h / 2;
   const core::Index evens = bases.even.rows();
   auto& buf = detail::DctSplitBuffers<S>::local(h, in.cols());
@@ -199,6 +478,14 @@ void dct_ortho(const Eigen::Ref<const core::Chunk<S>>& in, Eigen::Ref<core::Chun
 template <typename S>
 void idct_ortho(const Eigen::Ref<const core::Chunk<S>>& in, Eigen::Ref<core::Chunk<S>> out) {
   detail::check_dct_shapes<S>(in, out, "idct_ortho");
+#if defined(__AVX512F__)
+  if constexpr (std::is_same_v<S, double>) {
+    if (in.rows() <= detail::kDctKernelHorizon &&
+        detail::dct_avx512<true>(detail::DctBasisCache<S>::get(static_cast<std::int64_t>(in.rows())), in, out)) {
+      return;
+    }
+  }
+#endif
   out.noalias() = dct_basis<S>(in.rows()).transpose() * in;
 }
 
