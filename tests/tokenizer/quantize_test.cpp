@@ -186,4 +186,14 @@ TEST(Quantize, Utf8DecodingRejectsOrReplacesLikeRust) {
   }
 }
 
+TEST(Quantize, Utf8RejectionNamesTheOffsetAndKeepsAWrittenReplacementCharacter) {
+  std::vector<char32_t> out;
+  // U+FFFD written out is valid UTF-8; only an ill-formed sequence is an error.
+  ASSERT_TRUE(decode_utf8("a\xEF\xBF\xBDz", Utf8Errors::reject, out));
+  EXPECT_EQ(out, (std::vector<char32_t>{'a', 0xFFFD, 'z'}));
+  const auto bad = decode_utf8("ab\xEF\xBF\xBD\xE2\x82z", Utf8Errors::reject, out);
+  ASSERT_FALSE(bad);
+  EXPECT_NE(bad.error().message.find("at byte 5"), std::string::npos) << bad.error().message;
+}
+
 }  // namespace

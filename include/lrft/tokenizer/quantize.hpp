@@ -15,13 +15,21 @@
 #include "lrft/core/errors.hpp"
 #include "lrft/core/result.hpp"
 #include "lrft/core/types.hpp"
+#include "lrft/tokenizer/detail/utf8.hpp"
 
 #include <Eigen/Core>
 
+#if defined(__AVX512F__)
+#include <immintrin.h>
+#endif
+
+#include <algorithm>
 #include <cmath>
 #include <cstdint>
+#include <limits>
 #include <span>
 #include <string>
+#include <string_view>
 #include <vector>
 
 namespace lrft::tokenizer {
@@ -134,6 +142,63 @@ inline core::Result<void> to_code_points(const Eigen::Ref<const core::Chunk<doub
   return core::ok();
 }
 
+namespace detail {
+
+/// scale_and_round and to_code_points in one pass, for the common case: where the compiler
+/// targets AVX-512, `out` (resized to H * D) gets the code points of rint(coeff * scale_d),
+/// frequency-major, when every one is finite and below the surrogates, and the result is
+/// true; otherwise false (`out` unspecified), and the caller takes the two steps, which find
+/// the exact error. Each frequency's D coefficients are gathered eight dimensions to a
+/// register (lane d scaled by scale_d), rounded in the current rounding mode as nearbyint,
+/// shifted, clamped at 0 and stored as 32-bit code points in output order: no pass over an
+/// intermediate matrix, and no strided scalar reads (3 to 4 % of a FAST encode).
+inline bool quantize_to_code_points(const Eigen::Ref<const core::Chunk<double>>& coeff, std::span<const double> scale,
+                                    std::int64_t min_token, std::vector<char32_t>& out) {
+#if defined(__AVX512F__)
+  const core::Index h = coeff.rows();
+  const core::Index dim = coeff.cols();
+  const core::Index stride = coeff.outerStride();
+  if (h <= 0 || dim <= 0 || stride * dim > 0x7FFFFFFF || min_token <= -kFirstSurrogate || min_token >= kFirstSurrogate) {
+    return false;
+  }
+  out.resize(static_cast<std::size_t>(h * dim));
+  const __m512d shift = _mm512_set1_pd(static_cast<double>(min_token));
+  const __m512d zero = _mm512_setzero_pd();
+  // q passes when -DBL_MAX <= q <= 0xD7FF + min_token: finite, and q - min_token below the
+  // surrogates (exact: both bounds are integers of at most 17 bits). NaN fails both.
+  const __m512d lowest = _mm512_set1_pd(-std::numeric_limits<double>::max());
+  const __m512d top = _mm512_set1_pd(static_cast<double>(kFirstSurrogate - 1 + min_token));
+  __mmask8 bad = 0;
+  for (core::Index d0 = 0; d0 < dim; d0 += 8) {
+    const core::Index lanes = std::min<core::Index>(8, dim - d0);
+    const auto valid = static_cast<__mmask8>((1u << lanes) - 1);
+    alignas(64) double lane_scale[8] = {};
+    alignas(32) std::int32_t offsets[8] = {};
+    for (core::Index l = 0; l < lanes; ++l) {
+      lane_scale[l] = scale_of(scale, d0 + l);
+      offsets[l] = static_cast<std::int32_t>((d0 + l) * stride);
+    }
+    const __m512d s = _mm512_load_pd(lane_scale);
+    const __m256i index = _mm256_load_si256(reinterpret_cast<const __m256i*>(offsets));
+    const double* row = coeff.data();
+    char32_t* o = out.data() + d0;
+    for (core::Index k = 0; k < h; ++k, ++row, o += dim) {
+      const __m512d x = _mm512_mask_i32gather_pd(zero, valid, index, row, 8);
+      const __m512d q = _mm512_roundscale_pd(_mm512_mul_pd(x, s), _MM_FROUND_CUR_DIRECTION);
+      const __mmask8 good = _mm512_cmp_pd_mask(q, top, _CMP_LE_OQ) & _mm512_cmp_pd_mask(q, lowest, _CMP_GE_OQ);
+      bad |= static_cast<__mmask8>(~good & valid);
+      _mm256_mask_storeu_epi32(o, valid, _mm512_cvttpd_epi32(_mm512_max_pd(_mm512_sub_pd(q, shift), zero)));
+    }
+  }
+  return bad == 0;
+#else
+  (void)coeff, (void)scale, (void)min_token, (void)out;
+  return false;
+#endif
+}
+
+}  // namespace detail
+
 /// The inverse of quantization: coeff[k][d] = (c_{k*D+d} + min_token) / scale_d for the
 /// frequency-major code points `codes` (exactly coeff.size() of them; InvalidArgument otherwise).
 template <typename S>
@@ -155,24 +220,7 @@ void dequantize(std::span<const char32_t> codes, std::int64_t min_token, std::sp
 }
 
 /// Appends the UTF-8 encoding of scalar value `c` to `out` (the caller ensures is_scalar_value).
-inline void append_utf8(char32_t c, std::string& out) {
-  const auto v = static_cast<std::uint32_t>(c);
-  if (v < 0x80) {
-    out.push_back(static_cast<char>(v));
-  } else if (v < 0x800) {
-    out.push_back(static_cast<char>(0xC0 | (v >> 6)));
-    out.push_back(static_cast<char>(0x80 | (v & 0x3F)));
-  } else if (v < 0x10000) {
-    out.push_back(static_cast<char>(0xE0 | (v >> 12)));
-    out.push_back(static_cast<char>(0x80 | ((v >> 6) & 0x3F)));
-    out.push_back(static_cast<char>(0x80 | (v & 0x3F)));
-  } else {
-    out.push_back(static_cast<char>(0xF0 | (v >> 18)));
-    out.push_back(static_cast<char>(0x80 | ((v >> 12) & 0x3F)));
-    out.push_back(static_cast<char>(0x80 | ((v >> 6) & 0x3F)));
-    out.push_back(static_cast<char>(0x80 | (v & 0x3F)));
-  }
-}
+using detail::append_utf8;
 
 /// The UTF-8 string of code points: the text FAST hands to its BPE tokenizer.
 inline void code_points_to_utf8(std::span<const char32_t> codes, std::string& out) {
@@ -193,61 +241,16 @@ enum class Utf8Errors {
 /// one U+FFFD. Overlong forms, surrogates and values above U+10FFFF are invalid.
 inline core::Result<void> decode_utf8(std::string_view bytes, Utf8Errors errors, std::vector<char32_t>& out) {
   out.clear();
-  const auto* p = reinterpret_cast<const unsigned char*>(bytes.data());
-  const std::size_t n = bytes.size();
-  std::size_t i = 0;
-  while (i < n) {
-    const unsigned b0 = p[i];
-    if (b0 < 0x80) {
-      out.push_back(static_cast<char32_t>(b0));
-      ++i;
-      continue;
+  std::size_t pos = 0;
+  while (pos < bytes.size()) {
+    const std::size_t start = pos;
+    const char32_t cp = detail::decode_utf8_at(bytes, pos);
+    // U+FFFD is also what an ill-formed sequence decodes to; only its own three bytes are valid.
+    if (cp == detail::kReplacementChar && errors == Utf8Errors::reject &&
+        bytes.substr(start, pos - start) != "\xEF\xBF\xBD") {
+      return core::fail(core::Errc::invalid_utf8, "decoded bytes are not valid UTF-8 at byte " + std::to_string(start));
     }
-    std::size_t need = 0;
-    unsigned lo = 0x80;
-    unsigned hi = 0xBF;
-    std::uint32_t cp = 0;
-    if (b0 >= 0xC2 && b0 <= 0xDF) {
-      need = 1;
-      cp = b0 & 0x1F;
-    } else if (b0 >= 0xE0 && b0 <= 0xEF) {
-      need = 2;
-      cp = b0 & 0x0F;
-      if (b0 == 0xE0) lo = 0xA0;
-      if (b0 == 0xED) hi = 0x9F;
-    } else if (b0 >= 0xF0 && b0 <= 0xF4) {
-      need = 3;
-      cp = b0 & 0x07;
-      if (b0 == 0xF0) lo = 0x90;
-      if (b0 == 0xF4) hi = 0x8F;
-    }
-    std::size_t taken = 1;
-    bool valid = need > 0;
-    for (std::size_t j = 0; valid && j < need; ++j) {
-      if (i + taken >= n) {
-        valid = false;
-        break;
-      }
-      const unsigned b = p[i + taken];
-      const unsigned low = j == 0 ? lo : 0x80;
-      const unsigned high = j == 0 ? hi : 0xBF;
-      if (b < low || b > high) {
-        valid = false;
-        break;
-      }
-      cp = (cp << 6) | (b & 0x3F);
-      ++taken;
-    }
-    if (valid) {
-      out.push_back(static_cast<char32_t>(cp));
-      i += taken;
-      continue;
-    }
-    if (errors == Utf8Errors::reject) {
-      return core::fail(core::Errc::invalid_utf8, "decoded bytes are not valid UTF-8 at byte " + std::to_string(i));
-    }
-    out.push_back(U'\uFFFD');
-    i += taken;
+    out.push_back(cp);
   }
   return core::ok();
 }
