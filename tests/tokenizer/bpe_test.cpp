@@ -192,6 +192,22 @@ TEST(Bpe, CharacterStartsAsItsTokenOnlyWhenNoNeighbourCanTakeItsBytesFirst) {
     EXPECT_EQ(tok.encode("\u00e9\u00e9"), expect_outward);
     EXPECT_EQ(tok.encode("\u00e9"), (TokenIds{2}));
   }
+  {
+    // In a word long enough for the whole-word passes, which skip the ranks that take a lone
+    // lead byte only when no character left one behind: here U+00E9's bytes have no merge, so
+    // each stays two symbols, and rank 0 (a, C3) must go before rank 1 (b, a).
+    const std::vector<std::string> letters = {"a", "b", lead, cont, "a" + lead, "ba"};
+    const std::vector<std::pair<std::string, std::string>> merges = {{"a", lead}, {"b", "a"}};
+    const auto tok = BpeTokenizer::from_vocab_and_merges(letters, merges);
+    ASSERT_TRUE(tok.monotone_merges());
+    std::string text;
+    TokenIds expected;
+    for (int i = 0; i < 6; ++i) {
+      text += "ba\u00e9";  // b a C3 A9: one pre-token of 24 symbols
+      expected.insert(expected.end(), {1, 4, 3});
+    }
+    EXPECT_EQ(tok.encode(text), expected);
+  }
   // ASCII characters are their byte's token; a character with an unknown byte has none.
   const auto tok = BpeTokenizer::from_vocab_and_merges({"a", "b", "ab"}, std::vector<std::pair<std::string, std::string>>{{"a", "b"}});
   EXPECT_EQ(tok.character_token(U'a'), lrft::core::TokenId{0});

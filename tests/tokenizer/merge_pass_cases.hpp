@@ -1,7 +1,8 @@
 #pragma once
 // Cases for the BPE encoder's whole-word merge pass (lrft/tokenizer/detail/merge_pass.hpp),
 // compiled twice: merge_pass_test.cpp with the build's flags (the SSE2 or plain loops) and
-// merge_pass_native_test.cpp with -march=native (AVX-512 where the machine has it).
+// merge_pass_native_test.cpp with -march=native (AVX-512 where the machine has it, and the
+// 16-bit pass where it has AVX512BW and VBMI2).
 #include "support_bpe.hpp"
 
 #include <lrft/tokenizer/bpe_trainer.hpp>
@@ -45,6 +46,28 @@ std::vector<std::uint32_t> pass(std::uint32_t left, std::uint32_t right, std::ui
   return ids;
 }
 
+#if defined(LRFT_DETAIL_MERGE_PASS16)
+// The same pass over 16-bit ids (where the build has it: AVX512BW and VBMI2), widened back.
+std::vector<std::uint32_t> pass16(std::uint32_t left, std::uint32_t right, std::uint32_t result,
+                                  const std::vector<std::uint32_t>& ids) {
+  std::vector<std::uint16_t> narrow(ids.begin(), ids.end());
+  narrow.push_back(0xFFFF);
+  narrow.resize(detail::merge_pass(static_cast<std::uint16_t>(left), static_cast<std::uint16_t>(right),
+                                   static_cast<std::uint16_t>(result), narrow.data(), ids.size()));
+  return {narrow.begin(), narrow.end()};
+}
+#endif
+
+// Both widths where the build has the 16-bit pass, else the 32-bit one.
+void expect_pass(std::uint32_t left, std::uint32_t right, std::uint32_t result, const std::vector<std::uint32_t>& ids,
+                 const std::string& what) {
+  const auto expected = naive_pass(left, right, result, ids);
+  EXPECT_EQ(pass(left, right, result, ids), expected) << what;
+#if defined(LRFT_DETAIL_MERGE_PASS16)
+  EXPECT_EQ(pass16(left, right, result, ids), expected) << what << " (16-bit)";
+#endif
+}
+
 TEST(MergePass, LeftmostPairsPairRunsFromTheirStart) {
   static_assert(detail::leftmost_pairs(0) == 0);
   static_assert(detail::leftmost_pairs(0b1) == 0b1);
@@ -61,11 +84,11 @@ TEST(MergePass, RunsOfOneTokenPairFromTheStartAcrossBlocks) {
   // Runs of 0 with the rule 0 0 -> 9, ending and starting on both sides of the 64-id blocks.
   for (std::size_t n : {0u, 1u, 2u, 3u, 15u, 16u, 17u, 63u, 64u, 65u, 66u, 127u, 128u, 129u, 200u}) {
     const std::vector<std::uint32_t> run(n, 0);
-    EXPECT_EQ(pass(0, 0, 9, run), naive_pass(0, 0, 9, run)) << n;
+    expect_pass(0, 0, 9, run, std::to_string(n));
     for (std::size_t gap = 0; gap < n; gap += 7) {
       auto ids = run;
       ids[gap] = 1;
-      EXPECT_EQ(pass(0, 0, 9, ids), naive_pass(0, 0, 9, ids)) << n << " " << gap;
+      expect_pass(0, 0, 9, ids, std::to_string(n) + " " + std::to_string(gap));
     }
   }
 }
@@ -80,12 +103,22 @@ TEST(MergePass, EqualsTheObviousPassOnRandomWords) {
     for (auto& id : ids) id = rng() % 4 == 0 ? token(rng) : 0;
     const std::uint32_t left = token(rng);
     const std::uint32_t right = trial % 3 == 0 ? left : token(rng);
-    ASSERT_EQ(pass(left, right, 7, ids), naive_pass(left, right, 7, ids)) << trial;
+    expect_pass(left, right, 7, ids, std::to_string(trial));
+    if (testing::Test::HasFailure()) return;
   }
 }
 
+TEST(MergePass, IdsAtTheTopOfTheirWidthAreNotTheSentinel) {
+  // 0xFFFE is the largest 16-bit id (0xFFFF is the sentinel past the word); 32-bit ids up to
+  // 0xFFFFFFFE.
+  std::vector<std::uint32_t> ids{0xFFFE, 0xFFFE, 1, 0xFFFE, 0xFFFE, 0xFFFE};
+  expect_pass(0xFFFE, 0xFFFE, 0xFFFD, ids, "16-bit top");
+  const std::vector<std::uint32_t> wide{0xFFFFFFFEu, 0xFFFFFFFEu, 3, 0xFFFFFFFEu};
+  EXPECT_EQ(pass(0xFFFFFFFEu, 0xFFFFFFFEu, 5, wide), naive_pass(0xFFFFFFFEu, 0xFFFFFFFEu, 5, wide));
+}
+
 TEST(MergePass, LongWordsEncodeAsTheNaiveRule) {
-  // Words of hundreds of characters go through the passes (and then the rank buckets): around
+  // Words of hundreds of characters go through the passes (and then the min-tree): around
   // an ASCII character, and around a two-byte one as in FAST+ strings (min_token -354), whose
   // bytes merge before anything else (starting_token) so that the first passes merge nothing.
   for (const int center : {70, 354}) {

@@ -14,6 +14,11 @@ TEST(MergePassNative, CompiledForAvx512WhereTheMachineHasIt) {
     ADD_FAILURE() << "the machine has AVX-512 but this binary was not compiled for it";
 #endif
   }
+  if (__builtin_cpu_supports("avx512bw") && __builtin_cpu_supports("avx512vbmi2")) {
+#if !defined(LRFT_DETAIL_MERGE_PASS16)
+    ADD_FAILURE() << "the machine has AVX512BW and VBMI2 but this binary has no 16-bit merge pass";
+#endif
+  }
 #endif
 }
 

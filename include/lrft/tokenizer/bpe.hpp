@@ -94,6 +94,7 @@ class BpeTokenizer {
     std::vector<QueuedMerge> queue;     ///< The merge priority queue (a binary heap).
     std::string word;                   ///< A pre-token in byte-level characters (ignore_merges).
     std::vector<std::uint32_t> ids;     ///< The word's initial symbols, then its passes' result.
+    std::vector<std::uint16_t> narrow_ids;  ///< The passes' ids in 16 bits, where they fit.
     std::vector<std::uint32_t> results; ///< Per symbol: the token its pair with the next makes.
     detail::MinTree pair_tree;          ///< Per symbol: (rank << 32 | position) of that pair.
     detail::WordCache cache;            ///< Recently encoded words and their ids.
@@ -238,13 +239,16 @@ class BpeTokenizer {
   void encode_code_points(std::span<const char32_t> code_points, core::TokenIds& out, Scratch& scratch) const {
     out.clear();
     if (code_points.empty()) return;
-    for (const char32_t c : code_points) {
-      if (c >= 0xD800 && (c <= 0xDFFF || c > 0x10FFFF)) {
-        std::string text;
-        for (const char32_t v : code_points) detail::append_utf8(v, text);
-        encode(text, out, scratch);
-        return;
-      }
+    // The largest code point first (a loop that vectorizes): below the surrogates, as FAST's
+    // always are, there is nothing to check one by one.
+    char32_t highest = 0;
+    for (const char32_t c : code_points) highest = std::max(highest, c);
+    const auto not_scalar = [](char32_t c) { return (c >= 0xD800 && c <= 0xDFFF) || c > 0x10FFFF; };
+    if (highest >= 0xD800 && std::any_of(code_points.begin(), code_points.end(), not_scalar)) {
+      std::string text;
+      for (const char32_t v : code_points) detail::append_utf8(v, text);
+      encode(text, out, scratch);
+      return;
     }
     if (options_.byte_level.add_prefix_space && code_points.front() != U' ') {
       auto& cps = scratch.code_points;
@@ -359,6 +363,7 @@ class BpeTokenizer {
     // end; with fuse_unk, consecutive unknowns stay one.
     bool pending = false;
     bool all_bytes = true;  // every symbol is a byte-level character's token (no unk, no fallback)
+    bool lone_lead = false;  // a symbol is the lead byte of a two-byte character on its own
     char buf[4];
     // The last byte of the previous character while it is a known byte (kNoByte at the start,
     // kUnknownByte after a character whose last byte is not in the vocabulary).
@@ -385,6 +390,7 @@ class BpeTokenizer {
           if (pending) ids.push_back(static_cast<std::uint32_t>(*unk_id_));
           pending = false;
           ids.push_back(static_cast<std::uint32_t>(id));
+          lone_lead |= detail::is_two_byte_lead(b);
           continue;
         }
         if (options_.byte_fallback && fallback_count_[b] > 0) {
@@ -404,7 +410,7 @@ class BpeTokenizer {
     }
     if (pending) ids.push_back(static_cast<std::uint32_t>(*unk_id_));
     if (ids.size() >= 2 && all_bytes) {
-      merge_bytes(scratch);
+      merge_bytes(scratch, lone_lead);
     } else {
       to_symbols(ids, scratch.symbols);
       if (ids.size() >= 2) merge_all(scratch.symbols, scratch.queue);
@@ -476,25 +482,55 @@ class BpeTokenizer {
   // first), which make up most of a long word's merges, and a pass over a compact array costs
   // far less per merge than the min-tree. Stops once the passes merge too few pairs on average;
   // leaves `ids` as the merged word.
-  void merge_lowest_ranks(std::vector<std::uint32_t>& ids) const {
+  void merge_lowest_ranks(std::vector<std::uint32_t>& ids, std::vector<std::uint16_t>& narrow, bool lone_lead) const {
     if (ids.size() < kPassWordLength) return;
-    std::size_t n = ids.size();
-    ids.push_back(kNoToken);  // a sentinel: no pair ends past the word
+#if defined(LRFT_DETAIL_MERGE_PASS16)
+    // Ids below 0xFFFF fit 16 bits, with 0xFFFF left for the sentinel: twice as many per
+    // instruction.
+    if (tokens_.size() < 0xFFFF) {
+      narrow.resize(ids.size() + 1);
+      std::transform(ids.begin(), ids.end(), narrow.begin(), [](std::uint32_t id) { return static_cast<std::uint16_t>(id); });
+      const std::size_t n = run_passes(narrow, ids.size(), lone_lead);
+      std::copy(narrow.begin(), narrow.begin() + static_cast<std::ptrdiff_t>(n), ids.begin());
+      ids.resize(n);
+      return;
+    }
+#else
+    (void)narrow;
+#endif
+    ids.push_back(0);
+    ids.resize(run_passes(ids, ids.size() - 1, lone_lead));
+  }
+
+  // The passes of merge_lowest_ranks on ids[0, n) (ids[n] is there for the sentinel); returns
+  // the merged length.
+  template <typename Id>
+  std::size_t run_passes(std::vector<Id>& ids, std::size_t n, bool lone_lead) const {
+    constexpr auto kSentinel = std::numeric_limits<Id>::max();  // no pair ends past the word
+    ids[n] = kSentinel;
     std::uint32_t rank = 0;
-    // Merges of about the last kPassWindow passes (a decaying sum), starting in credit: in FAST+
-    // strings the lowest ranks include characters' own byte merges, which starting_token has
-    // done already, so the first passes may merge nothing.
-    std::size_t recent = kPassCredit * kPassWindow * kPassYield;
+    // Merges of about the last kPassWindow passes (a decaying sum), starting at the threshold:
+    // the passes go on from the first while they merge at least kPassYield pairs on average.
+    // (With 3 times that in credit, which FAST+ strings needed before the passes skipped the
+    // characters' own byte merges, the 10 x 7 encode took 10 % longer.)
+    std::size_t recent = kPassWindow * kPassYield;
     while (rank < merges_.size() && n >= 2) {
+      // Without a lone lead byte in the word, the merges that need one find nothing (in FAST+
+      // strings the lowest ranks are characters' own byte merges, done by starting_token).
+      if (!lone_lead && needs_lead_byte_[rank]) {
+        ++rank;
+        continue;
+      }
       const MergeRule& rule = merges_[rank++];
-      const std::size_t w = detail::merge_pass(rule.left, rule.right, rule.result, ids.data(), n);
-      ids[w] = kNoToken;
+      const std::size_t w = detail::merge_pass(static_cast<Id>(rule.left), static_cast<Id>(rule.right),
+                                               static_cast<Id>(rule.result), ids.data(), n);
+      ids[w] = kSentinel;
       const std::size_t merged = n - w;
       n = w;
       recent = recent - recent / kPassWindow + merged;
       if (recent < kPassWindow * kPassYield) break;
     }
-    ids.resize(n);
+    return n;
   }
 
   // The same merges as merge_all for a word whose symbols are all byte-level characters'
@@ -506,8 +542,8 @@ class BpeTokenizer {
   // entries, O(log n) per merge. (Positions fit the low 32 bits: a word of 2^32 symbols would
   // need 64 GiB of them.) With monotone merges, a long word's lowest ranks go first in
   // whole-word passes (merge_lowest_ranks).
-  void merge_bytes(Scratch& scratch) const {
-    if (monotone_) merge_lowest_ranks(scratch.ids);
+  void merge_bytes(Scratch& scratch, bool lone_lead) const {
+    if (monotone_) merge_lowest_ranks(scratch.ids, scratch.narrow_ids, lone_lead);
     const auto& ids = scratch.ids;
     auto& symbols = scratch.symbols;
     to_symbols(ids, symbols);
@@ -640,6 +676,16 @@ class BpeTokenizer {
         fallback_count_[static_cast<std::size_t>(b)] = static_cast<std::uint8_t>(text.size());
       }
     }
+    std::vector<std::uint8_t> lead_token(tokens_.size(), 0);
+    for (std::size_t b = 0; b < 256; ++b) {
+      if (detail::is_two_byte_lead(static_cast<std::uint8_t>(b)) && byte_ids_[b] >= 0) {
+        lead_token[static_cast<std::size_t>(byte_ids_[b])] = 1;
+      }
+    }
+    needs_lead_byte_.resize(merges_.size());
+    for (std::size_t r = 0; r < merges_.size(); ++r) {
+      needs_lead_byte_[r] = lead_token[merges_[r].left] | lead_token[merges_[r].right];
+    }
     decoded_.clear();
     decoded_offsets_.assign(1, 0);
     for (const std::string& token : tokens_) {
@@ -651,9 +697,7 @@ class BpeTokenizer {
 
   static constexpr std::size_t kPassWordLength = 16;   // words from here start with passes
   static constexpr std::size_t kPassYield = 2;         // passes go on while they merge this many pairs
-  static constexpr std::size_t kPassWindow = 8;        // on average over about this many passes
-  static constexpr std::size_t kPassCredit = 3;        // the first passes start with 3 x that in credit
-  static constexpr std::uint32_t kNoToken = ~std::uint32_t{0};
+  static constexpr std::size_t kPassWindow = 16;       // on average over about this many passes
   static constexpr std::int32_t kNoByte = -1;
   static constexpr std::int32_t kUnknownByte = -2;
   static constexpr char32_t kNoNext = 0x110000;  // past the last code point: no next character
@@ -945,6 +989,7 @@ class BpeTokenizer {
   detail::PairMap outward_left_;      // (lead byte, previous byte) -> lowest rank taking the lead
   detail::PairMap outward_right_;     // (trailing byte, next byte) -> lowest rank taking the trail
   bool monotone_ = true;
+  std::vector<std::uint8_t> needs_lead_byte_;  // per rank: a part is a two-byte character's lead byte alone
   detail::InstanceId instance_;
 };
 

@@ -13,6 +13,9 @@ namespace lrft::tokenizer::detail {
 /// U+FFFD, what invalid UTF-8 decodes to.
 inline constexpr char32_t kReplacementChar = 0xFFFD;
 
+/// Whether `b` leads a two-byte UTF-8 sequence (U+0080..U+07FF).
+constexpr bool is_two_byte_lead(std::uint8_t b) noexcept { return b >= 0xC2 && b <= 0xDF; }
+
 /// Decodes the code point at `text[pos]`, advancing `pos`. An ill-formed sequence decodes to
 /// U+FFFD and consumes its maximal valid prefix, at least one byte (the "maximal subpart"
 /// practice of Unicode chapter 3 that Rust's String::from_utf8_lossy follows).
@@ -27,7 +30,7 @@ inline char32_t decode_utf8_at(std::string_view text, std::size_t& pos) noexcept
   char32_t cp = 0;
   std::uint8_t lo = 0x80;
   std::uint8_t hi = 0xBF;
-  if (b0 >= 0xC2 && b0 <= 0xDF) {
+  if (is_two_byte_lead(b0)) {
     need = 1;
     cp = b0 & 0x1Fu;
   } else if (b0 >= 0xE0 && b0 <= 0xEF) {
