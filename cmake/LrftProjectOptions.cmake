@@ -24,7 +24,17 @@ function(lrft_project_target target)
     target_link_options(${target} PRIVATE -fsanitize=${LRFT_SANITIZE})
   endif()
   if(LRFT_NATIVE)
-    target_compile_options(${target} PRIVATE -march=native)
+    lrft_native_target(${target})
+  endif()
+endfunction()
+
+# Compiles <target> for the build machine's own instruction sets (-march=native).
+function(lrft_native_target target)
+  target_compile_options(${target} PRIVATE -march=native)
+  if(CMAKE_CXX_COMPILER_ID STREQUAL "GNU" AND CMAKE_CXX_COMPILER_VERSION VERSION_LESS 13)
+    # GCC 12 reports its own _mm512_undefined_* intrinsics as uninitialized where Eigen's
+    # AVX-512 packets are inlined (GCC bug 105593, fixed in GCC 13).
+    target_compile_options(${target} PRIVATE -Wno-uninitialized -Wno-maybe-uninitialized)
   endif()
 endfunction()
 

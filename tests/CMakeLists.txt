@@ -64,12 +64,7 @@ function(lrft_add_test_binary name layer kind sources)
     LRFT_BINARY_DIR="${CMAKE_BINARY_DIR}")
   lrft_project_target(${name})
   if(kind MATCHES "native$" AND LRFT_HAVE_MARCH_NATIVE)
-    target_compile_options(${name} PRIVATE -march=native)
-    if(CMAKE_CXX_COMPILER_ID STREQUAL "GNU" AND CMAKE_CXX_COMPILER_VERSION VERSION_LESS 13)
-      # GCC 12 reports its own _mm512_undefined_* intrinsics as uninitialized where Eigen's
-      # AVX-512 packets are inlined (GCC bug 105593, fixed in GCC 13).
-      target_compile_options(${name} PRIVATE -Wno-uninitialized -Wno-maybe-uninitialized)
-    endif()
+    lrft_native_target(${name})
   endif()
   # One label per binary (gtest_discover_tests cannot carry a list): the layer, or
   # <layer>-<kind>, so that `ctest -L tokenizer` selects a whole layer and `-L reference` or
