@@ -213,6 +213,11 @@ class DctSplitBuffers {
 
 #if defined(__AVX512F__)
 
+/// The mask of a register's first n doubles: none for n <= 0, all eight from n = 8.
+inline __mmask8 first_lanes(Eigen::Index n) noexcept {
+  return static_cast<__mmask8>(n >= 8 ? 0xFF : n <= 0 ? 0 : (1u << n) - 1);
+}
+
 /// The accumulation both split kernels share: for m < terms, even[q][j] += column m of
 /// `even_basis` times even_value(j, m) and odd[q][j] += column m of `odd_basis` times
 /// odd_value(j, m), each column P registers of 8 rows (the padded layouts of DctBases).
@@ -277,11 +282,8 @@ void dct_split_kernel(const DctBases<double>& b, Eigen::Index h, const double* c
     for (int q = 0; q < P; ++q) {
       const Eigen::Index at = 16 * q;
       if (at >= h) break;
-      const Eigen::Index left = h - at;
-      const auto first = static_cast<__mmask8>(left >= 8 ? 0xFF : (1u << left) - 1);
-      const auto second = static_cast<__mmask8>(left >= 16 ? 0xFF : left > 8 ? (1u << (left - 8)) - 1 : 0);
-      _mm512_mask_storeu_pd(y[j] + at, first, _mm512_permutex2var_pd(even[q][j], low, odd[q][j]));
-      _mm512_mask_storeu_pd(y[j] + at + 8, second, _mm512_permutex2var_pd(even[q][j], high, odd[q][j]));
+      _mm512_mask_storeu_pd(y[j] + at, first_lanes(h - at), _mm512_permutex2var_pd(even[q][j], low, odd[q][j]));
+      _mm512_mask_storeu_pd(y[j] + at + 8, first_lanes(h - at - 8), _mm512_permutex2var_pd(even[q][j], high, odd[q][j]));
     }
   }
 }
@@ -307,13 +309,11 @@ void idct_split_kernel(const DctBases<double>& b, Eigen::Index h, const double* 
     for (int q = 0; q < P; ++q) {
       const Eigen::Index at = 8 * q;
       if (at >= terms) break;
-      const auto first = static_cast<__mmask8>(terms - at >= 8 ? 0xFF : (1u << (terms - at)) - 1);
-      _mm512_mask_storeu_pd(y[j] + at, first, _mm512_add_pd(even[q][j], odd[q][j]));
+      _mm512_mask_storeu_pd(y[j] + at, first_lanes(terms - at), _mm512_add_pd(even[q][j], odd[q][j]));
       if (at >= half) continue;
       // Lane m of the reversed difference is time step h-8-at+m, mirror of n = at+7-m; only
       // n < half is stored. (h-8-at >= 0: at < half and h >= kDctSplitHorizon.)
-      const Eigen::Index skip = at + 8 - half;
-      const auto second = static_cast<__mmask8>(skip <= 0 ? 0xFF : (0xFFu << skip) & 0xFFu);
+      const auto second = static_cast<__mmask8>(~first_lanes(at + 8 - half));
       _mm512_mask_storeu_pd(y[j] + (h - 8 - at), second,
                             _mm512_permutexvar_pd(reverse, _mm512_sub_pd(even[q][j], odd[q][j])));
     }
@@ -341,8 +341,7 @@ void product_kernel(const double* padded, Eigen::Index h, const double* const* x
   }
   for (int j = 0; j < C; ++j) {
     for (int q = 0; q < P; ++q) {
-      const Eigen::Index left = h - 8 * q;
-      _mm512_mask_storeu_pd(y[j] + 8 * q, static_cast<__mmask8>(left >= 8 ? 0xFF : (1u << left) - 1), sum[q][j]);
+      _mm512_mask_storeu_pd(y[j] + 8 * q, first_lanes(h - 8 * q), sum[q][j]);
     }
   }
 }
@@ -478,15 +477,13 @@ void dct_ortho(const Eigen::Ref<const core::Chunk<S>>& in, Eigen::Ref<core::Chun
 template <typename S>
 void idct_ortho(const Eigen::Ref<const core::Chunk<S>>& in, Eigen::Ref<core::Chunk<S>> out) {
   detail::check_dct_shapes<S>(in, out, "idct_ortho");
+  const auto& bases = detail::DctBasisCache<S>::get(static_cast<std::int64_t>(in.rows()));
 #if defined(__AVX512F__)
   if constexpr (std::is_same_v<S, double>) {
-    if (in.rows() <= detail::kDctKernelHorizon &&
-        detail::dct_avx512<true>(detail::DctBasisCache<S>::get(static_cast<std::int64_t>(in.rows())), in, out)) {
-      return;
-    }
+    if (detail::dct_avx512<true>(bases, in, out)) return;
   }
 #endif
-  out.noalias() = dct_basis<S>(in.rows()).transpose() * in;
+  out.noalias() = bases.full.transpose() * in;
 }
 
 /// DCT-II of a chunk, returned by value (allocates the result).
