@@ -290,10 +290,7 @@ class FastTokenizer {
     // In one pass where it can (AVX-512, every code point below the surrogates); else in two,
     // which name the first bad coefficient.
     if (!detail::quantize_to_code_points(scratch.coeff, config_.scale, config_.min_token, scratch.codes)) {
-      for (core::Index d = 0; d < chunk.cols(); ++d) {
-        const double s = scale_of(config_.scale, d);
-        for (core::Index k = 0; k < chunk.rows(); ++k) scratch.coeff(k, d) = round_half_even(scratch.coeff(k, d) * s);
-      }
+      scale_and_round<double>(scratch.coeff, config_.scale, scratch.coeff);  // in place: element by element
       if (auto r = to_code_points(scratch.coeff, config_.min_token, scratch.codes); !r) return r;
     }
     bpe_.encode_code_points(scratch.codes, out, scratch.bpe);  // = bpe_.encode(UTF-8 of the codes)
