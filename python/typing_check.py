@@ -19,3 +19,14 @@ def score(directory: str, chunk: npt.NDArray[np.float64]) -> float:
                           importance="sequence", clip_ratio_c=3.0)
     first = rewards[0]
     return float(out["total"][0]) + float(loss["loss"]) + (first if first is not None else 0.0)
+
+
+def fast_processor(directory: str, chunks: npt.NDArray[np.float64]) -> npt.NDArray[np.float64]:
+    proc = lrft.FastProcessor.from_pretrained(directory, trust_remote_code=True)
+    tokens: list[list[int]] = proc(chunks)
+    strict = lrft.FastProcessor.fit(chunks, scale=10.0, vocab_size=256, mode="strict", on_error="raise")
+    strict.save_pretrained(directory)
+    constraint = lrft.FastLogitsProcessor(strict.tokenizer, time_horizon=8, action_dim=4)
+    scores = constraint(np.zeros((1, 3), dtype=np.int64), np.zeros((1, 300), dtype=np.float32))
+    allowed = constraint.allowed([]).sum() + scores.shape[0]
+    return proc.decode(tokens, time_horizon=8, action_dim=4, on_error="zeros") + float(allowed)

@@ -2,7 +2,7 @@
 
 from collections.abc import Callable, Mapping, Sequence
 from os import PathLike
-from typing import Any, Literal, Optional, Union, overload
+from typing import Any, ClassVar, Literal, Optional, TypeVar, Union, overload
 
 import numpy as np
 import numpy.typing as npt
@@ -19,6 +19,8 @@ _Component = Literal["total", "fcr", "qacr", "ctar"]
 _TargetKind = Literal["auto", "ids", "lm_ids", "actions", "text"]
 _CtarAgainst = Literal["actions", "decoded"]
 _FloatArray = npt.NDArray[np.floating[Any]]
+_OnError = Literal["zeros", "raise"]
+_ScoresT = TypeVar("_ScoresT", bound=npt.NDArray[np.floating[Any]])
 
 class FileError(OSError, ValueError):
     file: str
@@ -225,6 +227,93 @@ class VerlReward:
     @property
     def tokenizer(self) -> FastTokenizer: ...
     def __eq__(self, other: object) -> bool: ...
+
+class FastLogitsProcessor:
+    def __init__(
+        self,
+        tokenizer: FastTokenizer,
+        *,
+        time_horizon: Optional[int] = None,
+        action_dim: Optional[int] = None,
+        lm_map: Optional[LmMap] = None,
+        eos_id: Optional[int] = None,
+        max_new_tokens: Optional[int] = None,
+    ) -> None: ...
+    def __call__(self, input_ids: npt.ArrayLike, scores: _ScoresT) -> _ScoresT: ...
+    def reset(self) -> None: ...
+    def allowed(self, completion: _Ids) -> npt.NDArray[np.bool_]: ...
+    @property
+    def prompt_length(self) -> Optional[int]: ...
+    @property
+    def min_tokens(self) -> int: ...
+
+class FastProcessor:
+    tokenizer: FastTokenizer
+    mode: _DecodeMode
+    on_error: _OnError
+    threads: int
+    time_horizon: Optional[int]
+    action_dim: Optional[int]
+    called_time_horizon: Optional[int]
+    called_action_dim: Optional[int]
+    last_valid: Optional[npt.NDArray[np.bool_]]
+    def __init__(
+        self,
+        tokenizer: FastTokenizer,
+        *,
+        time_horizon: Optional[int] = None,
+        action_dim: Optional[int] = None,
+        mode: _DecodeMode = "reference",
+        on_error: _OnError = "zeros",
+        threads: int = 1,
+    ) -> None: ...
+    @property
+    def scale(self) -> Union[float, list[float]]: ...
+    @property
+    def vocab_size(self) -> int: ...
+    @property
+    def min_token(self) -> int: ...
+    def __call__(self, action_chunk: npt.ArrayLike) -> list[list[int]]: ...
+    def encode(self, action_chunk: npt.ArrayLike) -> list[list[int]]: ...
+    def decode(
+        self,
+        tokens: Union[Sequence[_Ids], npt.ArrayLike],
+        *,
+        time_horizon: Optional[int] = None,
+        action_dim: Optional[int] = None,
+        mode: Optional[_DecodeMode] = None,
+        on_error: Optional[_OnError] = None,
+    ) -> npt.NDArray[np.float64]: ...
+    @classmethod
+    def fit(
+        cls,
+        action_data: Union[npt.ArrayLike, Sequence[npt.ArrayLike]],
+        scale: Union[float, Sequence[float]] = 10,
+        vocab_size: int = 1024,
+        *,
+        time_horizon: Optional[int] = None,
+        action_dim: Optional[int] = None,
+        min_frequency: int = 2,
+        alphabet_margin: int = 0,
+        mode: _DecodeMode = "reference",
+        on_error: _OnError = "zeros",
+        threads: int = 0,
+    ) -> FastProcessor: ...
+    def save_pretrained(self, save_directory: _Path, push_to_hub: bool = False) -> None: ...
+    @classmethod
+    def from_pretrained(
+        cls,
+        pretrained_model_name_or_path: _Path,
+        *,
+        trust_remote_code: Optional[bool] = None,
+        time_horizon: Optional[int] = None,
+        action_dim: Optional[int] = None,
+        mode: _DecodeMode = "reference",
+        on_error: _OnError = "zeros",
+        threads: int = 1,
+    ) -> FastProcessor: ...
+    def __eq__(self, other: object) -> bool: ...
+    __hash__: ClassVar[None]  # type: ignore[assignment]
 
 def format_check(
     tokenizer: FastTokenizer,
