@@ -188,7 +188,8 @@ class TokenPolicy(nn.Module):
 
 
 def setup_distributed(args):
-    """(rank, world, device): a process group when a launcher set WORLD_SIZE, else one process."""
+    """(rank, world, device): a process group when a launcher (torch.distributed.run, torchrun)
+    set WORLD_SIZE, even of one process; else one process without torch.distributed."""
     world = int(os.environ.get("WORLD_SIZE", "1"))
     rank = int(os.environ.get("RANK", "0"))
     if args.groups_per_step % world != 0:
@@ -202,22 +203,22 @@ def setup_distributed(args):
         device = torch.device("cuda", local)
     else:
         device = torch.device(args.device)
-    if world > 1:
+    if "WORLD_SIZE" in os.environ:
         dist.init_process_group(backend=args.backend, init_method="env://")
     return rank, world, device
 
 
-def all_reduce_sum(values, world, device):
+def all_reduce_sum(values, device):
     """Sums a list of floats over ranks."""
     t = torch.tensor(values, dtype=torch.float64, device=device)
-    if world > 1:
+    if dist.is_initialized():
         dist.all_reduce(t, op=dist.ReduceOp.SUM)
     return t.cpu().tolist()
 
 
 def average_gradients(model, world):
     """What DistributedDataParallel does after backward: every gradient averaged over ranks."""
-    if world == 1:
+    if not dist.is_initialized():
         return
     for param in model.parameters():
         if param.grad is not None:
@@ -259,7 +260,7 @@ def train(args):
     # its frozen copy as the KL reference.
     torch.manual_seed(args.seed)
     policy = TokenPolicy(args.prompts, vocab, args.hidden).double().to(device)
-    if world > 1:
+    if dist.is_initialized():
         for param in policy.parameters():
             dist.broadcast(param.data, src=0)
     reference = TokenPolicy(args.prompts, vocab, args.hidden).double().to(device)
@@ -302,7 +303,7 @@ def train(args):
         mask_np = mask.cpu().numpy()
         # dapo divides by the token count of the global batch; each rank's share of it makes the
         # average over ranks (the all-reduce) the loss of the whole batch.
-        global_tokens, = all_reduce_sum([float(mask_np.sum())], world, device)
+        global_tokens, = all_reduce_sum([float(mask_np.sum())], device)
         num_items = global_tokens / world if args.loss_type == "dapo" else None
 
         losses = []
@@ -326,7 +327,7 @@ def train(args):
             [float(scores["total"].sum()), float(scores["fcr"].sum()), float(scores["qacr"].sum()),
              float(scores["ctar"].sum()), n, losses[0]["loss"], losses[0]["kl"] * losses[0]["tokens"],
              losses[-1]["clip_fraction"] * losses[-1]["tokens"]],
-            world, device,
+            device,
         )
         count = totals[4]
         row = {
@@ -361,7 +362,7 @@ def train(args):
             "last_reward": float(np.mean([r["reward"] for r in last])),
         }
         print(json.dumps(summary), flush=True)
-    if world > 1:
+    if dist.is_initialized():
         dist.barrier()
         dist.destroy_process_group()
     return history
