@@ -1,9 +1,10 @@
 # The Python extension module `lrft` (pybind11): lrft's tokenizer, rewards and GRPO math on numpy
 # arrays, and reward-function objects for TRL's GRPOTrainer and verl. See docs/python.md.
 #
-#   target lrft_python     builds <build>/python/lrft.<abi>.so (import with PYTHONPATH=<build>/python)
-#   ctest -L python        runs python/tests/test_*.py with pytest against the built module
-#   cmake --install <build> --component python   installs the module into Python's site-packages
+#   target lrft_python     builds <build>/python/lrft.<abi>.so and the package <build>/python/lrft/
+#                          (import with PYTHONPATH=<build>/python)
+#   ctest -L python        runs python/tests/test_*.py with pytest against the built package
+#   cmake --install <build> --component python   installs the package into Python's site-packages
 
 set(LRFT_PYTHON "/usr/bin/python3" CACHE FILEPATH "The Python with numpy and scipy for reference tests")
 set(Python_EXECUTABLE "${LRFT_PYTHON}" CACHE FILEPATH "The Python the extension module is built for")
@@ -26,8 +27,27 @@ target_link_libraries(lrft_python PRIVATE lrft::lrft)
 lrft_project_target(lrft_python)
 set_target_properties(lrft_python PROPERTIES UNITY_BUILD OFF)  # its files keep their own file-local helpers
 
+# The package lrft as pip installs it (python/lrft: __init__.py, the pure-Python parts such as
+# FastProcessor, the stubs), laid out in the build tree as <build>/python/lrft/ with links to the
+# sources and to the module, so that PYTHONPATH=<build>/python imports the whole package (a
+# package directory takes precedence over the module file beside it, which setup.py copies).
+file(GLOB LRFT_PYTHON_PACKAGE_FILES CONFIGURE_DEPENDS
+  "${CMAKE_CURRENT_SOURCE_DIR}/lrft/*.py" "${CMAKE_CURRENT_SOURCE_DIR}/lrft/*.pyi"
+  "${CMAKE_CURRENT_SOURCE_DIR}/lrft/py.typed")
+set(lrft_python_package "${CMAKE_CURRENT_BINARY_DIR}/lrft")
+file(MAKE_DIRECTORY "${lrft_python_package}")
+foreach(package_file IN LISTS LRFT_PYTHON_PACKAGE_FILES)
+  get_filename_component(package_file_name "${package_file}" NAME)
+  file(CREATE_LINK "${package_file}" "${lrft_python_package}/${package_file_name}" SYMBOLIC)
+endforeach()
+add_custom_command(TARGET lrft_python POST_BUILD
+  COMMAND "${CMAKE_COMMAND}" -E create_symlink "../$<TARGET_FILE_NAME:lrft_python>"
+          "${lrft_python_package}/$<TARGET_FILE_NAME:lrft_python>"
+  VERBATIM)
+
 # Installed only on request (cmake --install <build> --component python), so that installing the
-# headers never needs the module built. The default destination is the platform directory of
+# headers never needs the module built; the package lrft (its Python files, stubs and the module
+# as lrft/lrft.<abi>.so), as pip installs it. The default destination is the platform directory of
 # the Python it was built for, relative to the install prefix (Debian: lib/python3.X/dist-packages).
 execute_process(
   COMMAND "${Python_EXECUTABLE}" -c
@@ -38,8 +58,10 @@ if(lrft_python_platlib MATCHES "^local/")
 endif()
 set(LRFT_PYTHON_INSTALL_DIR "${lrft_python_platlib}" CACHE PATH
     "Where `cmake --install --component python` puts the module, relative to the prefix")
-install(TARGETS lrft_python LIBRARY DESTINATION "${LRFT_PYTHON_INSTALL_DIR}"
+install(TARGETS lrft_python LIBRARY DESTINATION "${LRFT_PYTHON_INSTALL_DIR}/lrft"
         COMPONENT python EXCLUDE_FROM_ALL OPTIONAL)
+install(FILES ${LRFT_PYTHON_PACKAGE_FILES} DESTINATION "${LRFT_PYTHON_INSTALL_DIR}/lrft"
+        COMPONENT python EXCLUDE_FROM_ALL)
 
 # One CTest test per python/tests/test_*.py, run with pytest against the module just built.
 # pytest exits 5 when it collects no test; like every other non-zero status it fails the test.
