@@ -7,9 +7,13 @@ QACR on the tokens, CTAR on the decoded chunk, FCR the format check), the group 
 the GRPO loss with its gradient d loss / d logp, which is fed to torch's backward
 (logp.backward(gradient=...)); torch does the policy, sampling and the optimizer.
 
-    /usr/bin/python3 examples/python/grpo_torch.py --steps 20
+    export PYTHONPATH=build/default/python     # unless the lrft package is installed
+    /usr/bin/python3 examples/python/grpo_torch.py --steps 40
     /usr/bin/python3 -m torch.distributed.run --nproc_per_node 2 examples/python/grpo_torch.py --steps 5
     torchrun --nproc_per_node 8 examples/python/grpo_torch.py --backend nccl --device cuda
+
+(Debian's torch 1.13 on Python 3.11 needs --redirects 1 --tee 1 after torch.distributed.run:
+its launcher fails on their default, see docs/python.md.)
 
 On several processes each rank samples, scores and differentiates whole groups (a group never
 spans ranks, so its advantages are the ones one process computes), the losses are normalized

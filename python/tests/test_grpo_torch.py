@@ -21,7 +21,12 @@ import pytest
 
 import lrft
 
-torch = pytest.importorskip("torch")
+try:
+    import torch
+except ImportError:  # every test is collected and skipped (a file that collects none fails)
+    torch = None
+
+pytestmark = pytest.mark.skipif(torch is None, reason="PyTorch is not installed (Debian: python3-torch)")
 
 EXAMPLE = pathlib.Path(__file__).resolve().parents[2] / "examples" / "python" / "grpo_torch.py"
 
