@@ -6,7 +6,8 @@
   one process reaches with the same global batch, to floating-point tolerance;
 - the example's flags and its refusal to split a group across ranks.
 
-Skipped when torch is not installed (Debian: python3-torch).
+PyTorch is required (scripts/setup-deps installs Debian's python3-torch): without it every test
+here fails on the import, rather than being skipped and counted as passing.
 """
 
 import importlib.util
@@ -21,12 +22,7 @@ import pytest
 
 import lrft
 
-try:
-    import torch
-except ImportError:  # every test is collected and skipped (a file that collects none fails)
-    torch = None
-
-pytestmark = pytest.mark.skipif(torch is None, reason="PyTorch is not installed (Debian: python3-torch)")
+import torch
 
 EXAMPLE = pathlib.Path(__file__).resolve().parents[2] / "examples" / "python" / "grpo_torch.py"
 
