@@ -5,7 +5,8 @@
 
 STUDY_DIR is what scripts/rft-study fills: validation runs v_* (seed 0, episodes 0-9), held-out
 runs h<seed>_<config> (seeds 1-3, 20 episodes), bases s<seed>base (with the diagnosis),
-forgetting runs f<seed> and the default protocol default_s<seed>. Prints the tables as Markdown; with --write, replaces each block
+forgetting runs f<seed>, continual runs v_cl_* (validation) and c<seed>_relaxed (held out, beside
+default_s<seed>), data-efficiency runs d<demos>_s<seed> and the default protocol default_s<seed>. Prints the tables as Markdown; with --write, replaces each block
 between "<!-- rft-study:NAME -->" and "<!-- /rft-study:NAME -->" in the given file.
 Standard library only.
 """
@@ -196,8 +197,91 @@ def forgetting_table(root):
     return "\n".join(lines)
 
 
+def continual_table(root):
+    """Continual learning: strict and relaxed RFT against SFT, validation then held-out seeds."""
+    lines = ["| seeds | method | FWT | NBT | AUC |", "|---|---|---|---|---|"]
+    val = {name: load(os.path.join(root, d)) for name, d in (("strict", "v_cl_strict"), ("relaxed", "v_cl_relaxed"))}
+    if val["relaxed"] is not None:
+        m = val["relaxed"]["methods"]
+        for label, key, r in (("pretrained", "pretrained", val["relaxed"]), ("sft", "sft", val["relaxed"]),
+                              ("rft: strict", "rft", val["strict"]), ("rft: relaxed", "rft", val["relaxed"])):
+            if r is None:
+                continue
+            x = r["methods"][key]
+            lines.append(f"| 0 (validation, 10 episodes) | {label} | {x['fwt']:.3f} | {x['nbt']:.3f} | {x['auc']:.3f} |")
+    held = {}
+    for seed in SEEDS:
+        d, c = load(os.path.join(root, f"default_s{seed}")), load(os.path.join(root, f"c{seed}_relaxed"))
+        if d is None or "methods" not in d:
+            continue
+        row = {"pretrained": d["methods"]["pretrained"], "sft": d["methods"]["sft"], "rft: strict": d["methods"]["rft"]}
+        if c is not None:
+            row["rft: relaxed"] = c["methods"]["rft"]
+        held[seed] = row
+    if held:
+        seeds = sorted(held)
+        label = ", ".join(str(s) for s in seeds) + " (held out, mean ± SE)"
+        for method in ("pretrained", "sft", "rft: strict", "rft: relaxed"):
+            have = [held[s][method] for s in seeds if method in held[s]]
+            if have:
+                lines.append(f"| {label} | {method} | " + " | ".join(pm([x[k] for x in have]) for k in ("fwt", "nbt", "auc")) + " |")
+        for a, b in (("rft: relaxed", "sft"), ("rft: relaxed", "rft: strict")):
+            both = [s for s in seeds if a in held[s] and b in held[s]]
+            if both:
+                lines.append(f"| {label} | {a} minus {b} | " + " | ".join(
+                    pm([held[s][a][k] - held[s][b][k] for s in both]) for k in ("fwt", "nbt", "auc")) + " |")
+    if len(lines) == 2:
+        return "(no continual runs)"
+    return "\n".join(lines)
+
+
+def data_table(root):
+    """Data efficiency: the forgetting setting at 5, 10 (the forgetting runs) and 20 new-task demos."""
+    lines = ["| demos per new task | method | setting | new tasks, mean ± SE | base drop, mean ± SE | seeds |",
+             "|---|---|---|---|---|---|"]
+    for demos in (5, 10, 20):
+        runs = {}
+        for seed in SEEDS:
+            r = load(os.path.join(root, f"f{seed}" if demos == 10 else f"d{demos}_s{seed}"))
+            if r is None or "forgetting" not in r:
+                continue
+            for run in r["forgetting"]["runs"]:
+                if (run["method"], run["setting"]) in (("sft", "50 steps"), ("sft", "150 steps"), ("rft", "lr 3e-5")):
+                    runs.setdefault((run["method"], run["setting"]), []).append(run)
+        for (method, setting), xs in runs.items():
+            lines.append(f"| {demos} | {method} | {setting} | {pm([x['new_tasks'] for x in xs])} | "
+                         f"{pm([x['base_drop'] for x in xs])} | {len(xs)} |")
+    if len(lines) == 2:
+        return "(no data-efficiency runs)"
+    return "\n".join(lines)
+
+
+def suites_table(root):
+    """The relaxed configuration once on each other suite (seed 1): suite_<name> runs."""
+    lines = ["| suite | experiment | pretrained | SFT | RFT (relaxed) | SFT FWT / NBT / AUC | RFT FWT / NBT / AUC |",
+             "|---|---|---|---|---|---|---|"]
+    for suite, experiment in (("libero_object", "continual"), ("libero_goal", "continual"), ("libero_10", "continual"),
+                              ("simpler_widowx", "multi-task"), ("simpler_google", "multi-task")):
+        r = load(os.path.join(root, f"suite_{suite}"))
+        if r is None:
+            continue
+        if experiment == "continual":
+            m = r["methods"]
+            cl = {k: f"{m[k]['fwt']:.2f} / {m[k]['nbt']:.2f} / {m[k]['auc']:.2f}" for k in ("sft", "rft")}
+            lines.append(f"| {suite} | continual ({len(r['tasks'])} tasks) | {m['pretrained']['auc']:.3f} (AUC) | "
+                         f"{m['sft']['auc']:.3f} (AUC) | {m['rft']['auc']:.3f} (AUC) | {cl['sft']} | {cl['rft']} |")
+        else:
+            m = r["multitask"]["mean"]
+            lines.append(f"| {suite} | multi-task ({len(r['tasks'])} tasks) | {m['pretrained']:.3f} | {m['sft']:.3f} | "
+                         f"{m['rft']:.3f} | | |")
+    if len(lines) == 2:
+        return "(no suite runs)"
+    return "\n".join(lines)
+
+
 def default_table(root):
-    """The default protocol (scripts/demo's experiment, strict reward): default_s<seed> runs."""
+    """The default protocol (the paper's strict reward): default_s<seed> runs. Seed 0, on which
+    the study's settings were chosen, is shown; the means are over the held-out seeds only."""
     runs = {}
     for seed in [0] + SEEDS:
         r = load(os.path.join(root, f"default_s{seed}"))
@@ -206,22 +290,28 @@ def default_table(root):
     if not runs:
         return "(no default-protocol runs)"
     seeds = sorted(runs)
+    held = [s for s in seeds if s in SEEDS]
     first = runs[seeds[0]]
     tasks = first["multitask"]["tasks"]
-    lines = ["Multi-task mean success per seed (20 episodes x 10 tasks each), then mean ± SE over the seeds:", "",
-             "| method | " + " | ".join(f"seed {s}" for s in seeds) + " | mean ± SE |",
+
+    def name(s):
+        return "seed 0 (validation)" if s == 0 else f"seed {s}"
+    over = "mean ± SE, seeds " + ", ".join(str(s) for s in held) if held else "mean ± SE"
+    lines = ["Multi-task mean success per seed (20 episodes x 10 tasks each), then mean ± SE over the held-out seeds:", "",
+             "| method | " + " | ".join(name(s) for s in seeds) + f" | {over} |",
              "|---|" + "---|" * len(seeds) + "---|"]
     for method in first["multitask"]["mean"]:
         vals = [runs[s]["multitask"]["mean"][method] for s in seeds]
-        lines.append(f"| {method} | " + " | ".join(f"{v:.3f}" for v in vals) + f" | {pm(vals)} |")
-    lines += ["", "Continual learning (FWT, NBT, AUC; lower NBT is better), mean ± SE over the seeds:", "",
-              "| method | FWT | NBT | AUC |", "|---|---|---|---|"]
+        lines.append(f"| {method} | " + " | ".join(f"{v:.3f}" for v in vals) + " | " +
+                     pm([runs[s]["multitask"]["mean"][method] for s in held]) + " |")
+    lines += ["", "Continual learning (FWT, NBT, AUC; lower NBT is better), per seed and mean ± SE over the held-out seeds:", "",
+              "| method | " + " | ".join(f"{name(s)}: FWT / NBT / AUC" for s in seeds) + " | FWT | NBT | AUC |",
+              "|---|" + "---|" * (len(seeds) + 3)]
     for method in first["methods"]:
-        cells = []
-        for key in ("fwt", "nbt", "auc"):
-            cells.append(pm([runs[s]["methods"][method][key] for s in seeds]))
+        cells = [" / ".join(f"{runs[s]['methods'][method][k]:.2f}" for k in ("fwt", "nbt", "auc")) for s in seeds]
+        cells += [pm([runs[s]["methods"][method][k] for s in held]) for k in ("fwt", "nbt", "auc")]
         lines.append(f"| {method} | " + " | ".join(cells) + " |")
-    lines += ["", f"Seed {seeds[0]}, per task (S0 .. S{len(tasks) - 1} are {tasks[0]} .. {tasks[-1]}):", "",
+    lines += ["", f"{name(seeds[0]).capitalize()}, per task (S0 .. S{len(tasks) - 1} are {tasks[0]} .. {tasks[-1]}):", "",
               "| method | " + " | ".join(f"S{k}" for k in range(len(tasks))) + " | mean |",
               "|---|" + "---|" * len(tasks) + "---|"]
     for method, per in first["multitask"]["success"].items():
@@ -239,6 +329,9 @@ def main():
         "diagnosis": diagnosis_table(root),
         "heldout": heldout_table(root),
         "forgetting": forgetting_table(root),
+        "continual": continual_table(root),
+        "data": data_table(root),
+        "suites": suites_table(root),
         "default": default_table(root),
     }
     if "--write" in sys.argv:
