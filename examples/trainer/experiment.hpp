@@ -41,7 +41,6 @@
 #include <nlohmann/json.hpp>
 
 #include <algorithm>
-#include <array>
 #include <cmath>
 #include <cstdio>
 #include <iostream>
@@ -285,14 +284,24 @@ class Experiment {
 
   // --- forgetting ---------------------------------------------------------------------------
 
-  // The forgetting units: (unit, method, setting) for each SFT step count and RFT learning rate.
-  [[nodiscard]] std::vector<std::array<std::string, 3>> forgetting_units() const {
-    std::vector<std::array<std::string, 3>> units;
+  // One setting of the forgetting experiment: its unit, method ("sft" or "rft"), the label of
+  // its setting, and the SFT step count or the RFT learning rate it trains with.
+  struct ForgettingUnit {
+    std::string unit;
+    std::string method;
+    std::string setting;
+    int sft_steps = 0;
+    double rft_lr = 0;
+  };
+
+  // The forgetting units: one per SFT step count, then one per RFT learning rate.
+  [[nodiscard]] std::vector<ForgettingUnit> forgetting_units() const {
+    std::vector<ForgettingUnit> units;
     for (const int steps : options_.forget_sft_step_list()) {
-      units.push_back({"fg_sft_" + std::to_string(steps), "sft", std::to_string(steps) + " steps"});
+      units.push_back({"fg_sft_" + std::to_string(steps), "sft", std::to_string(steps) + " steps", steps, 0});
     }
     for (const auto& [text, lr] : options_.forget_rft_lr_list()) {
-      units.push_back({"fg_rft_" + text, "rft", "lr " + text});
+      units.push_back({"fg_rft_" + text, "rft", "lr " + text, 0, lr});
     }
     return units;
   }
@@ -310,18 +319,15 @@ class Experiment {
       (k < static_cast<std::size_t>(options_.cl_base_tasks) ? replay : fresh).push_back(k);
     }
     const auto data = suite_examples(fresh, options_.cl_demos, replay, options_.cl_replay);
-    for (const auto& [unit, method, setting] : forgetting_units()) {
-      if (method == "sft") {
-        const int steps = std::stoi(unit.substr(std::string("fg_sft_").size()));
-        auto trained = train_sft(unit, base.model, data, sft_options(steps));
-        evaluate_unit(unit, trained.model, suite_, trained.log);
+    for (const auto& u : forgetting_units()) {
+      if (u.method == "sft") {
+        auto trained = train_sft(u.unit, base.model, data, sft_options(u.sft_steps));
+        evaluate_unit(u.unit, trained.model, suite_, trained.log);
       } else {
         RftOptions o = rft_options(options_.forget_rft_steps, "rft");
-        for (const auto& [text, lr] : options_.forget_rft_lr_list()) {
-          if (unit == "fg_rft_" + text) o.lr = lr;
-        }
-        auto trained = train_rft(unit, base.model, data, o);
-        evaluate_unit(unit, trained.model, suite_, trained.log);
+        o.lr = u.rft_lr;
+        auto trained = train_rft(u.unit, base.model, data, o);
+        evaluate_unit(u.unit, trained.model, suite_, trained.log);
       }
     }
   }
@@ -669,11 +675,11 @@ class Experiment {
       nlohmann::json fg;
       fg["base"] = {{"base_tasks", base_old}, {"new_tasks", base_new}};
       fg["runs"] = nlohmann::json::array();
-      for (const auto& [unit, method, setting] : forgetting_units()) {
-        const auto [old_tasks, new_tasks] = base_and_new_success(unit);
-        fg["runs"].push_back({{"unit", unit}, {"method", method}, {"setting", setting}, {"base_tasks", old_tasks},
+      for (const auto& u : forgetting_units()) {
+        const auto [old_tasks, new_tasks] = base_and_new_success(u.unit);
+        fg["runs"].push_back({{"unit", u.unit}, {"method", u.method}, {"setting", u.setting}, {"base_tasks", old_tasks},
                               {"new_tasks", new_tasks}, {"base_drop", base_old - old_tasks},
-                              {"success", rates(unit)}});
+                              {"success", rates(u.unit)}});
       }
       results["forgetting"] = fg;
     }
