@@ -3,11 +3,17 @@
 The module target lrft_python is configured for the interpreter running this build (so a
 venv's Python gets a module of its ABI), built in Release without lrft's tests, examples and
 benchmarks, and copied into the package as lrft/lrft.<abi>.so, which lrft/__init__.py imports.
+
+Environment:
+  LRFT_CMAKE_BUILD_DIR  the CMake build folder (kept between installs; default: setuptools' temp)
+  LRFT_CMAKE_ARGS       more CMake arguments, after the defaults, so they win (shell words; e.g.
+                        "-DLRFT_NATIVE=ON" for this machine's instruction set, or another build type)
 """
 
 import os
 import pathlib
 import re
+import shlex
 import shutil
 import subprocess
 import sys
@@ -44,7 +50,7 @@ class CMakeBuild(build_ext):
             f"-DPython_EXECUTABLE={sys.executable}",
             "-DLRFT_BUILD_PYTHON=ON", "-DLRFT_BUILD_TESTS=OFF", "-DLRFT_BUILD_EXAMPLES=OFF",
             "-DLRFT_BUILD_BENCHMARKS=OFF", "-DLRFT_INSTALL=OFF",
-        ]
+        ] + shlex.split(os.environ.get("LRFT_CMAKE_ARGS", ""))
         subprocess.run(configure, check=True, stdout=subprocess.DEVNULL)
         jobs = os.environ.get("CMAKE_BUILD_PARALLEL_LEVEL") or str(os.cpu_count() or 1)
         subprocess.run(["cmake", "--build", str(build), "--target", "lrft_python", "--parallel", jobs], check=True)
