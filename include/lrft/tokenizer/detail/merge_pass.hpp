@@ -5,11 +5,11 @@
 /// array is packed in place. Within a run of `left` = `right` the pairs are taken from the
 /// run's start ("aaaaa" -> "AA a" for the rule a a -> A), as Hugging Face merges equal pairs.
 ///
-/// The BPE encoder runs its lowest ranks on long words this way (bpe.hpp, merge_lowest_ranks):
-/// 64 ids at a time, the pairs that match become one bit each; the pairs that merge are the
-/// matches at an even distance from the start of their run of matches (runs only occur for
-/// left = right), found with one addition per parity; then the ids are packed, with AVX-512
-/// (compress) where the compiler targets it and with a branch-free loop otherwise.
+/// The BPE encoder runs its lowest ranks on long words this way (detail/bpe_merge.hpp,
+/// merge_lowest_ranks): 64 ids at a time, the pairs that match become one bit each; the pairs
+/// that merge are the matches at an even distance from the start of their run of matches (runs
+/// only occur for left = right), found with one addition per parity; then the ids are packed,
+/// with AVX-512 (compress) where the compiler targets it and with a branch-free loop otherwise.
 ///
 /// The AVX-512 pass takes no branch that depends on the ids: every block, the last one too, is
 /// compared and packed through masks, whether or not anything in it merges (a branch per block

@@ -4,7 +4,7 @@
 /// O(log n). The BPE encoder keeps one key per symbol of the word being merged, (rank << 32 |
 /// position) of the pair that starts there, so the smallest key is the pair that Hugging Face's
 /// priority queue would merge next: the lowest rank, and of equal ranks the leftmost
-/// (bpe.hpp, merge_bytes).
+/// (detail/bpe_merge.hpp, merge_bytes).
 ///
 /// Each node holds the smallest key of its 8 children, so a level is 8 times shorter than the
 /// one below and a change walks up one block of 8 per level, stopping where a node's value
