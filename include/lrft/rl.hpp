@@ -6,5 +6,6 @@
 #include "lrft/rl/concepts/policy.hpp"
 #include "lrft/rl/concepts/reward.hpp"
 #include "lrft/rl/grpo_loss.hpp"
+#include "lrft/rl/grpo_loss_types.hpp"
 #include "lrft/rl/grpo_options.hpp"
 #include "lrft/rl/grpo_step.hpp"
