@@ -220,18 +220,40 @@ def continual_table(root):
         held[seed] = row
     if held:
         seeds = sorted(held)
-        label = ", ".join(str(s) for s in seeds) + " (held out, mean ± SE)"
+
+        def label(with_seeds):
+            return ", ".join(str(s) for s in with_seeds) + " (held out, mean ± SE)"
         for method in ("pretrained", "sft", "rft: strict", "rft: relaxed"):
-            have = [held[s][method] for s in seeds if method in held[s]]
-            if have:
-                lines.append(f"| {label} | {method} | " + " | ".join(pm([x[k] for x in have]) for k in ("fwt", "nbt", "auc")) + " |")
+            with_seeds = [s for s in seeds if method in held[s]]
+            if with_seeds:
+                lines.append(f"| {label(with_seeds)} | {method} | " + " | ".join(
+                    pm([held[s][method][k] for s in with_seeds]) for k in ("fwt", "nbt", "auc")) + " |")
         for a, b in (("rft: relaxed", "sft"), ("rft: relaxed", "rft: strict")):
             both = [s for s in seeds if a in held[s] and b in held[s]]
             if both:
-                lines.append(f"| {label} | {a} minus {b} | " + " | ".join(
+                lines.append(f"| {label(both)} | {a} minus {b} | " + " | ".join(
                     pm([held[s][a][k] - held[s][b][k] for s in both]) for k in ("fwt", "nbt", "auc")) + " |")
     if len(lines) == 2:
         return "(no continual runs)"
+    # Final-stage success minus the pretrained model's, per seed and task, split by whether the
+    # pretrained model ever solves the task.
+    gains = {}
+    for seed in SEEDS:
+        d, c = load(os.path.join(root, f"default_s{seed}")), load(os.path.join(root, f"c{seed}_relaxed"))
+        if d is None or c is None or "methods" not in d:
+            continue
+        pre = d["methods"]["pretrained"]["success"][-1]
+        for label, final in (("sft", d["methods"]["sft"]["success"][-1]), ("rft: strict", d["methods"]["rft"]["success"][-1]),
+                             ("rft: relaxed", c["methods"]["rft"]["success"][-1])):
+            for k, p0 in enumerate(pre):
+                gains.setdefault((label, p0 == 0), []).append(final[k] - p0)
+    if gains:
+        lines += ["", "After the last stage, success minus the pretrained model's, mean over the held-out seeds' tasks:", "",
+                  "| method | tasks the pretrained model never solves | the other tasks |", "|---|---|---|"]
+        for label in ("sft", "rft: strict", "rft: relaxed"):
+            z, o = gains.get((label, True), []), gains.get((label, False), [])
+            lines.append(f"| {label} | {mean(z):+.3f} ({len(z)} seed-task pairs) | {mean(o):+.3f} ({len(o)}) |"
+                         if z and o else f"| {label} | | |")
     return "\n".join(lines)
 
 
