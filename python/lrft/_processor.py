@@ -355,7 +355,6 @@ class FastProcessor:
         config_file = os.path.join(save_directory, "processor_config.json")
         with open(config_file, encoding="utf-8") as f:
             config = json.load(f)
-        config.pop("auto_map", None)
         config["time_horizon"] = self.time_horizon
         config["action_dim"] = self.action_dim
         with open(config_file, "w", encoding="utf-8") as f:

@@ -53,7 +53,8 @@ TEST(HfIo, SaveWritesTheHuggingFaceLayout) {
   }
   const auto processor = nlohmann::json::parse(read_file(dir / "processor_config.json"));
   EXPECT_EQ(processor["processor_class"], "UniversalActionProcessor");
-  EXPECT_EQ(processor["auto_map"]["AutoProcessor"], "processing_action_tokenizer.UniversalActionProcessor");
+  // No claim of code the directory does not hold (processing_action_tokenizer.py).
+  EXPECT_FALSE(processor.contains("auto_map"));
   EXPECT_EQ(processor["scale"], 10.0);
   EXPECT_TRUE(processor["scale"].is_number());
   EXPECT_EQ(processor["min_token"], fitted().min_token());

@@ -5,12 +5,15 @@
 ///
 ///     tokenizer.json            the byte-level BPE tokenizer (BpeTokenizer::from_json / to_json)
 ///     processor_config.json     {"scale", "min_token", "vocab_size", "time_horizon", "action_dim",
-///                                "processor_class": "UniversalActionProcessor", "auto_map": {...}}
+///                                "processor_class": "UniversalActionProcessor"}
 ///     tokenizer_config.json     {"tokenizer_class": "PreTrainedTokenizerFast", ...}
 ///     special_tokens_map.json   {}
 ///
 /// A scalar scale is written as a number, a per-dimension scale as a list (which only lrft
-/// reads). Malformed files throw core::FileError naming the file and the field.
+/// reads). Written directories carry no `auto_map`: they hold no processing_action_tokenizer.py
+/// for AutoProcessor to run, so they claim none (docs/python.md says how to load them with it);
+/// an `auto_map` in a directory being read is accepted. Malformed files throw core::FileError
+/// naming the file and the field.
 
 #include "lrft/core/errors.hpp"
 #include "lrft/core/json_io.hpp"
@@ -94,11 +97,11 @@ struct TokenizerConfig {
   return config;
 }
 
-/// processor_config.json as UniversalActionProcessor.save_pretrained writes it.
+/// processor_config.json as UniversalActionProcessor.save_pretrained writes it, without the
+/// `auto_map` that names code the directory does not hold.
 [[nodiscard]] inline nlohmann::json processor_config_to_json(const ProcessorConfig& config) {
   nlohmann::json json = nlohmann::json::object();
   json["action_dim"] = config.action_dim ? nlohmann::json(*config.action_dim) : nlohmann::json(nullptr);
-  json["auto_map"] = {{"AutoProcessor", "processing_action_tokenizer.UniversalActionProcessor"}};
   json["min_token"] = config.min_token;
   json["processor_class"] = "UniversalActionProcessor";
   if (config.scale.size() == 1) {
