@@ -1,11 +1,10 @@
 #pragma once
 /// \file
-/// The experiments of issue 7, end to end and resumable:
+/// The reference trainer's experiments (docs/experiments.md), end to end and resumable:
 ///
 /// 1. Data: expert demonstrations of the pretraining tasks (by default all 58 tasks of the three
 ///    robots, a few episodes each, seeds disjoint from the post-training ones) and of the suite's
-///    tasks; the
-///    normalizers, the FAST tokenizer and the word vocabulary fitted on all of them.
+///    tasks; the normalizers, the FAST tokenizer and the word vocabulary fitted on all of them.
 /// 2. "pretrain": SFT on the pretraining mix. "eval_pretrained": the pretrained model on every
 ///    task of the suite.
 /// 3. Multi-task: "mt_sft" (SFT) and "mt_rft" (GRPO with the process reward; one unit per

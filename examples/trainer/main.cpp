@@ -1,6 +1,6 @@
-// lrft_trainer: the reference trainer of LifeLong-RFT (issue 7): pretraining, then SFT versus
-// RFT on one suite of the simulator, multi-task and continual learning, results in a run
-// directory. The logic lives in the headers beside this file (experiment.hpp is the entry).
+// lrft_trainer: the reference trainer of LifeLong-RFT (docs/experiments.md): pretraining, then
+// SFT versus RFT on one suite of the simulator, multi-task and continual learning, results in a
+// run directory. The logic lives in the headers beside this file (experiment.hpp is the entry).
 //
 //     lrft_trainer --out DIR [--protocol full] [--ablation no_qacr] [--quiet] ...
 //
