@@ -25,7 +25,9 @@ set_target_properties(lrft_python PROPERTIES
 target_include_directories(lrft_python PRIVATE "${CMAKE_CURRENT_SOURCE_DIR}/src")
 target_link_libraries(lrft_python PRIVATE lrft::lrft)
 lrft_project_target(lrft_python)
-set_target_properties(lrft_python PROPERTIES UNITY_BUILD OFF)  # its files keep their own file-local helpers
+# Not a unity build: per-file objects do not depend on the build folder, so ccache serves them to
+# the pip install that scripts/test runs (docs/building.md); a generated unity file would not.
+set_target_properties(lrft_python PROPERTIES UNITY_BUILD OFF)
 
 # The package lrft as pip installs it (python/lrft: __init__.py, the pure-Python parts such as
 # FastProcessor, the stubs), laid out in the build tree as <build>/python/lrft/ with links to the
