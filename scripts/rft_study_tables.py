@@ -319,14 +319,14 @@ def default_table(root):
     def name(s):
         return "seed 0 (validation)" if s == 0 else f"seed {s}"
     over = "mean ± SE, seeds " + ", ".join(str(s) for s in held) if held else "mean ± SE"
-    lines = ["Multi-task mean success per seed (20 episodes x 10 tasks each), then mean ± SE over the held-out seeds:", "",
+    lines = ["Multi-task mean success per seed (20 episodes x 10 tasks), then mean ± SE over the held-out seeds:", "",
              "| method | " + " | ".join(name(s) for s in seeds) + f" | {over} |",
              "|---|" + "---|" * len(seeds) + "---|"]
     for method in first["multitask"]["mean"]:
         vals = [runs[s]["multitask"]["mean"][method] for s in seeds]
         lines.append(f"| {method} | " + " | ".join(f"{v:.3f}" for v in vals) + " | " +
                      pm([runs[s]["multitask"]["mean"][method] for s in held]) + " |")
-    lines += ["", "Continual learning (FWT, NBT, AUC; lower NBT is better), per seed and mean ± SE over the held-out seeds:", "",
+    lines += ["", "Continual learning (FWT, NBT, AUC; lower NBT is better), per seed and mean ± SE over held-out seeds:", "",
               "| method | " + " | ".join(f"{name(s)}: FWT / NBT / AUC" for s in seeds) + " | FWT | NBT | AUC |",
               "|---|" + "---|" * (len(seeds) + 3)]
     for method in first["methods"]:
