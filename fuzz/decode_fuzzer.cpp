@@ -21,7 +21,8 @@ const lrft::tokenizer::FastTokenizer& tokenizer() {
       for (long k = 0; k < c.size(); ++k) c.data()[k] = rng.uniform(-1.0, 1.0);
       chunks.push_back(c);
     }
-    return lrft::tokenizer::FastTokenizer::fit(chunks, lrft::tokenizer::FastFitOptions{.vocab_size = 400});
+    return lrft::tokenizer::FastTokenizer::fit(chunks,
+                                               lrft::tokenizer::FastFitOptions{.vocab_size = 400});
   }();
   return tok;
 }
@@ -39,7 +40,9 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
     std::uint16_t v;
     std::memcpy(&v, data + i, 2);
     // Mostly valid ids, some just outside the vocabulary on either side, a few extreme.
-    const std::int32_t id = v == 0xFFFF ? INT32_MAX : v == 0xFFFE ? INT32_MIN : static_cast<std::int32_t>(v % (vocab + 8)) - 4;
+    const std::int32_t id = v == 0xFFFF   ? INT32_MAX
+                            : v == 0xFFFE ? INT32_MIN
+                                          : static_cast<std::int32_t>(v % (vocab + 8)) - 4;
     ids.push_back(id);
   }
   static lrft::tokenizer::FastTokenizer::Scratch scratch;

@@ -131,6 +131,7 @@ def render(classes):
         'inline constexpr const char* kUnicodeTablesVersion = "%s";' % UNICODE_VERSION,
         "",
         "/// Every run that is not 'other', sorted by first code point.",
+        "// clang-format off: four runs per line, as generated.",
         "inline constexpr ClassRange kClassRanges[] = {",
     ]
     row = []
@@ -141,7 +142,7 @@ def render(classes):
             row = []
     if row:
         lines.append("    " + " ".join(row))
-    lines += ["};", "", "}  // namespace lrft::tokenizer::detail", ""]
+    lines += ["};", "// clang-format on", "", "}  // namespace lrft::tokenizer::detail", ""]
     return "\n".join(lines)
 
 

@@ -24,8 +24,8 @@
 #include <lrft/core/rng.hpp>
 #include <lrft/rl/grpo_step.hpp>
 
-#include <Eigen/Core>
 #include <benchmark/benchmark.h>
+#include <Eigen/Core>
 
 #if defined(__AVX512F__)
 #include <immintrin.h>
@@ -95,8 +95,10 @@ double measured_peak_per_core() {
 void set_flop_counters(benchmark::State& state, double flops) {
   using benchmark::Counter;
   state.counters["GFLOP/s"] = Counter(flops / 1e9, Counter::kIsIterationInvariantRate);
-  state.counters["peak_share"] = Counter(flops / measured_peak_per_core(), Counter::kIsIterationInvariantRate);
-  state.counters["peak_share_nominal"] = Counter(flops / nominal_peak_per_core(), Counter::kIsIterationInvariantRate);
+  state.counters["peak_share"] =
+      Counter(flops / measured_peak_per_core(), Counter::kIsIterationInvariantRate);
+  state.counters["peak_share_nominal"] =
+      Counter(flops / nominal_peak_per_core(), Counter::kIsIterationInvariantRate);
 }
 
 PolicyConfig bench_config(Index layers) {
@@ -132,11 +134,12 @@ double forward_flops(const PolicyConfig& c, Index batch, Index length) {
   const double n = b * t;
   const double d = static_cast<double>(c.d_model);
   const double ff = static_cast<double>(c.d_ff);
-  double per_layer = 2 * n * d * 3 * d      // qkv
+  double per_layer = 2 * n * d * 3 * d          // qkv
                      + 2 * b * d * t * (t + 1)  // K^T Q and V P over the causal pairs
-                     + 2 * n * d * d          // output projection
-                     + 4 * n * d * ff;        // MLP
-  const double head = 2 * b * static_cast<double>(length) * d * static_cast<double>(c.output_vocab());
+                     + 2 * n * d * d            // output projection
+                     + 4 * n * d * ff;          // MLP
+  const double head =
+      2 * b * static_cast<double>(length) * d * static_cast<double>(c.output_vocab());
   const double state = 2 * b * d * static_cast<double>(c.state_tokens * c.state_dim);
   return static_cast<double>(c.layers) * per_layer + head + state;
 }
@@ -156,8 +159,12 @@ struct TrainingPool {
     for (std::size_t i = 0; i < total; ++i) {
       for (Index k = 0; k < c.state_dim; ++k) states[i].push_back(static_cast<float>(rng.normal()));
       const auto n_words = 4 + rng.below(8);
-      for (std::uint64_t w = 0; w < n_words; ++w) words[i].push_back(static_cast<std::int32_t>(2 + rng.below(static_cast<std::uint64_t>(c.word_vocab - 2))));
-      for (Index j = 0; j + 1 < length; ++j) completions[i].push_back(static_cast<lrft::core::TokenId>(rng.below(static_cast<std::uint64_t>(c.action_vocab))));
+      for (std::uint64_t w = 0; w < n_words; ++w)
+        words[i].push_back(
+            static_cast<std::int32_t>(2 + rng.below(static_cast<std::uint64_t>(c.word_vocab - 2))));
+      for (Index j = 0; j + 1 < length; ++j)
+        completions[i].push_back(static_cast<lrft::core::TokenId>(
+            rng.below(static_cast<std::uint64_t>(c.action_vocab))));
       completions[i].push_back(static_cast<lrft::core::TokenId>(c.eos_id()));
     }
     for (int p = 0; p < count; ++p) {
@@ -180,8 +187,8 @@ void set_threads(int threads, TransformerPolicy<float>& policy) {
 // a pool of batches, after one warm-up pass that first touches the scratch buffers, and sets the
 // tokens/s and FLOP counters of a training pass.
 template <typename Pass>
-void time_training_pass(benchmark::State& state, const PolicyConfig& config, Index batch, Index length,
-                        Pass&& pass) {
+void time_training_pass(benchmark::State& state, const PolicyConfig& config, Index batch,
+                        Index length, Pass&& pass) {
   const TrainingPool pool(config, batch, length, 4);
   Eigen::VectorXf gradient;
   (void)pass(pool.batches[0], gradient);
@@ -193,11 +200,13 @@ void time_training_pass(benchmark::State& state, const PolicyConfig& config, Ind
     benchmark::ClobberMemory();
   }
   using benchmark::Counter;
-  state.counters["tokens/s"] = Counter(static_cast<double>(batch * length), Counter::kIsIterationInvariantRate);
+  state.counters["tokens/s"] =
+      Counter(static_cast<double>(batch * length), Counter::kIsIterationInvariantRate);
   set_flop_counters(state, 3.0 * forward_flops(config, batch, length));
 }
 
-// One forward + backward pass of the cross-entropy: args {batch, completion length, layers, threads}.
+// One forward + backward pass of the cross-entropy: args {batch, completion length, layers,
+// threads}.
 void BM_TrainForwardBackward(benchmark::State& state) {
   const Index batch = state.range(0), length = state.range(1), layers = state.range(2);
   const int threads = static_cast<int>(state.range(3));
@@ -205,9 +214,10 @@ void BM_TrainForwardBackward(benchmark::State& state) {
   TransformerPolicy<float> policy(config, 1);
   set_threads(threads, policy);
   Tape<float> tape;
-  time_training_pass(state, config, batch, length, [&](const auto& seqs, Eigen::VectorXf& gradient) {
-    return policy.cross_entropy(seqs, &gradient, tape);
-  });
+  time_training_pass(state, config, batch, length,
+                     [&](const auto& seqs, Eigen::VectorXf& gradient) {
+                       return policy.cross_entropy(seqs, &gradient, tape);
+                     });
 }
 BENCHMARK(BM_TrainForwardBackward)
     ->ArgNames({"B", "L", "layers", "threads"})
@@ -228,9 +238,10 @@ void BM_TrainDataParallel(benchmark::State& state) {
   const PolicyConfig config = bench_config(layers);
   TransformerPolicy<float> policy(config, 1);
   ShardedTape<float> tapes;
-  time_training_pass(state, config, batch, length, [&](const auto& seqs, Eigen::VectorXf& gradient) {
-    return data_parallel_cross_entropy(policy, std::span(seqs), &gradient, tapes, shards);
-  });
+  time_training_pass(
+      state, config, batch, length, [&](const auto& seqs, Eigen::VectorXf& gradient) {
+        return data_parallel_cross_entropy(policy, std::span(seqs), &gradient, tapes, shards);
+      });
 }
 BENCHMARK(BM_TrainDataParallel)
     ->ArgNames({"B", "L", "layers", "shards"})
@@ -256,7 +267,8 @@ void BM_LogProbsForward(benchmark::State& state) {
     benchmark::ClobberMemory();
   }
   using benchmark::Counter;
-  state.counters["tokens/s"] = Counter(static_cast<double>(batch * length), Counter::kIsIterationInvariantRate);
+  state.counters["tokens/s"] =
+      Counter(static_cast<double>(batch * length), Counter::kIsIterationInvariantRate);
   set_flop_counters(state, forward_flops(config, batch, length));
 }
 BENCHMARK(BM_LogProbsForward)
@@ -274,8 +286,8 @@ void BM_AdamWStep(benchmark::State& state) {
   std::vector<Eigen::VectorXf> pool;
   lrft::core::Rng rng(3);
   for (int i = 0; i < 4; ++i) {
-    pool.push_back(Eigen::VectorXf::NullaryExpr(policy.parameter_count(),
-                                                [&] { return static_cast<float>(rng.normal(0.0, 1e-3)); }));
+    pool.push_back(Eigen::VectorXf::NullaryExpr(
+        policy.parameter_count(), [&] { return static_cast<float>(rng.normal(0.0, 1e-3)); }));
   }
   std::size_t i = 0;
   for (auto _ : state) {
@@ -307,16 +319,20 @@ void BM_SampleGroup(benchmark::State& state) {
   options.max_tokens = length;
   lrft::core::Rng rng(11);
   KvCache<float> cache;
-  (void)sample(policy, std::span<const Prompt<float>>(prompts[0]), options, rng, &cache);  // warm-up
+  (void)sample(policy, std::span<const Prompt<float>>(prompts[0]), options, rng,
+               &cache);  // warm-up
   std::size_t i = 0;
   for (auto _ : state) {
-    auto out = sample(policy, std::span<const Prompt<float>>(prompts[i++ % prompts.size()]), options, rng, &cache);
+    auto out = sample(policy, std::span<const Prompt<float>>(prompts[i++ % prompts.size()]),
+                      options, rng, &cache);
     benchmark::DoNotOptimize(out.data());
     benchmark::ClobberMemory();
   }
   using benchmark::Counter;
-  state.counters["completions/s"] = Counter(static_cast<double>(group), Counter::kIsIterationInvariantRate);
-  state.counters["tokens/s"] = Counter(static_cast<double>(group * length), Counter::kIsIterationInvariantRate);
+  state.counters["completions/s"] =
+      Counter(static_cast<double>(group), Counter::kIsIterationInvariantRate);
+  state.counters["tokens/s"] =
+      Counter(static_cast<double>(group * length), Counter::kIsIterationInvariantRate);
 }
 BENCHMARK(BM_SampleGroup)
     ->ArgNames({"G", "L", "threads"})
@@ -346,17 +362,21 @@ void BM_SampleParallel(benchmark::State& state) {
   options.max_tokens = length;
   lrft::core::Rng rng(11);
   std::vector<KvCache<float>> caches;
-  (void)sample_parallel(policy, std::span<const Prompt<float>>(prompts[0]), options, rng, caches, shards);
+  (void)sample_parallel(policy, std::span<const Prompt<float>>(prompts[0]), options, rng, caches,
+                        shards);
   std::size_t i = 0;
   for (auto _ : state) {
-    auto out = sample_parallel(policy, std::span<const Prompt<float>>(prompts[i++ % prompts.size()]), options,
-                               rng, caches, shards);
+    auto out =
+        sample_parallel(policy, std::span<const Prompt<float>>(prompts[i++ % prompts.size()]),
+                        options, rng, caches, shards);
     benchmark::DoNotOptimize(out.data());
     benchmark::ClobberMemory();
   }
   using benchmark::Counter;
-  state.counters["completions/s"] = Counter(static_cast<double>(group), Counter::kIsIterationInvariantRate);
-  state.counters["tokens/s"] = Counter(static_cast<double>(group * length), Counter::kIsIterationInvariantRate);
+  state.counters["completions/s"] =
+      Counter(static_cast<double>(group), Counter::kIsIterationInvariantRate);
+  state.counters["tokens/s"] =
+      Counter(static_cast<double>(group * length), Counter::kIsIterationInvariantRate);
 }
 BENCHMARK(BM_SampleParallel)
     ->ArgNames({"G", "L", "shards"})
@@ -374,7 +394,8 @@ class OneAtATime {
   void sample(const Prompt& p, double t, lrft::core::Rng& rng, lrft::rl::Completion& out) const {
     inner_.sample(p, t, rng, out);
   }
-  void log_probs(const Prompt& p, lrft::core::TokenSpan ids, double t, std::span<double> logp) const {
+  void log_probs(const Prompt& p, lrft::core::TokenSpan ids, double t,
+                 std::span<double> logp) const {
     inner_.log_probs(p, ids, t, logp);
   }
   void backward(const Prompt& p, lrft::core::TokenSpan ids, double t, std::span<const double> J) {
@@ -397,7 +418,8 @@ struct BelowTargetReward {
     [[nodiscard]] std::vector<double> terms() const { return {total}; }
   };
   static std::vector<std::string_view> term_names() { return {"below"}; }
-  void score_group(const Target& target, std::span<const TokenIds> completions, std::span<Breakdown> out) const {
+  void score_group(const Target& target, std::span<const TokenIds> completions,
+                   std::span<Breakdown> out) const {
     for (std::size_t i = 0; i < completions.size(); ++i) {
       double hits = 0;
       for (auto id : completions[i]) hits += id < target ? 1.0 : 0.0;
@@ -412,13 +434,15 @@ struct BelowTargetReward {
 // 12 word slots): args {batched, B, G, L, shards}; batched 0 is the per-completion path
 // (OneAtATime: its backward is batched over the shards all the same), 1 the rl::BatchPolicy path.
 template <class P>
-void run_grpo_steps(benchmark::State& state, P& policy, const P& reference, Index batch, Index group) {
+void run_grpo_steps(benchmark::State& state, P& policy, const P& reference, Index batch,
+                    Index group) {
   PolicyConfig config = policy_config_of_trainer();
   lrft::core::Rng rng(5);
   std::vector<GrpoPolicy<float>::Prompt> prompts(static_cast<std::size_t>(batch));
   std::vector<lrft::core::TokenId> targets;
   for (auto& p : prompts) {
-    for (Index k = 0; k < config.state_dim; ++k) p.state.push_back(static_cast<float>(rng.normal()));
+    for (Index k = 0; k < config.state_dim; ++k)
+      p.state.push_back(static_cast<float>(rng.normal()));
     for (int w = 0; w < 9; ++w) p.words.push_back(static_cast<std::int32_t>(2 + rng.below(40)));
     targets.push_back(static_cast<lrft::core::TokenId>(rng.below(512)));
   }
@@ -428,14 +452,16 @@ void run_grpo_steps(benchmark::State& state, P& policy, const P& reference, Inde
   options.grpo.kl_coef = 0.001;
   const BelowTargetReward reward;
   for (auto _ : state) {
-    auto stats = lrft::rl::grpo_step(policy, reference, reward, std::span<const GrpoPolicy<float>::Prompt>(prompts),
+    auto stats = lrft::rl::grpo_step(policy, reference, reward,
+                                     std::span<const GrpoPolicy<float>::Prompt>(prompts),
                                      std::span<const lrft::core::TokenId>(targets), rng, options);
     if (!stats) state.SkipWithError(stats.error().message.c_str());
     benchmark::DoNotOptimize(stats);
     benchmark::ClobberMemory();
   }
   using benchmark::Counter;
-  state.counters["completions/s"] = Counter(static_cast<double>(batch * group), Counter::kIsIterationInvariantRate);
+  state.counters["completions/s"] =
+      Counter(static_cast<double>(batch * group), Counter::kIsIterationInvariantRate);
 }
 
 void BM_GrpoStep(benchmark::State& state) {
@@ -493,13 +519,14 @@ void BM_GrpoPolicyCalls(benchmark::State& state) {
   lrft::core::Rng rng(9);
   std::vector<GrpoPolicy<float>::Prompt> prompts(batch);
   for (auto& p : prompts) {
-    for (Index k = 0; k < model.config().state_dim; ++k) p.state.push_back(static_cast<float>(rng.normal()));
+    for (Index k = 0; k < model.config().state_dim; ++k)
+      p.state.push_back(static_cast<float>(rng.normal()));
     for (int w = 0; w < 9; ++w) p.words.push_back(static_cast<std::int32_t>(2 + rng.below(40)));
   }
   std::vector<lrft::rl::Completion> completions(n);
   std::vector<lrft::core::Rng> streams(n);
-  policy.sample_batch(std::span<const GrpoPolicy<float>::Prompt>(prompts), group, 0.8, std::span(streams),
-                      std::span(completions));
+  policy.sample_batch(std::span<const GrpoPolicy<float>::Prompt>(prompts), group, 0.8,
+                      std::span(streams), std::span(completions));
   std::vector<TokenIds> ids(n);
   std::vector<std::vector<double>> storage(n);
   std::vector<std::span<double>> logp(n);
@@ -511,15 +538,18 @@ void BM_GrpoPolicyCalls(benchmark::State& state) {
   for (auto _ : state) {
     for (std::size_t i = 0; i < n; ++i) streams[i] = rng.split(i);
     if (log_probs && batched) {
-      policy.log_probs_batch(std::span<const GrpoPolicy<float>::Prompt>(prompts), group, std::span<const TokenIds>(ids),
-                             0.8, std::span<const std::span<double>>(logp));
+      policy.log_probs_batch(std::span<const GrpoPolicy<float>::Prompt>(prompts), group,
+                             std::span<const TokenIds>(ids), 0.8,
+                             std::span<const std::span<double>>(logp));
     } else if (log_probs) {
-      for (std::size_t i = 0; i < n; ++i) policy.log_probs(prompts[i / group], ids[i], 0.8, logp[i]);
+      for (std::size_t i = 0; i < n; ++i)
+        policy.log_probs(prompts[i / group], ids[i], 0.8, logp[i]);
     } else if (batched) {
-      policy.sample_batch(std::span<const GrpoPolicy<float>::Prompt>(prompts), group, 0.8, std::span(streams),
-                          std::span(completions));
+      policy.sample_batch(std::span<const GrpoPolicy<float>::Prompt>(prompts), group, 0.8,
+                          std::span(streams), std::span(completions));
     } else {
-      for (std::size_t i = 0; i < n; ++i) policy.sample(prompts[i / group], 0.8, streams[i], completions[i]);
+      for (std::size_t i = 0; i < n; ++i)
+        policy.sample(prompts[i / group], 0.8, streams[i], completions[i]);
     }
     (void)rng();
     benchmark::DoNotOptimize(completions.data());
@@ -527,7 +557,8 @@ void BM_GrpoPolicyCalls(benchmark::State& state) {
     benchmark::ClobberMemory();
   }
   using benchmark::Counter;
-  state.counters["completions/s"] = Counter(static_cast<double>(n), Counter::kIsIterationInvariantRate);
+  state.counters["completions/s"] =
+      Counter(static_cast<double>(n), Counter::kIsIterationInvariantRate);
 }
 BENCHMARK(BM_GrpoPolicyCalls)
     ->ArgNames({"log_probs", "batched", "L", "shards"})
@@ -553,9 +584,15 @@ void BM_EigenGemm(benchmark::State& state) {
     benchmark::DoNotOptimize(c.data());
     benchmark::ClobberMemory();
   }
-  set_flop_counters(state, 2.0 * static_cast<double>(n) * static_cast<double>(n) * static_cast<double>(n));
+  set_flop_counters(state,
+                    2.0 * static_cast<double>(n) * static_cast<double>(n) * static_cast<double>(n));
 }
-BENCHMARK(BM_EigenGemm)->ArgNames({"n", "threads"})->Args({512, 1})->Args({512, 2})->Unit(benchmark::kMillisecond)->MeasureProcessCPUTime();
+BENCHMARK(BM_EigenGemm)
+    ->ArgNames({"n", "threads"})
+    ->Args({512, 1})
+    ->Args({512, 2})
+    ->Unit(benchmark::kMillisecond)
+    ->MeasureProcessCPUTime();
 
 #if defined(__AVX512F__)
 // Register-resident 512-bit FMAs on one core: 12 independent accumulators hide the FMA latency,
@@ -565,7 +602,8 @@ void BM_FmaPeak(benchmark::State& state) {
   for (auto _ : state) flops = fma_loop(1000);
   using benchmark::Counter;
   state.counters["GFLOP/s"] = Counter(flops / 1e9, Counter::kIsIterationInvariantRate);
-  state.counters["flops/cycle@2.096GHz"] = Counter(flops / 2.096e9, Counter::kIsIterationInvariantRate);
+  state.counters["flops/cycle@2.096GHz"] =
+      Counter(flops / 2.096e9, Counter::kIsIterationInvariantRate);
 }
 BENCHMARK(BM_FmaPeak);
 #endif

@@ -25,8 +25,10 @@ std::vector<ActionChunk> smooth_chunks(lrft::core::Rng& rng, int count, Index h,
   for (int n = 0; n < count; ++n) {
     ActionChunk c(h, d);
     for (Index j = 0; j < d; ++j) {
-      const double a = rng.uniform(-0.8, 0.8), b = rng.uniform(-0.5, 0.5), w = rng.uniform(0.5, 3.0);
-      for (Index t = 0; t < h; ++t) c(t, j) = std::clamp(a + b * std::sin(w * static_cast<double>(t) / 10.0), -1.0, 1.0);
+      const double a = rng.uniform(-0.8, 0.8), b = rng.uniform(-0.5, 0.5),
+                   w = rng.uniform(0.5, 3.0);
+      for (Index t = 0; t < h; ++t)
+        c(t, j) = std::clamp(a + b * std::sin(w * static_cast<double>(t) / 10.0), -1.0, 1.0);
     }
     chunks.push_back(c);
   }
@@ -35,8 +37,8 @@ std::vector<ActionChunk> smooth_chunks(lrft::core::Rng& rng, int count, Index h,
 
 struct Fixture {
   FastTokenizer tokenizer;
-  std::vector<Reward::Target> targets;       // one per prompt
-  std::vector<TokenIds> completions;         // 8 per prompt: the target's chunk, perturbed
+  std::vector<Reward::Target> targets;  // one per prompt
+  std::vector<TokenIds> completions;    // 8 per prompt: the target's chunk, perturbed
 };
 
 const Fixture& fixture() {
@@ -52,7 +54,8 @@ const Fixture& fixture() {
       out.targets.push_back(reward.make_target(*out.tokenizer.encode(chunk), chunk));
       for (int g = 0; g < 8; ++g) {
         ActionChunk noisy = chunk;
-        for (Index k = 0; k < noisy.size(); ++k) noisy(k) = std::clamp(noisy(k) + rng.normal(0.0, 0.05 * g), -1.0, 1.0);
+        for (Index k = 0; k < noisy.size(); ++k)
+          noisy(k) = std::clamp(noisy(k) + rng.normal(0.0, 0.05 * g), -1.0, 1.0);
         out.completions.push_back(*out.tokenizer.encode(noisy));
       }
     }
@@ -82,7 +85,8 @@ void BM_FastDecodeOnly(benchmark::State& state) {
   ActionChunk out(10, 7);
   std::size_t i = 0;
   for (auto _ : state) {
-    auto r = f.tokenizer.decode_into(f.completions[i++ % f.completions.size()], {10, 7}, out, scratch);
+    auto r =
+        f.tokenizer.decode_into(f.completions[i++ % f.completions.size()], {10, 7}, out, scratch);
     benchmark::DoNotOptimize(r);
     benchmark::DoNotOptimize(out.data());
   }

@@ -23,9 +23,11 @@ std::vector<Batch> make_pool(Index n, Index t, int count) {
   lrft::core::Rng rng(7);
   std::vector<Batch> pool;
   for (int p = 0; p < count; ++p) {
-    Batch b{Matrix(n, t), Matrix(n, t), Matrix(n, t), Matrix::Zero(n, t), std::vector<double>(static_cast<std::size_t>(n))};
+    Batch b{Matrix(n, t), Matrix(n, t), Matrix(n, t), Matrix::Zero(n, t),
+            std::vector<double>(static_cast<std::size_t>(n))};
     for (Index i = 0; i < n; ++i) {
-      const Index len = t / 2 + static_cast<Index>(rng.below(static_cast<std::uint64_t>(t / 2 + 1)));
+      const Index len =
+          t / 2 + static_cast<Index>(rng.below(static_cast<std::uint64_t>(t / 2 + 1)));
       for (Index k = 0; k < t; ++k) {
         b.old_logp(i, k) = -rng.uniform(0.05, 4.0);
         b.logp(i, k) = b.old_logp(i, k) + rng.normal(0.0, 0.2);
@@ -54,8 +56,9 @@ void BM_GrpoLossAndGradient(benchmark::State& state) {
   std::size_t i = 0;
   for (auto _ : state) {
     const auto& b = pool[i++ % pool.size()];
-    auto r = lrft::rl::grpo_loss(lrft::rl::GrpoBatch<double>{b.logp, b.old_logp, b.ref_logp, b.mask, b.advantages},
-                                 options, grad);
+    auto r = lrft::rl::grpo_loss(
+        lrft::rl::GrpoBatch<double>{b.logp, b.old_logp, b.ref_logp, b.mask, b.advantages}, options,
+        grad);
     benchmark::DoNotOptimize(r);
     benchmark::DoNotOptimize(grad.data());
     benchmark::ClobberMemory();
@@ -75,8 +78,8 @@ void BM_GrpoLossOnly(benchmark::State& state) {
   std::size_t i = 0;
   for (auto _ : state) {
     const auto& b = pool[i++ % pool.size()];
-    auto r = lrft::rl::grpo_loss(lrft::rl::GrpoBatch<double>{b.logp, b.old_logp, b.ref_logp, b.mask, b.advantages},
-                                 options);
+    auto r = lrft::rl::grpo_loss(
+        lrft::rl::GrpoBatch<double>{b.logp, b.old_logp, b.ref_logp, b.mask, b.advantages}, options);
     benchmark::DoNotOptimize(r);
   }
   set_counters(state, n, t);

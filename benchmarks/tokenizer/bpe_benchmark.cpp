@@ -61,7 +61,9 @@ BpeTrainerOptions fast_options() {
 const BpeTokenizer& tokenizer_for(int length) {
   static std::map<int, std::unique_ptr<BpeTokenizer>> cache;
   auto& slot = cache[length];
-  if (!slot) slot = std::make_unique<BpeTokenizer>(lrft::tokenizer::train_bpe(fast_like_corpus(2000, length, 1), fast_options()));
+  if (!slot)
+    slot = std::make_unique<BpeTokenizer>(
+        lrft::tokenizer::train_bpe(fast_like_corpus(2000, length, 1), fast_options()));
   return *slot;
 }
 
@@ -114,7 +116,11 @@ void BM_BpeLongWordNonMonotone(benchmark::State& state) {
   }
   state.SetItemsProcessed(state.iterations() * length);
 }
-BENCHMARK(BM_BpeLongWordNonMonotone)->Arg(1000)->Arg(10000)->Arg(100000)->Unit(benchmark::kMicrosecond);
+BENCHMARK(BM_BpeLongWordNonMonotone)
+    ->Arg(1000)
+    ->Arg(10000)
+    ->Arg(100000)
+    ->Unit(benchmark::kMicrosecond);
 
 void BM_BpeDecode(benchmark::State& state) {
   const int length = static_cast<int>(state.range(0) * state.range(1));

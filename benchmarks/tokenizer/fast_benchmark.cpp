@@ -10,9 +10,9 @@
 #include <algorithm>
 #include <cstdlib>
 #include <filesystem>
+#include <map>
 #include <optional>
 #include <string>
-#include <map>
 #include <utility>
 #include <vector>
 
@@ -46,10 +46,12 @@ const Fixture& fixture(long h, long d) {
   auto it = cache.find({h, d});
   if (it == cache.end()) {
     auto chunks = walks(2000, h, d, 7);
-    auto tok = lrft::tokenizer::FastTokenizer::fit(chunks, lrft::tokenizer::FastFitOptions{.vocab_size = 2048});
+    auto tok = lrft::tokenizer::FastTokenizer::fit(
+        chunks, lrft::tokenizer::FastFitOptions{.vocab_size = 2048});
     std::vector<lrft::core::TokenIds> ids;
     for (const auto& c : chunks) ids.push_back(*tok.encode(c));
-    it = cache.emplace(std::pair{h, d}, Fixture{std::move(chunks), std::move(tok), std::move(ids)}).first;
+    it = cache.emplace(std::pair{h, d}, Fixture{std::move(chunks), std::move(tok), std::move(ids)})
+             .first;
   }
   return it->second;
 }
@@ -60,7 +62,8 @@ void BM_FastEncode(benchmark::State& state) {
   lrft::core::TokenIds ids;
   std::size_t i = 0;
   for (auto _ : state) {
-    if (i % f.chunks.size() == 0) scratch.bpe.clear_cache();  // each pass starts cold (see BM_BpeEncode)
+    if (i % f.chunks.size() == 0)
+      scratch.bpe.clear_cache();  // each pass starts cold (see BM_BpeEncode)
     const auto r = f.tok.encode_into(f.chunks[i++ % f.chunks.size()], ids, scratch);
     benchmark::DoNotOptimize(r);
     benchmark::DoNotOptimize(ids.data());
@@ -133,7 +136,10 @@ const CompareData& compare_data() {
     for (std::size_t i = 0; i < n; ++i) {
       lrft::core::ActionChunk c(h, dim);
       for (long t = 0; t < h; ++t) {
-        for (long j = 0; j < dim; ++j) c(t, j) = array.data[(i * static_cast<std::size_t>(h) + static_cast<std::size_t>(t)) * static_cast<std::size_t>(dim) + static_cast<std::size_t>(j)];
+        for (long j = 0; j < dim; ++j)
+          c(t, j) = array.data[(i * static_cast<std::size_t>(h) + static_cast<std::size_t>(t)) *
+                                   static_cast<std::size_t>(dim) +
+                               static_cast<std::size_t>(j)];
       }
       d.chunks.push_back(c);
     }
@@ -183,7 +189,8 @@ void BM_CompareTrainDefaults(benchmark::State& state) {
     auto bpe = lrft::tokenizer::train_bpe(d.strings, lrft::tokenizer::BpeTrainerOptions{});
     benchmark::DoNotOptimize(bpe.vocab_size());
   }
-  state.SetItemsProcessed(static_cast<std::int64_t>(state.iterations() * static_cast<std::int64_t>(d.strings.size())));
+  state.SetItemsProcessed(
+      static_cast<std::int64_t>(state.iterations() * static_cast<std::int64_t>(d.strings.size())));
 }
 
 // Fits FAST (UniversalActionProcessor.fit's options) on train_chunks.npy and saves it to
@@ -196,24 +203,31 @@ void BM_CompareFit(benchmark::State& state) {
   const auto dim = static_cast<long>(array.shape.at(2));
   std::vector<lrft::core::ActionChunk> chunks;
   for (std::size_t i = 0; i < n; ++i) {
-    chunks.push_back(Eigen::Map<const Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>>(
-        array.data.data() + i * static_cast<std::size_t>(h * dim), h, dim));
+    chunks.push_back(
+        Eigen::Map<const Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>>(
+            array.data.data() + i * static_cast<std::size_t>(h * dim), h, dim));
   }
   std::optional<lrft::tokenizer::FastTokenizer> tok;
   for (auto _ : state) {
-    tok = lrft::tokenizer::FastTokenizer::fit(chunks, lrft::tokenizer::FastFitOptions{.threads = 1});
+    tok =
+        lrft::tokenizer::FastTokenizer::fit(chunks, lrft::tokenizer::FastFitOptions{.threads = 1});
     benchmark::DoNotOptimize(tok->vocab_size());
   }
   tok->save(dir / "lrft_tok");
-  state.SetItemsProcessed(static_cast<std::int64_t>(state.iterations() * static_cast<std::int64_t>(n)));
+  state.SetItemsProcessed(
+      static_cast<std::int64_t>(state.iterations() * static_cast<std::int64_t>(n)));
 }
 
 [[maybe_unused]] const bool compare_registered = [] {
   if (std::getenv("LRFT_COMPARE_DIR") == nullptr) return false;
-  benchmark::RegisterBenchmark("BM_CompareFit", BM_CompareFit)->Unit(benchmark::kMillisecond)->Iterations(1);
+  benchmark::RegisterBenchmark("BM_CompareFit", BM_CompareFit)
+      ->Unit(benchmark::kMillisecond)
+      ->Iterations(1);
   benchmark::RegisterBenchmark("BM_CompareEncode", BM_CompareEncode);
   benchmark::RegisterBenchmark("BM_CompareDecode", BM_CompareDecode);
-  benchmark::RegisterBenchmark("BM_CompareTrainDefaults", BM_CompareTrainDefaults)->Unit(benchmark::kMillisecond)->Iterations(3);
+  benchmark::RegisterBenchmark("BM_CompareTrainDefaults", BM_CompareTrainDefaults)
+      ->Unit(benchmark::kMillisecond)
+      ->Iterations(3);
   return true;
 }();
 

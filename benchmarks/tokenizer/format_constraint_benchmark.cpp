@@ -53,7 +53,8 @@ const ConstraintFixture& constraint_fixture(long vocab, long h) {
         chunks, lrft::tokenizer::FastFitOptions{.vocab_size = static_cast<std::size_t>(vocab)});
     std::vector<lrft::core::TokenIds> ids;
     for (std::size_t i = 0; i < 256; ++i) ids.push_back(*tok.encode(chunks[i]));
-    it = cache.emplace(std::pair{vocab, h}, ConstraintFixture{std::move(tok), std::move(ids)}).first;
+    it =
+        cache.emplace(std::pair{vocab, h}, ConstraintFixture{std::move(tok), std::move(ids)}).first;
   }
   return it->second;
 }
@@ -88,8 +89,9 @@ void BM_FormatConstraintStep(benchmark::State& state) {
     tokens += static_cast<std::int64_t>(ids.size()) + 1;
   }
   state.SetItemsProcessed(tokens);
-  state.counters["ns/token"] = benchmark::Counter(static_cast<double>(tokens) * 1e-9,
-                                                  benchmark::Counter::kIsRate | benchmark::Counter::kInvert);
+  state.counters["ns/token"] =
+      benchmark::Counter(static_cast<double>(tokens) * 1e-9,
+                         benchmark::Counter::kIsRate | benchmark::Counter::kInvert);
 }
 BENCHMARK(BM_FormatConstraintStep)
     ->ArgNames({"V", "H", "query"})

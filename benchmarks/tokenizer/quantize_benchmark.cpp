@@ -55,7 +55,8 @@ void BM_Dequantize(benchmark::State& state) {
   std::vector<char32_t> codes;
   std::size_t i = 0;
   for (auto _ : state) {
-    const auto r = lrft::tokenizer::decode_utf8(texts[i++ % texts.size()], lrft::tokenizer::Utf8Errors::reject, codes);
+    const auto r = lrft::tokenizer::decode_utf8(texts[i++ % texts.size()],
+                                                lrft::tokenizer::Utf8Errors::reject, codes);
     lrft::tokenizer::dequantize<double>(codes, -354, scale, coeff);
     benchmark::DoNotOptimize(r);
     benchmark::DoNotOptimize(coeff.data());

@@ -32,7 +32,8 @@ std::vector<ActionChunk> make_chunks(std::size_t n, Index h, Index dim, std::uin
       const double frequency = 0.1 + 0.15 * static_cast<double>(d);
       const double noise = 0.01 * static_cast<double>(d * d);
       for (Index t = 0; t < h; ++t) {
-        c(t, d) = amplitude * std::sin(frequency * static_cast<double>(t) + phase) + noise * rng.normal();
+        c(t, d) =
+            amplitude * std::sin(frequency * static_cast<double>(t) + phase) + noise * rng.normal();
       }
     }
     for (Index t = 0; t < h; ++t) c(t, dim - 1) = t >= close_at ? 1.0 : -1.0;
@@ -42,7 +43,8 @@ std::vector<ActionChunk> make_chunks(std::size_t n, Index h, Index dim, std::uin
 }
 
 const std::vector<std::vector<ActionChunk>>& pool() {
-  static const std::vector<std::vector<ActionChunk>> sets = {make_chunks(10000, 10, 7, 1), make_chunks(10000, 10, 7, 2)};
+  static const std::vector<std::vector<ActionChunk>> sets = {make_chunks(10000, 10, 7, 1),
+                                                             make_chunks(10000, 10, 7, 2)};
   return sets;
 }
 
@@ -79,6 +81,9 @@ void BM_TuneFastTokenizer(benchmark::State& state) {
   state.SetItemsProcessed(static_cast<std::int64_t>(state.iterations()) * 10000);
   state.SetLabel("items = chunks");
 }
-BENCHMARK(BM_TuneFastTokenizer)->Unit(benchmark::kMillisecond)->Iterations(2)->MeasureProcessCPUTime();
+BENCHMARK(BM_TuneFastTokenizer)
+    ->Unit(benchmark::kMillisecond)
+    ->Iterations(2)
+    ->MeasureProcessCPUTime();
 
 }  // namespace

@@ -56,9 +56,13 @@ class Args {
   }
 
   /// Whether flag --name was given.
-  [[nodiscard]] bool flag(std::string_view name) const { return flags_.count(std::string(name)) != 0; }
+  [[nodiscard]] bool flag(std::string_view name) const {
+    return flags_.count(std::string(name)) != 0;
+  }
   /// Whether option --name was given.
-  [[nodiscard]] bool has(std::string_view name) const { return values_.count(std::string(name)) != 0; }
+  [[nodiscard]] bool has(std::string_view name) const {
+    return values_.count(std::string(name)) != 0;
+  }
 
   /// The value of a required option.
   [[nodiscard]] std::string required(std::string_view name) const {
@@ -94,7 +98,8 @@ class Args {
     double value = 0;
     const auto [end, ec] = std::from_chars(text.data(), text.data() + text.size(), value);
     if (ec != std::errc() || end != text.data() + text.size() || !std::isfinite(value)) {
-      throw UsageError("--" + std::string(name) + ": not a finite number: '" + std::string(text) + "'");
+      throw UsageError("--" + std::string(name) + ": not a finite number: '" + std::string(text) +
+                       "'");
     }
     return value;
   }

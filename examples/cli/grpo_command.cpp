@@ -1,4 +1,5 @@
-// `lrft grpo`: GRPO advantages, loss and d loss / d logp of a batch (TRL / verl math); the logic is in reward_commands.hpp.
+// `lrft grpo`: GRPO advantages, loss and d loss / d logp of a batch (TRL / verl math); the logic is
+// in reward_commands.hpp.
 
 #include "cli/command.hpp"
 #include "cli/reward_commands.hpp"
@@ -6,7 +7,8 @@
 namespace lrft::cli {
 namespace {
 
-const Registration grpo_registration{{"grpo", "GRPO advantages, loss and d loss / d logp of a batch (TRL / verl math)", run_grpo}};
+const Registration grpo_registration{
+    {"grpo", "GRPO advantages, loss and d loss / d logp of a batch (TRL / verl math)", run_grpo}};
 
 }  // namespace
 }  // namespace lrft::cli

@@ -29,8 +29,10 @@ class LineError : public std::runtime_error {
 };
 
 /// An H x D chunk from a JSON array of H rows of D finite numbers; `where` names the input.
-inline core::ActionChunk chunk_from_json_array(const nlohmann::json& rows, const std::string& where) {
-  if (!rows.is_array() || rows.empty()) throw std::runtime_error(where + ": expected a non-empty array of rows");
+inline core::ActionChunk chunk_from_json_array(const nlohmann::json& rows,
+                                               const std::string& where) {
+  if (!rows.is_array() || rows.empty())
+    throw std::runtime_error(where + ": expected a non-empty array of rows");
   const auto h = static_cast<core::Index>(rows.size());
   if (!rows[0].is_array() || rows[0].empty()) {
     throw std::runtime_error(where + ": row 0 is not a non-empty array of numbers");
@@ -88,7 +90,8 @@ inline std::vector<core::ActionChunk> read_action_chunks(const std::filesystem::
   if (path.extension() == ".npy") {
     const auto array = core::read_npy(path);
     if (array.dtype != "<f4" && array.dtype != "<f8") {
-      throw core::FileError(path.string(), "descr", "expected float32 or float64, got " + array.dtype);
+      throw core::FileError(path.string(), "descr",
+                            "expected float32 or float64, got " + array.dtype);
     }
     if (array.shape.size() != 3 && array.shape.size() != 2) {
       throw core::FileError(path.string(), "shape", "expected N x H x D (or N x D)");
@@ -96,7 +99,8 @@ inline std::vector<core::ActionChunk> read_action_chunks(const std::filesystem::
     const std::size_t n = array.shape[0];
     const std::size_t h = array.shape.size() == 3 ? array.shape[1] : 1;
     const std::size_t d = array.shape.back();
-    if (n == 0 || h == 0 || d == 0) throw core::FileError(path.string(), "shape", "has a zero extent");
+    if (n == 0 || h == 0 || d == 0)
+      throw core::FileError(path.string(), "shape", "has a zero extent");
     chunks.reserve(n);
     for (std::size_t i = 0; i < n; ++i) {
       core::ActionChunk chunk(static_cast<core::Index>(h), static_cast<core::Index>(d));
@@ -129,7 +133,8 @@ inline std::vector<core::ActionChunk> read_action_chunks(const std::filesystem::
     } catch (const std::exception& e) {
       throw core::FileError(path.string(), "", e.what());
     }
-    if (chunks.back().rows() != chunks.front().rows() || chunks.back().cols() != chunks.front().cols()) {
+    if (chunks.back().rows() != chunks.front().rows() ||
+        chunks.back().cols() != chunks.front().cols()) {
       throw core::FileError(path.string(), "",
                             "line " + std::to_string(number) + ": chunk shape differs from line 1");
     }

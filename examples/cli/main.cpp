@@ -19,8 +19,9 @@ void print_help(std::ostream& out) {
       << ": reinforcement fine-tuning of VLA policies (LifeLong-RFT)\n\n"
          "usage: lrft <command> [options]\n\ncommands:\n";
   for (const auto& command : lrft::cli::registry()) {
-    out << "  " << command.name << std::string(12 - std::min<std::size_t>(command.name.size(), 11), ' ')
-        << command.summary << "\n";
+    out << "  " << command.name
+        << std::string(12 - std::min<std::size_t>(command.name.size(), 11), ' ') << command.summary
+        << "\n";
   }
   out << "\n`lrft <command> --help` describes a command's options.\n";
 }

@@ -40,13 +40,15 @@ inline std::set<std::string, std::less<>> scale_tuning_valued_options() {
 }
 
 /// The flags of scale tuning.
-inline std::set<std::string, std::less<>> scale_tuning_flag_options() { return {"tune-scales", "compare-scalar"}; }
+inline std::set<std::string, std::less<>> scale_tuning_flag_options() {
+  return {"tune-scales", "compare-scalar"};
+}
 
 /// The scale-tuning options of `lrft fit`, parsed.
 struct ScaleTuningOptions {
-  bool tune = false;                    ///< --tune-scales.
-  bool compare_scalar = false;          ///< --compare-scalar.
-  tokenizer::ScaleFitOptions fit;       ///< The target and the state dimensions.
+  bool tune = false;               ///< --tune-scales.
+  bool compare_scalar = false;     ///< --compare-scalar.
+  tokenizer::ScaleFitOptions fit;  ///< The target and the state dimensions.
 };
 
 /// Parses the scale-tuning options; throws UsageError when they are inconsistent (a target
@@ -58,7 +60,9 @@ inline ScaleTuningOptions parse_scale_tuning_options(const Args& args) {
   const bool any = args.has("max-error") || args.has("token-budget") || args.has("error-metric") ||
                    args.has("state-dims") || args.has("state-threshold") || o.compare_scalar;
   if (!o.tune) {
-    if (any) throw UsageError("--max-error, --token-budget, --state-dims and --compare-scalar need --tune-scales");
+    if (any)
+      throw UsageError(
+          "--max-error, --token-budget, --state-dims and --compare-scalar need --tune-scales");
     return o;
   }
   if (args.has("scale")) throw UsageError("--scale and --tune-scales exclude each other");
@@ -110,7 +114,8 @@ inline tokenizer::TunedTokenizer tune_or_throw(std::span<const core::ActionChunk
                                                const tokenizer::FastFitOptions& base) {
   auto tuned = tokenizer::tune_fast_tokenizer(chunks, options, base);
   if (!tuned) {
-    throw std::runtime_error("cannot tune scales (" + std::string(core::to_string(tuned.error().code)) +
+    throw std::runtime_error("cannot tune scales (" +
+                             std::string(core::to_string(tuned.error().code)) +
                              "): " + tuned.error().message);
   }
   return std::move(*tuned);
@@ -120,8 +125,8 @@ inline tokenizer::TunedTokenizer tune_or_throw(std::span<const core::ActionChunk
 
 /// Prints the report of one tuning: per dimension the scale, RMSE and max error (and state
 /// flips), mean tokens per chunk and time.
-inline void print_scale_report(const tokenizer::TunedTokenizer& tuned, const tokenizer::ScaleFitOptions& options,
-                               std::ostream& out) {
+inline void print_scale_report(const tokenizer::TunedTokenizer& tuned,
+                               const tokenizer::ScaleFitOptions& options, std::ostream& out) {
   using detail::fixed;
   using detail::padded;
   const auto& fit = tuned.fit;
@@ -129,14 +134,15 @@ inline void print_scale_report(const tokenizer::TunedTokenizer& tuned, const tok
   if (options.token_budget) {
     out << "budget " << fixed(*options.token_budget, 2) << " tokens per chunk";
   } else {
-    out << "max " << (options.metric == tokenizer::ErrorMetric::rmse ? "RMSE" : "absolute error") << " per dimension";
+    out << "max " << (options.metric == tokenizer::ErrorMetric::rmse ? "RMSE" : "absolute error")
+        << " per dimension";
   }
   if (!options.state_dims.empty()) out << "; state threshold " << options.state_threshold;
   out << ")\n  dim       scale       rmse    max_abs   target\n";
   for (std::size_t d = 0; d < fit.dims.size(); ++d) {
     const auto& f = fit.dims[d];
-    out << padded(std::to_string(d), 5) << padded(fixed(f.scale, 4), 12) << padded(fixed(f.error.rmse, 5), 11)
-        << padded(fixed(f.error.max_abs, 5), 11) << "   ";
+    out << padded(std::to_string(d), 5) << padded(fixed(f.scale, 4), 12)
+        << padded(fixed(f.error.rmse, 5), 11) << padded(fixed(f.error.max_abs, 5), 11) << "   ";
     if (f.state) {
       out << "state, " << f.error.state_mismatches << " flips";
     } else if (f.target > 0.0) {
@@ -147,10 +153,10 @@ inline void print_scale_report(const tokenizer::TunedTokenizer& tuned, const tok
     out << "\n";
   }
   for (const auto& note : fit.notes) out << "  note: " << note << "\n";
-  out << "mean tokens / chunk:  " << fixed(fit.mean_tokens, 3) << "  (model: " << fixed(fit.model_bits, 1)
-      << " bits / chunk)\n"
-      << "tuning time:          " << fixed(fit.seconds, 3) << " s (" << fit.solver_runs << " Ceres solves, "
-      << fit.token_evaluations << " BPE fits)\n";
+  out << "mean tokens / chunk:  " << fixed(fit.mean_tokens, 3)
+      << "  (model: " << fixed(fit.model_bits, 1) << " bits / chunk)\n"
+      << "tuning time:          " << fixed(fit.seconds, 3) << " s (" << fit.solver_runs
+      << " Ceres solves, " << fit.token_evaluations << " BPE fits)\n";
 }
 
 /// `lrft fit --tune-scales`: tunes scales on `chunks` with FastFitOptions `base` (its scale is
@@ -158,7 +164,8 @@ inline void print_scale_report(const tokenizer::TunedTokenizer& tuned, const tok
 /// and returns the tokenizer to save. Throws std::runtime_error when the target is unreachable.
 inline tokenizer::FastTokenizer tune_scales_for_fit(const ScaleTuningOptions& options,
                                                     std::span<const core::ActionChunk> chunks,
-                                                    const tokenizer::FastFitOptions& base, std::ostream& out) {
+                                                    const tokenizer::FastFitOptions& base,
+                                                    std::ostream& out) {
   using detail::fixed;
   using detail::padded;
   auto tuned = detail::tune_or_throw(chunks, options.fit, base);
@@ -168,8 +175,8 @@ inline tokenizer::FastTokenizer tune_scales_for_fit(const ScaleTuningOptions& op
   auto scalar_options = base;
   scalar_options.scale = {10.0};
   const auto scalar = tokenizer::FastTokenizer::fit(chunks, scalar_options);
-  const auto scalar_measured =
-      tokenizer::measure_tokenizer(scalar, chunks, options.fit.state_dims, options.fit.state_threshold, base.threads);
+  const auto scalar_measured = tokenizer::measure_tokenizer(
+      scalar, chunks, options.fit.state_dims, options.fit.state_threshold, base.threads);
   out << "\ncompared with scale 10 on the same chunks\n"
       << "  dim   rmse (10)  max_abs (10)      tuned scale       rmse    max_abs\n";
   double largest = 0.0;
@@ -177,9 +184,12 @@ inline tokenizer::FastTokenizer tune_scales_for_fit(const ScaleTuningOptions& op
   for (std::size_t d = 0; d < tuned.fit.dims.size(); ++d) {
     const auto& s = scalar_measured.dims[d];
     const auto& f = tuned.fit.dims[d];
-    out << padded(std::to_string(d), 5) << padded(fixed(s.rmse, 5), 12) << padded(fixed(s.max_abs, 5), 14)
-        << padded(fixed(f.scale, 4), 17) << padded(fixed(f.error.rmse, 5), 11) << padded(fixed(f.error.max_abs, 5), 11);
-    if (f.state) out << "   state flips: " << s.state_mismatches << " (10), " << f.error.state_mismatches << " (tuned)";
+    out << padded(std::to_string(d), 5) << padded(fixed(s.rmse, 5), 12)
+        << padded(fixed(s.max_abs, 5), 14) << padded(fixed(f.scale, 4), 17)
+        << padded(fixed(f.error.rmse, 5), 11) << padded(fixed(f.error.max_abs, 5), 11);
+    if (f.state)
+      out << "   state flips: " << s.state_mismatches << " (10), " << f.error.state_mismatches
+          << " (tuned)";
     out << "\n";
     if (!f.state && s.rmse > largest) {
       largest = s.rmse;
@@ -187,23 +197,24 @@ inline tokenizer::FastTokenizer tune_scales_for_fit(const ScaleTuningOptions& op
     }
   }
   const auto change = [](double tuned_tokens, double scalar_tokens) {
-    return (tuned_tokens <= scalar_tokens ? "" : "+") + fixed(100.0 * (tuned_tokens / scalar_tokens - 1.0), 1) + "%";
+    return (tuned_tokens <= scalar_tokens ? "" : "+") +
+           fixed(100.0 * (tuned_tokens / scalar_tokens - 1.0), 1) + "%";
   };
   out << "mean tokens / chunk:  " << fixed(scalar_measured.mean_tokens, 3) << " (10), "
-      << fixed(tuned.fit.mean_tokens, 3) << " (tuned, " << change(tuned.fit.mean_tokens, scalar_measured.mean_tokens)
-      << ")\n";
+      << fixed(tuned.fit.mean_tokens, 3) << " (tuned, "
+      << change(tuned.fit.mean_tokens, scalar_measured.mean_tokens) << ")\n";
   if (largest > 0.0) {
     auto at_scalar = options.fit;
     at_scalar.token_budget.reset();
     at_scalar.metric = tokenizer::ErrorMetric::rmse;
     at_scalar.max_error = {largest};
     const auto same_error = detail::tune_or_throw(chunks, at_scalar, base);
-    out << "at scale 10's largest per-dimension RMSE, " << fixed(largest, 5) << " (dimension " << largest_dim
-        << "), for every dimension";
+    out << "at scale 10's largest per-dimension RMSE, " << fixed(largest, 5) << " (dimension "
+        << largest_dim << "), for every dimension";
     if (!at_scalar.state_dims.empty()) out << " but the state dimensions";
-    out << ": tuned scales need " << fixed(same_error.fit.mean_tokens, 3) << " tokens per chunk against "
-        << fixed(scalar_measured.mean_tokens, 3) << " (" << change(same_error.fit.mean_tokens, scalar_measured.mean_tokens)
-        << ")\n";
+    out << ": tuned scales need " << fixed(same_error.fit.mean_tokens, 3)
+        << " tokens per chunk against " << fixed(scalar_measured.mean_tokens, 3) << " ("
+        << change(same_error.fit.mean_tokens, scalar_measured.mean_tokens) << ")\n";
   }
   return std::move(tuned.tokenizer);
 }

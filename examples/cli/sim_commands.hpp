@@ -23,13 +23,15 @@ namespace lrft::cli {
 inline constexpr std::string_view kSimUsage =
     "usage: lrft sim fk --robot R --joints q1,q2,...\n"
     "       lrft sim tasks\n"
-    "       lrft sim demos --task NAME --episodes N --seed S --out FILE.jsonl [--npy] [--horizon H]\n"
+    "       lrft sim demos --task NAME --episodes N --seed S --out FILE.jsonl [--npy] [--horizon "
+    "H]\n"
     "                      [--noise X]\n"
     "       lrft sim render --task NAME --seed S --out FILE.svg|FILE.png\n"
     "\n"
     "Robots: widowx250, google_robot, franka_panda. fk takes the arm joints in chain order (base\n"
     "to tool) and prints the tool pose in the base frame as JSON\n"
-    "{\"position\": [x, y, z], \"rotation\": [[...], [...], [...]]}. demos runs the scripted expert\n"
+    "{\"position\": [x, y, z], \"rotation\": [[...], [...], [...]]}. demos runs the scripted "
+    "expert\n"
     "on seeds S, S+1, ... and writes one JSON line per episode (task, seed, instruction,\n"
     "observations, actions raw and normalized, success); with --npy also FILE.npy, the normalized\n"
     "action chunks (every window of H steps, default 5) as an N x H x 7 array for `lrft fit`.\n"
@@ -50,7 +52,8 @@ inline int sim_fk(std::span<const std::string> argv, Io io) {
   nlohmann::json out;
   out["position"] = {pose.translation.x(), pose.translation.y(), pose.translation.z()};
   out["rotation"] = nlohmann::json::array();
-  for (int r = 0; r < 3; ++r) out["rotation"].push_back({pose.rotation(r, 0), pose.rotation(r, 1), pose.rotation(r, 2)});
+  for (int r = 0; r < 3; ++r)
+    out["rotation"].push_back({pose.rotation(r, 0), pose.rotation(r, 1), pose.rotation(r, 2)});
   io.out << out.dump() << "\n";
   return 0;
 }
@@ -84,7 +87,8 @@ inline std::uint64_t seed_arg(const Args& args) {
   return static_cast<std::uint64_t>(seed);
 }
 // Runs the expert on one episode; fills the JSON record when `record` is not null.
-inline void run_expert_episode(sim::Env& env, std::uint64_t seed, double noise, nlohmann::json* record,
+inline void run_expert_episode(sim::Env& env, std::uint64_t seed, double noise,
+                               nlohmann::json* record,
                                std::vector<std::array<double, 7>>* normalized) {
   env.reset(seed);
   const sim::Expert expert({noise});
@@ -102,14 +106,14 @@ inline void run_expert_episode(sim::Env& env, std::uint64_t seed, double noise, 
     }
     if (normalized != nullptr) normalized->push_back(scaled);
     const auto step = env.step(action);
-    if (!step) throw std::runtime_error("simulator rejected an expert action: " + step.error().message);
+    if (!step)
+      throw std::runtime_error("simulator rejected an expert action: " + step.error().message);
   }
   if (record != nullptr) {
-    *record = {{"task", env.task().name},         {"seed", seed},
-               {"robot", env.robot().name()},     {"instruction", env.instruction()},
-               {"steps", env.steps()},            {"success", env.success()},
-               {"observations", observations},    {"actions", raw},
-               {"actions_normalized", norm}};
+    *record = {
+        {"task", env.task().name},          {"seed", seed},         {"robot", env.robot().name()},
+        {"instruction", env.instruction()}, {"steps", env.steps()}, {"success", env.success()},
+        {"observations", observations},     {"actions", raw},       {"actions_normalized", norm}};
   }
 }
 }  // namespace detail
@@ -135,22 +139,26 @@ inline int sim_demos(std::span<const std::string> argv, Io io) {
   for (long long e = 0; e < episodes; ++e) {
     nlohmann::json record;
     std::vector<std::array<double, 7>> normalized;
-    detail::run_expert_episode(env, seed + static_cast<std::uint64_t>(e), noise, &record, &normalized);
+    detail::run_expert_episode(env, seed + static_cast<std::uint64_t>(e), noise, &record,
+                               &normalized);
     solved += record["success"].get<bool>() ? 1 : 0;
     file << record.dump() << "\n";
     const auto h = static_cast<std::size_t>(horizon);
     for (std::size_t t = 0; t + h <= normalized.size(); ++t) {
-      for (std::size_t k = 0; k < h; ++k) chunks.insert(chunks.end(), normalized[t + k].begin(), normalized[t + k].end());
+      for (std::size_t k = 0; k < h; ++k)
+        chunks.insert(chunks.end(), normalized[t + k].begin(), normalized[t + k].end());
       ++chunk_count;
     }
   }
   file.close();
   if (!file) throw core::FileError(out.string(), "", "write failed");
-  nlohmann::json summary = {{"task", task.name}, {"episodes", episodes}, {"success", solved}, {"out", out.string()}};
+  nlohmann::json summary = {
+      {"task", task.name}, {"episodes", episodes}, {"success", solved}, {"out", out.string()}};
   if (args.flag("npy")) {
     std::filesystem::path npy = out;
     npy.replace_extension(".npy");
-    if (chunk_count == 0) throw std::runtime_error("no episode is as long as --horizon; no chunks to write");
+    if (chunk_count == 0)
+      throw std::runtime_error("no episode is as long as --horizon; no chunks to write");
     const std::array<std::size_t, 3> shape = {chunk_count, static_cast<std::size_t>(horizon), 7};
     core::write_npy(npy, shape, chunks);
     summary["npy"] = npy.string();
@@ -166,7 +174,8 @@ inline int sim_render(std::span<const std::string> argv, Io io) {
   const auto& task = detail::task_arg(args);
   const std::filesystem::path out = args.required("out");
   sim::Env env(task);
-  detail::run_expert_episode(env, detail::seed_arg(args), args.get_double("noise", 0.1), nullptr, nullptr);
+  detail::run_expert_episode(env, detail::seed_arg(args), args.get_double("noise", 0.1), nullptr,
+                             nullptr);
   const std::string svg = sim::render_svg(env);
   if (out.extension() == ".png") {
     if (std::system("command -v rsvg-convert > /dev/null 2>&1") != 0) {
@@ -175,14 +184,19 @@ inline int sim_render(std::span<const std::string> argv, Io io) {
     std::filesystem::path svg_path = out;
     svg_path.replace_extension(".svg");
     core::write_file_atomic(svg_path, svg);
-    const std::string command = "rsvg-convert -o '" + out.string() + "' '" + svg_path.string() + "'";
+    const std::string command =
+        "rsvg-convert -o '" + out.string() + "' '" + svg_path.string() + "'";
     if (out.string().find('\'') != std::string::npos || std::system(command.c_str()) != 0) {
       throw std::runtime_error("rsvg-convert failed on " + svg_path.string());
     }
   } else {
     core::write_file_atomic(out, svg);
   }
-  io.out << nlohmann::json{{"task", task.name}, {"success", env.success()}, {"steps", env.steps()}, {"out", out.string()}}.dump()
+  io.out << nlohmann::json{{"task", task.name},
+                           {"success", env.success()},
+                           {"steps", env.steps()},
+                           {"out", out.string()}}
+                .dump()
          << "\n";
   return 0;
 }

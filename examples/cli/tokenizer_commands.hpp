@@ -63,15 +63,16 @@ inline constexpr std::string_view kFitUsage =
 
 /// The options of `lrft fit`, parsed; later stages (scale tuning) add their own fields here.
 struct FitCommandOptions {
-  std::string actions;                 ///< --actions FILE.
-  std::string out;                     ///< --out DIR.
-  tokenizer::FastFitOptions fit;       ///< Everything FastTokenizer::fit takes.
+  std::string actions;            ///< --actions FILE.
+  std::string out;                ///< --out DIR.
+  tokenizer::FastFitOptions fit;  ///< Everything FastTokenizer::fit takes.
 };
 
 /// The valued options `lrft fit` accepts; extend this set to add options.
 inline std::set<std::string, std::less<>> fit_valued_options() {
-  std::set<std::string, std::less<>> options = {"actions",          "out",           "vocab-size",
-                                                "scale",            "min-frequency", "initial-alphabet",
+  std::set<std::string, std::less<>> options = {"actions",          "out",
+                                                "vocab-size",       "scale",
+                                                "min-frequency",    "initial-alphabet",
                                                 "max-token-length", "alphabet-margin"};
 #if defined(LRFT_CLI_WITH_CERES)
   options.merge(scale_tuning_valued_options());  // scale tuning
@@ -102,7 +103,8 @@ inline FitCommandOptions parse_fit_options(const Args& args) {
       if (s == 0.0) throw UsageError("--scale must be non-zero");
     }
   }
-  const long long min_frequency = args.get_int("min-frequency", static_cast<long long>(o.fit.min_frequency));
+  const long long min_frequency =
+      args.get_int("min-frequency", static_cast<long long>(o.fit.min_frequency));
   if (min_frequency < 0) throw UsageError("--min-frequency must not be negative");
   o.fit.min_frequency = static_cast<std::uint64_t>(min_frequency);
   const std::string alphabet = args.get("initial-alphabet", "range");
@@ -127,16 +129,17 @@ inline FitCommandOptions parse_fit_options(const Args& args) {
 
 /// What `lrft fit` reports about a fitted tokenizer on its chunks.
 struct FitSummary {
-  std::size_t chunks = 0;                  ///< Number of chunks.
-  std::int64_t alphabet_size = 0;          ///< max_token - min_token + 1.
-  std::size_t vocab_size = 0;              ///< BPE vocabulary size.
-  double mean_tokens = 0;                  ///< Mean ids per chunk.
-  std::vector<double> rmse;                ///< Reconstruction RMSE per dimension.
-  std::size_t failed = 0;                  ///< Chunks that did not round-trip.
+  std::size_t chunks = 0;          ///< Number of chunks.
+  std::int64_t alphabet_size = 0;  ///< max_token - min_token + 1.
+  std::size_t vocab_size = 0;      ///< BPE vocabulary size.
+  double mean_tokens = 0;          ///< Mean ids per chunk.
+  std::vector<double> rmse;        ///< Reconstruction RMSE per dimension.
+  std::size_t failed = 0;          ///< Chunks that did not round-trip.
 };
 
 /// Encodes and decodes every chunk with `tok` and summarizes the result.
-inline FitSummary summarize_fit(const tokenizer::FastTokenizer& tok, std::span<const core::ActionChunk> chunks) {
+inline FitSummary summarize_fit(const tokenizer::FastTokenizer& tok,
+                                std::span<const core::ActionChunk> chunks) {
   FitSummary s;
   s.chunks = chunks.size();
   s.vocab_size = tok.vocab_size();
@@ -154,11 +157,14 @@ inline FitSummary summarize_fit(const tokenizer::FastTokenizer& tok, std::span<c
       continue;
     }
     tokens += ids.size();
-    for (core::Index j = 0; j < d; ++j) sq[static_cast<std::size_t>(j)] += (out.col(j) - chunk.col(j)).squaredNorm();
+    for (core::Index j = 0; j < d; ++j)
+      sq[static_cast<std::size_t>(j)] += (out.col(j) - chunk.col(j)).squaredNorm();
   }
   const std::size_t ok = s.chunks - s.failed;
   s.mean_tokens = ok > 0 ? static_cast<double>(tokens) / static_cast<double>(ok) : 0.0;
-  for (double v : sq) s.rmse.push_back(ok > 0 ? std::sqrt(v / static_cast<double>(ok * static_cast<std::size_t>(h))) : 0.0);
+  for (double v : sq)
+    s.rmse.push_back(ok > 0 ? std::sqrt(v / static_cast<double>(ok * static_cast<std::size_t>(h)))
+                            : 0.0);
   return s;
 }
 
@@ -196,7 +202,8 @@ inline int run_fit(std::span<const std::string> argv, Io io) {
     if (const ScaleTuningOptions tuning = parse_scale_tuning_options(args); tuning.tune) {
       const auto tuned = tune_scales_for_fit(tuning, chunks, options.fit, io.out);
       tuned.save(options.out);
-      const double tuned_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+      const double tuned_seconds =
+          std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
       io.out << "\n";
       print_fit_summary(summarize_fit(tuned, chunks), tuned_seconds, io.out);
       return 0;
@@ -205,7 +212,8 @@ inline int run_fit(std::span<const std::string> argv, Io io) {
     // --- end scale tuning ---
     const auto tok = tokenizer::FastTokenizer::fit(chunks, options.fit);
     tok.save(options.out);
-    const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+    const double seconds =
+        std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
     print_fit_summary(summarize_fit(tok, chunks), seconds, io.out);
     return 0;
   });
@@ -234,7 +242,8 @@ inline int run_encode(std::span<const std::string> argv, Io io) {
     return for_each_json_line(io, [&](const nlohmann::json& line, std::size_t number) {
       const auto chunk = chunk_from_json(line, number);
       if (auto r = tok.encode_into(chunk, ids, scratch); !r) {
-        throw LineError(number, std::string(core::to_string(r.error().code)) + ": " + r.error().message);
+        throw LineError(number,
+                        std::string(core::to_string(r.error().code)) + ": " + r.error().message);
       }
       return nlohmann::json{{"ids", ids}};
     });
@@ -258,7 +267,8 @@ inline tokenizer::DecodeMode parse_decode_mode(const std::string& text) {
   if (text == "reference") return tokenizer::DecodeMode::reference;
   if (text == "pad-or-truncate") return tokenizer::DecodeMode::pad_or_truncate;
   if (text == "prefix-rows") return tokenizer::DecodeMode::prefix_rows;
-  throw UsageError("--mode must be strict, reference, pad-or-truncate or prefix-rows, got '" + text + "'");
+  throw UsageError("--mode must be strict, reference, pad-or-truncate or prefix-rows, got '" +
+                   text + "'");
 }
 
 /// `lrft decode`.
@@ -276,8 +286,8 @@ inline int run_decode(std::span<const std::string> argv, Io io) {
     const auto tok = tokenizer::FastTokenizer::load(args.required("tokenizer"));
     const auto& scale = tok.scale();
     if (scale.size() != 1 && static_cast<long long>(scale.size()) != d) {
-      throw UsageError("--dim " + std::to_string(d) + " disagrees with the tokenizer's " + std::to_string(scale.size()) +
-                       " per-dimension scales");
+      throw UsageError("--dim " + std::to_string(d) + " disagrees with the tokenizer's " +
+                       std::to_string(scale.size()) + " per-dimension scales");
     }
     const core::ChunkShape shape{static_cast<core::Index>(h), static_cast<core::Index>(d)};
     tokenizer::FastTokenizer::Scratch scratch;
@@ -290,17 +300,21 @@ inline int run_decode(std::span<const std::string> argv, Io io) {
       ids.clear();
       for (std::size_t i = 0; i < line["ids"].size(); ++i) {
         const auto& v = line["ids"][i];
-        if (!v.is_number_integer() || (v.is_number_unsigned() && v.get<std::uint64_t>() > std::numeric_limits<core::TokenId>::max()) ||
-            (!v.is_number_unsigned() && (v.get<std::int64_t>() < std::numeric_limits<core::TokenId>::min() ||
-                                         v.get<std::int64_t>() > std::numeric_limits<core::TokenId>::max()))) {
+        if (!v.is_number_integer() ||
+            (v.is_number_unsigned() &&
+             v.get<std::uint64_t>() > std::numeric_limits<core::TokenId>::max()) ||
+            (!v.is_number_unsigned() &&
+             (v.get<std::int64_t>() < std::numeric_limits<core::TokenId>::min() ||
+              v.get<std::int64_t>() > std::numeric_limits<core::TokenId>::max()))) {
           throw LineError(number, "ids[" + std::to_string(i) + "] is not a 32-bit integer");
         }
         ids.push_back(static_cast<core::TokenId>(v.get<std::int64_t>()));
       }
       const auto r = tok.decode_into(ids, shape, out, scratch, options);
       if (!r) {
-        nlohmann::json reply = {{"valid", false},
-                                {"error", std::string(core::to_string(r.error().code)) + ": " + r.error().message}};
+        nlohmann::json reply = {
+            {"valid", false},
+            {"error", std::string(core::to_string(r.error().code)) + ": " + r.error().message}};
         if (options.mode == tokenizer::DecodeMode::reference) reply["actions"] = chunk_to_json(out);
         return reply;
       }

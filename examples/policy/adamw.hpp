@@ -68,10 +68,9 @@ class AdamW {
   /// mismatch or a non-finite gradient (the parameters are then left unchanged).
   void step(Eigen::Ref<Vector> params, const Eigen::Ref<const Vector>& gradient) {
     if (params.size() != m_.size() || gradient.size() != m_.size()) {
-      throw core::InvalidArgument("AdamW::step: expected " + std::to_string(m_.size()) +
-                                  " parameters and gradients, got " +
-                                  std::to_string(params.size()) + " and " +
-                                  std::to_string(gradient.size()));
+      throw core::InvalidArgument(
+          "AdamW::step: expected " + std::to_string(m_.size()) + " parameters and gradients, got " +
+          std::to_string(params.size()) + " and " + std::to_string(gradient.size()));
     }
     if (!gradient.allFinite()) throw core::InvalidArgument("AdamW::step: non-finite gradient");
     ++step_;
@@ -86,7 +85,8 @@ class AdamW {
     params.array() -= decay * mask_.array() * params.array();
     m_ = b1 * m_ + (Scalar(1) - b1) * gradient;
     v_ = b2 * v_ + (Scalar(1) - b2) * gradient.cwiseAbs2();
-    // torch: denom = sqrt(v) / sqrt(bias_correction2) + eps; p -= lr / bias_correction1 * m / denom.
+    // torch: denom = sqrt(v) / sqrt(bias_correction2) + eps; p -= lr / bias_correction1 * m /
+    // denom.
     params.array() -= (lr / bc1) * m_.array() / (v_.array().sqrt() / bc2_sqrt + eps);
   }
 
@@ -143,7 +143,8 @@ double clip_grad_norm(Eigen::Ref<Eigen::Matrix<Scalar, Eigen::Dynamic, 1>> gradi
 /// biases, LayerNorm parameters and embeddings (nanoGPT's grouping).
 template <typename Scalar, typename Layout>
 Eigen::Matrix<Scalar, Eigen::Dynamic, 1> decay_mask(const Layout& layout) {
-  Eigen::Matrix<Scalar, Eigen::Dynamic, 1> mask = Eigen::Matrix<Scalar, Eigen::Dynamic, 1>::Zero(layout.size);
+  Eigen::Matrix<Scalar, Eigen::Dynamic, 1> mask =
+      Eigen::Matrix<Scalar, Eigen::Dynamic, 1>::Zero(layout.size);
   for (const auto& t : layout.tensors) {
     if (t.decay) mask.segment(t.offset, t.size()).setOnes();
   }

@@ -61,14 +61,14 @@ template <typename Scalar>
 struct Checkpoint {
   /// A dynamic column vector of Scalar.
   using Vector = Eigen::Matrix<Scalar, Eigen::Dynamic, 1>;
-  PolicyConfig config;                 ///< The policy's shape.
-  Vector parameters;                   ///< Flat parameters (ParameterLayout(config)).
-  std::string tokenizer_fingerprint;   ///< The fingerprint of the action tokenizer.
-  WordVocabulary words;                ///< The instruction word vocabulary.
+  PolicyConfig config;                            ///< The policy's shape.
+  Vector parameters;                              ///< Flat parameters (ParameterLayout(config)).
+  std::string tokenizer_fingerprint;              ///< The fingerprint of the action tokenizer.
+  WordVocabulary words;                           ///< The instruction word vocabulary.
   std::optional<AdamWOptions> optimizer_options;  ///< AdamW's options, when saved.
-  std::int64_t optimizer_step = 0;     ///< AdamW's step count.
-  Vector first_moment;                 ///< AdamW's m (empty without an optimizer).
-  Vector second_moment;                ///< AdamW's v (empty without an optimizer).
+  std::int64_t optimizer_step = 0;                ///< AdamW's step count.
+  Vector first_moment;                            ///< AdamW's m (empty without an optimizer).
+  Vector second_moment;                           ///< AdamW's v (empty without an optimizer).
   nlohmann::json metadata = nlohmann::json::object();  ///< The caller's own fields (trainer state).
 
   /// A policy with these parameters.
@@ -93,12 +93,18 @@ static_assert(std::endian::native == std::endian::little,
               "policy checkpoints are written little-endian by a little-endian host");
 
 inline nlohmann::json config_to_json(const PolicyConfig& c) {
-  return {{"action_vocab", c.action_vocab}, {"word_vocab", c.word_vocab},
-          {"state_dim", c.state_dim},       {"state_tokens", c.state_tokens},
-          {"max_words", c.max_words},       {"context", c.context},
-          {"d_model", c.d_model},           {"layers", c.layers},
-          {"heads", c.heads},               {"d_ff", c.d_ff},
-          {"init_std", c.init_std},         {"layer_norm_eps", c.layer_norm_eps}};
+  return {{"action_vocab", c.action_vocab},
+          {"word_vocab", c.word_vocab},
+          {"state_dim", c.state_dim},
+          {"state_tokens", c.state_tokens},
+          {"max_words", c.max_words},
+          {"context", c.context},
+          {"d_model", c.d_model},
+          {"layers", c.layers},
+          {"heads", c.heads},
+          {"d_ff", c.d_ff},
+          {"init_std", c.init_std},
+          {"layer_norm_eps", c.layer_norm_eps}};
 }
 
 inline PolicyConfig config_from_json(const nlohmann::json& j, const std::string& file) {
@@ -129,13 +135,16 @@ template <typename Scalar, typename Vector>
 void append(std::string& out, const Vector& v) {
   const std::size_t at = out.size();
   out.resize(at + static_cast<std::size_t>(v.size()) * sizeof(Scalar));
-  if (v.size() > 0) std::memcpy(out.data() + at, v.data(), static_cast<std::size_t>(v.size()) * sizeof(Scalar));
+  if (v.size() > 0)
+    std::memcpy(out.data() + at, v.data(), static_cast<std::size_t>(v.size()) * sizeof(Scalar));
 }
 
 template <typename Stored, typename Scalar>
-Eigen::Matrix<Scalar, Eigen::Dynamic, 1> read_vector(std::string_view bytes, std::size_t& at, Index n) {
+Eigen::Matrix<Scalar, Eigen::Dynamic, 1> read_vector(std::string_view bytes, std::size_t& at,
+                                                     Index n) {
   Eigen::Matrix<Stored, Eigen::Dynamic, 1> stored(n);
-  if (n > 0) std::memcpy(stored.data(), bytes.data() + at, static_cast<std::size_t>(n) * sizeof(Stored));
+  if (n > 0)
+    std::memcpy(stored.data(), bytes.data() + at, static_cast<std::size_t>(n) * sizeof(Stored));
   at += static_cast<std::size_t>(n) * sizeof(Stored);
   return stored.template cast<Scalar>();
 }
@@ -172,12 +181,9 @@ void save_checkpoint(const std::filesystem::path& path, const TransformerPolicy<
   };
   if (optimizer != nullptr) {
     const AdamWOptions& o = optimizer->options();
-    header["optimizer"] = {{"step", optimizer->step()},
-                           {"learning_rate", o.learning_rate},
-                           {"beta1", o.beta1},
-                           {"beta2", o.beta2},
-                           {"epsilon", o.epsilon},
-                           {"weight_decay", o.weight_decay}};
+    header["optimizer"] = {{"step", optimizer->step()}, {"learning_rate", o.learning_rate},
+                           {"beta1", o.beta1},          {"beta2", o.beta2},
+                           {"epsilon", o.epsilon},      {"weight_decay", o.weight_decay}};
   } else {
     header["optimizer"] = nullptr;
   }
@@ -210,9 +216,10 @@ Checkpoint<Scalar> load_checkpoint(const std::filesystem::path& path,
   if (line1 == std::string::npos) throw core::FileError(file, "", "truncated (no version line)");
   const std::string version = text.substr(magic.size(), line1 - magic.size());
   if (version != std::to_string(kCheckpointVersion)) {
-    throw core::FileError(file, "version", "unsupported checkpoint version '" + version +
-                                               "' (this build reads version " +
-                                               std::to_string(kCheckpointVersion) + ")");
+    throw core::FileError(file, "version",
+                          "unsupported checkpoint version '" + version +
+                              "' (this build reads version " + std::to_string(kCheckpointVersion) +
+                              ")");
   }
   const std::size_t line2 = text.find('\n', line1 + 1);
   const std::string sum_prefix = "fnv1a64 ";
@@ -246,16 +253,18 @@ Checkpoint<Scalar> load_checkpoint(const std::filesystem::path& path,
   const ParameterLayout layout(out.config);
   const auto count = r.required<Index>("parameter_count");
   if (count != layout.size) {
-    throw core::FileError(file, "parameter_count", std::to_string(count) + " does not match the " +
-                                                       std::to_string(layout.size) + " of the config");
+    throw core::FileError(file, "parameter_count",
+                          std::to_string(count) + " does not match the " +
+                              std::to_string(layout.size) + " of the config");
   }
   const nlohmann::json& opt = r.at("optimizer");
   const std::size_t vectors = opt.is_null() ? 1 : 3;
   const std::size_t payload = body.size() - header_end - 1;
   const std::size_t expected = vectors * static_cast<std::size_t>(count) * elem;
   if (payload != expected) {
-    throw core::FileError(file, "", "truncated or padded payload: " + std::to_string(payload) +
-                                        " bytes where " + std::to_string(expected) + " are expected");
+    throw core::FileError(file, "",
+                          "truncated or padded payload: " + std::to_string(payload) +
+                              " bytes where " + std::to_string(expected) + " are expected");
   }
   out.tokenizer_fingerprint = r.required<std::string>("tokenizer_fingerprint");
   if (!expected_tokenizer_fingerprint.empty() &&
@@ -271,9 +280,9 @@ Checkpoint<Scalar> load_checkpoint(const std::filesystem::path& path,
     throw core::FileError(file, "words", e.what());
   }
   if (out.words.size() != out.config.word_vocab) {
-    throw core::FileError(file, "words", std::to_string(out.words.size()) +
-                                             " words for config.word_vocab " +
-                                             std::to_string(out.config.word_vocab));
+    throw core::FileError(file, "words",
+                          std::to_string(out.words.size()) + " words for config.word_vocab " +
+                              std::to_string(out.config.word_vocab));
   }
   out.metadata = r.at("metadata");
   std::size_t at = header_end + 1;

@@ -54,8 +54,8 @@ struct PolicyConfig {
   void validate() const {
     auto positive = [](Index v, const char* name) {
       if (v <= 0) {
-        throw core::InvalidArgument(std::string("PolicyConfig: ") + name + " must be positive, got " +
-                                    std::to_string(v));
+        throw core::InvalidArgument(std::string("PolicyConfig: ") + name +
+                                    " must be positive, got " + std::to_string(v));
       }
     };
     positive(action_vocab, "action_vocab");
@@ -90,10 +90,10 @@ struct PolicyConfig {
 
 /// One named parameter tensor: rows x cols, column-major, at `offset` in the flat vector.
 struct TensorInfo {
-  std::string name;  ///< For example "layers.0.w_qkv".
-  Index rows = 0;    ///< Rows of the tensor.
-  Index cols = 0;    ///< Columns (1 for vectors).
-  Index offset = 0;  ///< First element in the flat parameter vector.
+  std::string name;    ///< For example "layers.0.w_qkv".
+  Index rows = 0;      ///< Rows of the tensor.
+  Index cols = 0;      ///< Columns (1 for vectors).
+  Index offset = 0;    ///< First element in the flat parameter vector.
   bool decay = false;  ///< Whether AdamW's weight decay applies (weight matrices only).
   /// rows * cols.
   [[nodiscard]] Index size() const noexcept { return rows * cols; }
@@ -117,18 +117,18 @@ struct BlockTensors {
 
 /// Where every parameter tensor of a PolicyConfig lives in the flat parameter vector.
 struct ParameterLayout {
-  std::vector<TensorInfo> tensors;  ///< All tensors, in storage order.
-  Index size = 0;                   ///< Total number of scalars.
-  Index token_embedding = 0;        ///< d x input_vocab, one column per token id.
-  Index position_embedding = 0;     ///< d x context, one column per position.
-  Index word_embedding = 0;         ///< d x word_vocab, one column per word id.
-  Index w_state = 0;                ///< (d * state_tokens) x state_dim projection of the state.
-  Index b_state = 0;                ///< Its bias (d * state_tokens).
-  std::vector<BlockTensors> blocks; ///< The transformer blocks.
-  Index lnf_gain = 0;               ///< Final LayerNorm gain (d).
-  Index lnf_bias = 0;               ///< Final LayerNorm bias (d).
-  Index w_head = 0;                 ///< Output head (output_vocab x d).
-  Index b_head = 0;                 ///< Its bias (output_vocab).
+  std::vector<TensorInfo> tensors;   ///< All tensors, in storage order.
+  Index size = 0;                    ///< Total number of scalars.
+  Index token_embedding = 0;         ///< d x input_vocab, one column per token id.
+  Index position_embedding = 0;      ///< d x context, one column per position.
+  Index word_embedding = 0;          ///< d x word_vocab, one column per word id.
+  Index w_state = 0;                 ///< (d * state_tokens) x state_dim projection of the state.
+  Index b_state = 0;                 ///< Its bias (d * state_tokens).
+  std::vector<BlockTensors> blocks;  ///< The transformer blocks.
+  Index lnf_gain = 0;                ///< Final LayerNorm gain (d).
+  Index lnf_bias = 0;                ///< Final LayerNorm bias (d).
+  Index w_head = 0;                  ///< Output head (output_vocab x d).
+  Index b_head = 0;                  ///< Its bias (output_vocab).
 
   /// The layout of `config` (which must be valid).
   explicit ParameterLayout(const PolicyConfig& config) {

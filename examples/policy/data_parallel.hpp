@@ -28,16 +28,17 @@ template <typename Scalar>
 struct ShardedTape {
   /// A dynamic column vector of Scalar.
   using Vector = Eigen::Matrix<Scalar, Eigen::Dynamic, 1>;
-  std::vector<Tape<Scalar>> tapes;    ///< One tape per shard.
-  std::vector<Vector> gradients;      ///< One gradient per shard.
-  std::vector<Scalar> losses;         ///< Weighted loss sum per shard.
-  std::vector<Scalar> weights;        ///< Total weight per shard.
+  std::vector<Tape<Scalar>> tapes;  ///< One tape per shard.
+  std::vector<Vector> gradients;    ///< One gradient per shard.
+  std::vector<Scalar> losses;       ///< Weighted loss sum per shard.
+  std::vector<Scalar> weights;      ///< Total weight per shard.
 };
 
 namespace detail {
 
 // Shard s of `shards` covers sequences [b0, b1) of `n`.
-inline std::pair<std::size_t, std::size_t> shard_range(std::size_t n, std::size_t shards, std::size_t s) {
+inline std::pair<std::size_t, std::size_t> shard_range(std::size_t n, std::size_t shards,
+                                                       std::size_t s) {
   return {n * s / shards, n * (s + 1) / shards};
 }
 
@@ -58,30 +59,28 @@ Scalar data_parallel_cross_entropy(const TransformerPolicy<Scalar>& policy,
   state.gradients.resize(k);
   state.losses.assign(k, Scalar(0));
   state.weights.assign(k, Scalar(0));
-  core::parallel_for(
-      static_cast<Index>(k),
-      [&](Index s, int) {
-        const auto [b0, b1] = detail::shard_range(batch.size(), k, static_cast<std::size_t>(s));
-        const auto shard = batch.subspan(b0, b1 - b0);
-        Scalar weight = 0;
-        for (const Sequence<Scalar>& seq : shard) {
-          if (seq.weights.empty()) {
-            weight += static_cast<Scalar>(seq.completion.size());
-          } else {
-            for (Scalar w : seq.weights) weight += w;
-          }
-        }
-        state.weights[static_cast<std::size_t>(s)] = weight;
-        if (!(weight > 0)) {
-          state.gradients[static_cast<std::size_t>(s)].setZero(policy.parameter_count());
-          (void)policy.forward(shard, state.tapes[static_cast<std::size_t>(s)]);  // checks the input
-          return;
-        }
-        const Scalar loss = policy.cross_entropy(
-            shard, gradient != nullptr ? &state.gradients[static_cast<std::size_t>(s)] : nullptr,
-            state.tapes[static_cast<std::size_t>(s)]);
-        state.losses[static_cast<std::size_t>(s)] = loss * weight;
-      });
+  core::parallel_for(static_cast<Index>(k), [&](Index s, int) {
+    const auto [b0, b1] = detail::shard_range(batch.size(), k, static_cast<std::size_t>(s));
+    const auto shard = batch.subspan(b0, b1 - b0);
+    Scalar weight = 0;
+    for (const Sequence<Scalar>& seq : shard) {
+      if (seq.weights.empty()) {
+        weight += static_cast<Scalar>(seq.completion.size());
+      } else {
+        for (Scalar w : seq.weights) weight += w;
+      }
+    }
+    state.weights[static_cast<std::size_t>(s)] = weight;
+    if (!(weight > 0)) {
+      state.gradients[static_cast<std::size_t>(s)].setZero(policy.parameter_count());
+      (void)policy.forward(shard, state.tapes[static_cast<std::size_t>(s)]);  // checks the input
+      return;
+    }
+    const Scalar loss = policy.cross_entropy(
+        shard, gradient != nullptr ? &state.gradients[static_cast<std::size_t>(s)] : nullptr,
+        state.tapes[static_cast<std::size_t>(s)]);
+    state.losses[static_cast<std::size_t>(s)] = loss * weight;
+  });
   Scalar total_weight = 0, total_loss = 0;
   for (std::size_t s = 0; s < k; ++s) {
     total_weight += state.weights[s];
@@ -104,27 +103,25 @@ Scalar data_parallel_cross_entropy(const TransformerPolicy<Scalar>& policy,
 /// end), each shard's rows computed as one batch, with the logits masked by `mask` if given.
 /// Throws what log_probs throws.
 template <typename Scalar>
-typename TransformerPolicy<Scalar>::Matrix data_parallel_log_probs(const TransformerPolicy<Scalar>& policy,
-                                                                   std::span<const Sequence<Scalar>> batch,
-                                                                   Scalar temperature, ShardedTape<Scalar>& state,
-                                                                   int shards = 0,
-                                                                   const LogitsMask<Scalar>& mask = {}) {
+typename TransformerPolicy<Scalar>::Matrix data_parallel_log_probs(
+    const TransformerPolicy<Scalar>& policy, std::span<const Sequence<Scalar>> batch,
+    Scalar temperature, ShardedTape<Scalar>& state, int shards = 0,
+    const LogitsMask<Scalar>& mask = {}) {
   using Matrix = typename TransformerPolicy<Scalar>::Matrix;
   if (batch.empty()) throw core::InvalidArgument("data_parallel_log_probs: empty batch");
   Index longest = 0;
-  for (const Sequence<Scalar>& s : batch) longest = std::max(longest, static_cast<Index>(s.completion.size()));
+  for (const Sequence<Scalar>& s : batch)
+    longest = std::max(longest, static_cast<Index>(s.completion.size()));
   const std::size_t k = std::min<std::size_t>(
       batch.size(), static_cast<std::size_t>(shards > 0 ? shards : core::default_thread_count()));
   state.tapes.resize(k);
   Matrix logp = Matrix::Zero(static_cast<Index>(batch.size()), longest);
-  core::parallel_for(
-      static_cast<Index>(k),
-      [&](Index s, int) {
-        const auto [b0, b1] = detail::shard_range(batch.size(), k, static_cast<std::size_t>(s));
-        const Matrix part = policy.log_probs(batch.subspan(b0, b1 - b0), temperature,
-                                             state.tapes[static_cast<std::size_t>(s)], mask);
-        logp.block(static_cast<Index>(b0), 0, part.rows(), part.cols()) = part;
-      });
+  core::parallel_for(static_cast<Index>(k), [&](Index s, int) {
+    const auto [b0, b1] = detail::shard_range(batch.size(), k, static_cast<std::size_t>(s));
+    const Matrix part = policy.log_probs(batch.subspan(b0, b1 - b0), temperature,
+                                         state.tapes[static_cast<std::size_t>(s)], mask);
+    logp.block(static_cast<Index>(b0), 0, part.rows(), part.cols()) = part;
+  });
   return logp;
 }
 
@@ -134,9 +131,10 @@ typename TransformerPolicy<Scalar>::Matrix data_parallel_log_probs(const Transfo
 /// bits as data_parallel_log_prob_backward over the same sequences and shards, without
 /// recomputing the forward pass.
 template <typename Scalar>
-void data_parallel_backward_log_probs(const TransformerPolicy<Scalar>& policy, ShardedTape<Scalar>& state,
-                                      const Eigen::Ref<const typename TransformerPolicy<Scalar>::Matrix>& J_loss_logp,
-                                      typename TransformerPolicy<Scalar>::Vector& gradient) {
+void data_parallel_backward_log_probs(
+    const TransformerPolicy<Scalar>& policy, ShardedTape<Scalar>& state,
+    const Eigen::Ref<const typename TransformerPolicy<Scalar>::Matrix>& J_loss_logp,
+    typename TransformerPolicy<Scalar>::Vector& gradient) {
   using Matrix = typename TransformerPolicy<Scalar>::Matrix;
   const std::size_t k = state.tapes.size();
   std::vector<Index> first(k + 1, 0);
@@ -144,22 +142,23 @@ void data_parallel_backward_log_probs(const TransformerPolicy<Scalar>& policy, S
     first[s + 1] = first[s] + state.tapes[s].batch;
     if (state.tapes[s].outputs > J_loss_logp.cols()) {
       throw core::InvalidArgument("data_parallel_backward_log_probs: J_loss_logp has " +
-                                  std::to_string(J_loss_logp.cols()) + " columns, shard " + std::to_string(s) +
-                                  " has completions of " + std::to_string(state.tapes[s].outputs));
+                                  std::to_string(J_loss_logp.cols()) + " columns, shard " +
+                                  std::to_string(s) + " has completions of " +
+                                  std::to_string(state.tapes[s].outputs));
     }
   }
   if (k == 0 || J_loss_logp.rows() != first[k]) {
     throw core::InvalidArgument("data_parallel_backward_log_probs: J_loss_logp has " +
-                                std::to_string(J_loss_logp.rows()) + " rows, the pass " + std::to_string(first[k]));
+                                std::to_string(J_loss_logp.rows()) + " rows, the pass " +
+                                std::to_string(first[k]));
   }
   state.gradients.resize(k);
-  core::parallel_for(
-      static_cast<Index>(k),
-      [&](Index s, int) {
-        auto& tape = state.tapes[static_cast<std::size_t>(s)];
-        const Matrix J = J_loss_logp.block(first[static_cast<std::size_t>(s)], 0, tape.batch, tape.outputs);
-        policy.backward_log_probs(tape, J, state.gradients[static_cast<std::size_t>(s)]);
-      });
+  core::parallel_for(static_cast<Index>(k), [&](Index s, int) {
+    auto& tape = state.tapes[static_cast<std::size_t>(s)];
+    const Matrix J =
+        J_loss_logp.block(first[static_cast<std::size_t>(s)], 0, tape.batch, tape.outputs);
+    policy.backward_log_probs(tape, J, state.gradients[static_cast<std::size_t>(s)]);
+  });
   gradient.setZero(policy.parameter_count());
   for (std::size_t s = 0; s < k; ++s) gradient += state.gradients[s];
 }
@@ -170,13 +169,15 @@ void data_parallel_backward_log_probs(const TransformerPolicy<Scalar>& policy, S
 template <typename Scalar>
 typename TransformerPolicy<Scalar>::Matrix data_parallel_log_prob_backward(
     const TransformerPolicy<Scalar>& policy, std::span<const Sequence<Scalar>> batch,
-    Scalar temperature, const Eigen::Ref<const typename TransformerPolicy<Scalar>::Matrix>& J_loss_logp,
-    typename TransformerPolicy<Scalar>::Vector& gradient, ShardedTape<Scalar>& state, int shards = 0,
-    const LogitsMask<Scalar>& mask = {}) {
+    Scalar temperature,
+    const Eigen::Ref<const typename TransformerPolicy<Scalar>::Matrix>& J_loss_logp,
+    typename TransformerPolicy<Scalar>::Vector& gradient, ShardedTape<Scalar>& state,
+    int shards = 0, const LogitsMask<Scalar>& mask = {}) {
   using Matrix = typename TransformerPolicy<Scalar>::Matrix;
   if (batch.empty()) throw core::InvalidArgument("data_parallel_log_prob_backward: empty batch");
   Index longest = 0;
-  for (const Sequence<Scalar>& s : batch) longest = std::max(longest, static_cast<Index>(s.completion.size()));
+  for (const Sequence<Scalar>& s : batch)
+    longest = std::max(longest, static_cast<Index>(s.completion.size()));
   if (J_loss_logp.rows() != static_cast<Index>(batch.size()) || J_loss_logp.cols() != longest) {
     throw core::InvalidArgument("data_parallel_log_prob_backward: J_loss_logp must be " +
                                 std::to_string(batch.size()) + " x " + std::to_string(longest));
@@ -186,16 +187,14 @@ typename TransformerPolicy<Scalar>::Matrix data_parallel_log_prob_backward(
   state.tapes.resize(k);
   state.gradients.resize(k);
   Matrix logp = Matrix::Zero(static_cast<Index>(batch.size()), longest);
-  core::parallel_for(
-      static_cast<Index>(k),
-      [&](Index s, int) {
-        const auto [b0, b1] = detail::shard_range(batch.size(), k, static_cast<std::size_t>(s));
-        auto& tape = state.tapes[static_cast<std::size_t>(s)];
-        const Matrix part = policy.log_probs(batch.subspan(b0, b1 - b0), temperature, tape, mask);
-        logp.block(static_cast<Index>(b0), 0, part.rows(), part.cols()) = part;
-        const Matrix J = J_loss_logp.block(static_cast<Index>(b0), 0, part.rows(), part.cols());
-        policy.backward_log_probs(tape, J, state.gradients[static_cast<std::size_t>(s)]);
-      });
+  core::parallel_for(static_cast<Index>(k), [&](Index s, int) {
+    const auto [b0, b1] = detail::shard_range(batch.size(), k, static_cast<std::size_t>(s));
+    auto& tape = state.tapes[static_cast<std::size_t>(s)];
+    const Matrix part = policy.log_probs(batch.subspan(b0, b1 - b0), temperature, tape, mask);
+    logp.block(static_cast<Index>(b0), 0, part.rows(), part.cols()) = part;
+    const Matrix J = J_loss_logp.block(static_cast<Index>(b0), 0, part.rows(), part.cols());
+    policy.backward_log_probs(tape, J, state.gradients[static_cast<std::size_t>(s)]);
+  });
   gradient.setZero(policy.parameter_count());
   for (std::size_t s = 0; s < k; ++s) gradient += state.gradients[s];
   return logp;

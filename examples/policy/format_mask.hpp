@@ -36,16 +36,17 @@ using FormatConstraintPtr = std::shared_ptr<const tokenizer::FormatConstraint>;
 /// Throws InvalidArgument unless `constraint` fits the policy's ids: the identity map, the
 /// action vocabulary of `config` and eos_id() as its end of sequence, and room for a valid
 /// chunk and the eos within `max_tokens`.
-inline void check_constraint(const tokenizer::FormatConstraint& constraint, const PolicyConfig& config,
-                             Index max_tokens) {
+inline void check_constraint(const tokenizer::FormatConstraint& constraint,
+                             const PolicyConfig& config, Index max_tokens) {
   if (constraint.lm_map().kind() != tokenizer::LmMap::Kind::identity ||
       static_cast<Index>(constraint.action_vocab_size()) != config.action_vocab ||
-      constraint.eos_id() != std::optional<core::TokenId>(static_cast<core::TokenId>(config.eos_id()))) {
-    throw core::InvalidArgument("format constraint: the policy emits action ids 0.." +
-                                std::to_string(config.action_vocab - 1) + " and eos " +
-                                std::to_string(config.eos_id()) + "; build the constraint on a tokenizer of " +
-                                std::to_string(config.action_vocab) + " tokens, the identity map and eos_id " +
-                                std::to_string(config.eos_id()));
+      constraint.eos_id() !=
+          std::optional<core::TokenId>(static_cast<core::TokenId>(config.eos_id()))) {
+    throw core::InvalidArgument(
+        "format constraint: the policy emits action ids 0.." +
+        std::to_string(config.action_vocab - 1) + " and eos " + std::to_string(config.eos_id()) +
+        "; build the constraint on a tokenizer of " + std::to_string(config.action_vocab) +
+        " tokens, the identity map and eos_id " + std::to_string(config.eos_id()));
   }
   (void)constraint.start(max_tokens);  // throws when max_tokens is too small
 }
@@ -57,18 +58,20 @@ inline void check_constraint(const tokenizer::FormatConstraint& constraint, cons
 template <typename Scalar>
 LogitsMask<Scalar> teacher_forced_mask(FormatConstraintPtr constraint, Index max_tokens) {
   if (!constraint) return {};
-  return [constraint = std::move(constraint), max_tokens](std::span<const Sequence<Scalar>> batch,
-                                                          Eigen::Matrix<Scalar, Eigen::Dynamic, Eigen::Dynamic>& logits,
-                                                          Index outputs) {
+  return [constraint = std::move(constraint), max_tokens](
+             std::span<const Sequence<Scalar>> batch,
+             Eigen::Matrix<Scalar, Eigen::Dynamic, Eigen::Dynamic>& logits, Index outputs) {
     for (std::size_t b = 0; b < batch.size(); ++b) {
       tokenizer::FormatState state = constraint->start(max_tokens);
       const core::TokenSpan ids = batch[b].completion;
       for (std::size_t j = 0; j < ids.size(); ++j) {
         const Index column = static_cast<Index>(b) * outputs + static_cast<Index>(j);
-        constraint->mask_logits(state, std::span<Scalar>(logits.col(column).data(), static_cast<std::size_t>(logits.rows())));
+        constraint->mask_logits(state, std::span<Scalar>(logits.col(column).data(),
+                                                         static_cast<std::size_t>(logits.rows())));
         if (auto r = constraint->advance(state, ids[j]); !r) {
-          throw core::InvalidArgument("format constraint: completion " + std::to_string(b) + ", token " +
-                                      std::to_string(j) + " (id " + std::to_string(ids[j]) +
+          throw core::InvalidArgument("format constraint: completion " + std::to_string(b) +
+                                      ", token " + std::to_string(j) + " (id " +
+                                      std::to_string(ids[j]) +
                                       ") is not allowed: " + r.error().message);
         }
       }

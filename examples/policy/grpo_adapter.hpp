@@ -61,20 +61,20 @@ class GrpoPolicy {
 
   /// The policy's input (owning): the observation state and the instruction's word ids.
   struct Prompt {
-    std::vector<Scalar> state;          ///< state_dim values.
-    std::vector<std::int32_t> words;    ///< At most max_words word ids.
+    std::vector<Scalar> state;        ///< state_dim values.
+    std::vector<std::int32_t> words;  ///< At most max_words word ids.
     /// A view for TransformerPolicy.
     [[nodiscard]] policy::Prompt<Scalar> view() const { return {state, words}; }
   };
 
   /// Optimizer and sampling settings.
   struct Options {
-    AdamWOptions adamw = {};        ///< The optimizer.
-    double max_grad_norm = 1.0;     ///< Global-norm clipping before each step (0: none).
-    Index max_tokens = 0;           ///< Most sampled tokens (0: the policy's max_completion()).
-    Index min_tokens = 0;           ///< eos is not sampled before this many tokens.
-    Index backward_batch = 64;      ///< Sequences per batched pass in step() and log_probs_batch().
-    int shards = 0;                 ///< Data-parallel shards of the batched passes (0: one per core).
+    AdamWOptions adamw = {};     ///< The optimizer.
+    double max_grad_norm = 1.0;  ///< Global-norm clipping before each step (0: none).
+    Index max_tokens = 0;        ///< Most sampled tokens (0: the policy's max_completion()).
+    Index min_tokens = 0;        ///< eos is not sampled before this many tokens.
+    Index backward_batch = 64;   ///< Sequences per batched pass in step() and log_probs_batch().
+    int shards = 0;              ///< Data-parallel shards of the batched passes (0: one per core).
     /// Format-constrained sampling and log-probs (null: none, the policy as it is). Build it on
     /// the action tokenizer and the chunk shape with eos_id = PolicyConfig::eos_id():
     /// make_shared<const FormatConstraint>(tokenizer, {H, D}, {.eos_id = config.eos_id()}).
@@ -86,15 +86,18 @@ class GrpoPolicy {
       : policy_(std::move(policy)),
         options_(options),
         optimizer_(policy_.parameter_count(), options.adamw, decay_mask<Scalar>(policy_.layout())) {
-    if (options_.backward_batch < 1) throw core::InvalidArgument("GrpoPolicy: backward_batch must be >= 1");
-    if (options_.max_grad_norm < 0) throw core::InvalidArgument("GrpoPolicy: max_grad_norm must be >= 0");
+    if (options_.backward_batch < 1)
+      throw core::InvalidArgument("GrpoPolicy: backward_batch must be >= 1");
+    if (options_.max_grad_norm < 0)
+      throw core::InvalidArgument("GrpoPolicy: max_grad_norm must be >= 0");
     if (options_.constraint) check_constraint(*options_.constraint, policy_.config(), max_tokens());
     mask_ = teacher_forced_mask<Scalar>(options_.constraint, max_tokens());
   }
 
   /// Draws one completion at `temperature` from the stream `rng` (see sampler.hpp; logp as
   /// rl::Policy requires).
-  void sample(const Prompt& prompt, double temperature, core::Rng& rng, rl::Completion& completion) const {
+  void sample(const Prompt& prompt, double temperature, core::Rng& rng,
+              rl::Completion& completion) const {
     const policy::Prompt<Scalar> view = prompt.view();
     auto drawn = policy::sample(policy_, std::span(&view, 1), sampling_options(temperature),
                                 std::span<core::Rng>(&rng, 1), &cache_);
@@ -108,16 +111,19 @@ class GrpoPolicy {
                     std::span<core::Rng> rngs, std::span<rl::Completion> completions) const {
     const std::size_t n = batch_size(prompts.size(), group, "sample_batch");
     if (rngs.size() != n || completions.size() != n) {
-      throw core::InvalidArgument("GrpoPolicy::sample_batch: " + std::to_string(n) + " completions need as many "
-                                  "generators and outputs, got " + std::to_string(rngs.size()) + " and " +
+      throw core::InvalidArgument("GrpoPolicy::sample_batch: " + std::to_string(n) +
+                                  " completions need as many "
+                                  "generators and outputs, got " +
+                                  std::to_string(rngs.size()) + " and " +
                                   std::to_string(completions.size()));
     }
     if (n == 0) return;
     std::vector<policy::Prompt<Scalar>> views;
     views.reserve(n);
     for (std::size_t i = 0; i < n; ++i) views.push_back(prompts[i / group].view());
-    auto drawn = policy::sample_parallel(policy_, std::span<const policy::Prompt<Scalar>>(views),
-                                         sampling_options(temperature), rngs, caches_, options_.shards);
+    auto drawn =
+        policy::sample_parallel(policy_, std::span<const policy::Prompt<Scalar>>(views),
+                                sampling_options(temperature), rngs, caches_, options_.shards);
     for (std::size_t i = 0; i < n; ++i) {
       completions[i].ids = std::move(drawn[i].ids);
       completions[i].logp.assign(drawn[i].logp.begin(), drawn[i].logp.end());
@@ -125,33 +131,39 @@ class GrpoPolicy {
   }
 
   /// Teacher-forced log-probabilities of `ids` at `temperature` into `logp` (same size).
-  void log_probs(const Prompt& prompt, core::TokenSpan ids, double temperature, std::span<double> logp) const {
+  void log_probs(const Prompt& prompt, core::TokenSpan ids, double temperature,
+                 std::span<double> logp) const {
     if (logp.size() != ids.size()) {
       throw core::InvalidArgument("GrpoPolicy::log_probs: " + std::to_string(logp.size()) +
                                   " outputs for " + std::to_string(ids.size()) + " ids");
     }
     if (ids.empty()) return;
     const Sequence<Scalar> seq{prompt.view(), ids, {}};
-    const auto values = policy_.log_probs(std::span(&seq, 1), static_cast<Scalar>(temperature), tape_, mask_);
-    for (std::size_t t = 0; t < ids.size(); ++t) logp[t] = static_cast<double>(values(0, static_cast<Index>(t)));
+    const auto values =
+        policy_.log_probs(std::span(&seq, 1), static_cast<Scalar>(temperature), tape_, mask_);
+    for (std::size_t t = 0; t < ids.size(); ++t)
+      logp[t] = static_cast<double>(values(0, static_cast<Index>(t)));
   }
 
   /// Teacher-forced log-probabilities of the completions ids[i] of prompts[i / group] at
   /// `temperature` into logp[i] (rl::BatchPolicy): batched passes of `backward_batch` sequences
   /// over `shards` shards; empty completions are skipped.
-  void log_probs_batch(std::span<const Prompt> prompts, std::size_t group, std::span<const core::TokenIds> ids,
-                       double temperature, std::span<const std::span<double>> logp) const {
+  void log_probs_batch(std::span<const Prompt> prompts, std::size_t group,
+                       std::span<const core::TokenIds> ids, double temperature,
+                       std::span<const std::span<double>> logp) const {
     const std::size_t n = batch_size(prompts.size(), group, "log_probs_batch");
     if (ids.size() != n || logp.size() != n) {
-      throw core::InvalidArgument("GrpoPolicy::log_probs_batch: " + std::to_string(n) + " completions need as "
-                                  "many id lists and outputs, got " + std::to_string(ids.size()) + " and " +
+      throw core::InvalidArgument("GrpoPolicy::log_probs_batch: " + std::to_string(n) +
+                                  " completions need as "
+                                  "many id lists and outputs, got " +
+                                  std::to_string(ids.size()) + " and " +
                                   std::to_string(logp.size()));
     }
     std::vector<std::size_t> rows;
     for (std::size_t i = 0; i < n; ++i) {
       if (logp[i].size() != ids[i].size()) {
-        throw core::InvalidArgument("GrpoPolicy::log_probs_batch: completion " + std::to_string(i) + ": " +
-                                    std::to_string(logp[i].size()) + " outputs for " +
+        throw core::InvalidArgument("GrpoPolicy::log_probs_batch: completion " + std::to_string(i) +
+                                    ": " + std::to_string(logp[i].size()) + " outputs for " +
                                     std::to_string(ids[i].size()) + " ids");
       }
       if (!ids[i].empty()) rows.push_back(i);
@@ -162,19 +174,23 @@ class GrpoPolicy {
     for (std::size_t begin = 0; begin < rows.size(); begin += chunk) {
       const std::size_t end = std::min(rows.size(), begin + chunk);
       batch.clear();
-      for (std::size_t r = begin; r < end; ++r) batch.push_back({prompts[rows[r] / group].view(), ids[rows[r]], {}});
-      const auto values = data_parallel_log_probs<Scalar>(policy_, batch, static_cast<Scalar>(temperature),
-                                                          forward_shards_, options_.shards, mask_);
+      for (std::size_t r = begin; r < end; ++r)
+        batch.push_back({prompts[rows[r] / group].view(), ids[rows[r]], {}});
+      const auto values =
+          data_parallel_log_probs<Scalar>(policy_, batch, static_cast<Scalar>(temperature),
+                                          forward_shards_, options_.shards, mask_);
       for (std::size_t r = begin; r < end; ++r) {
         const std::span<double> out = logp[rows[r]];
         for (std::size_t t = 0; t < out.size(); ++t) {
-          out[t] = static_cast<double>(values(static_cast<Index>(r - begin), static_cast<Index>(t)));
+          out[t] =
+              static_cast<double>(values(static_cast<Index>(r - begin), static_cast<Index>(t)));
         }
       }
     }
     if (!rows.empty() && rows.size() <= chunk) {  // one pass: its tapes can serve step()
       retained_.sequences.clear();
-      for (const std::size_t r : rows) retained_.sequences.push_back({prompts[r / group], ids[r], {}, temperature});
+      for (const std::size_t r : rows)
+        retained_.sequences.push_back({prompts[r / group], ids[r], {}, temperature});
       retained_.valid = true;
     }
   }
@@ -255,7 +271,9 @@ class GrpoPolicy {
 
   // prompts * group, refusing group 0.
   static std::size_t batch_size(std::size_t prompts, std::size_t group, const char* what) {
-    if (group < 1) throw core::InvalidArgument(std::string("GrpoPolicy::") + what + ": group must be at least 1");
+    if (group < 1)
+      throw core::InvalidArgument(std::string("GrpoPolicy::") + what +
+                                  ": group must be at least 1");
     return prompts * group;
   }
 
@@ -268,7 +286,8 @@ class GrpoPolicy {
       // The last log_probs_batch ran exactly these sequences as one pass with these parameters:
       // backpropagate through its tapes (the same bits as recomputing them).
       Index longest = 0;
-      for (const Pending& p : pending_) longest = std::max(longest, static_cast<Index>(p.ids.size()));
+      for (const Pending& p : pending_)
+        longest = std::max(longest, static_cast<Index>(p.ids.size()));
       typename TransformerPolicy<Scalar>::Matrix J =
           TransformerPolicy<Scalar>::Matrix::Zero(static_cast<Index>(pending_.size()), longest);
       for (std::size_t i = 0; i < pending_.size(); ++i) {
@@ -296,11 +315,12 @@ class GrpoPolicy {
           TransformerPolicy<Scalar>::Matrix::Zero(static_cast<Index>(end - begin), longest);
       for (std::size_t i = begin; i < end; ++i) {
         for (std::size_t t = 0; t < pending_[i].J.size(); ++t) {
-          J(static_cast<Index>(i - begin), static_cast<Index>(t)) = static_cast<Scalar>(pending_[i].J[t]);
+          J(static_cast<Index>(i - begin), static_cast<Index>(t)) =
+              static_cast<Scalar>(pending_[i].J[t]);
         }
       }
-      (void)data_parallel_log_prob_backward<Scalar>(policy_, batch, tau, J, chunk_gradient_, shards_,
-                                                    options_.shards, mask_);
+      (void)data_parallel_log_prob_backward<Scalar>(policy_, batch, tau, J, chunk_gradient_,
+                                                    shards_, options_.shards, mask_);
       gradient_ += chunk_gradient_;
     }
     pending_.clear();

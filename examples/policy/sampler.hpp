@@ -77,7 +77,8 @@ template <typename Scalar>
 std::vector<Completion<Scalar>> sample_shard(const TransformerPolicy<Scalar>& policy,
                                              std::span<const Prompt<Scalar>> prompts,
                                              const SamplingOptions<Scalar>& options,
-                                             std::span<core::Rng> streams, Index first, KvCache<Scalar>& kv) {
+                                             std::span<core::Rng> streams, Index first,
+                                             KvCache<Scalar>& kv) {
   using Matrix = Eigen::Matrix<Scalar, Eigen::Dynamic, Eigen::Dynamic>;
   const PolicyConfig& config = policy.config();
   const ParameterLayout& layout = policy.layout();
@@ -155,13 +156,15 @@ std::vector<Completion<Scalar>> sample_shard(const TransformerPolicy<Scalar>& po
       const auto z = logits.col(static_cast<Index>(i));
       if (constraint != nullptr) {
         masked = z;
-        constraint->mask_logits(states[static_cast<std::size_t>(b)], std::span<Scalar>(masked.data(), masked.size()));
+        constraint->mask_logits(states[static_cast<std::size_t>(b)],
+                                std::span<Scalar>(masked.data(), masked.size()));
         for (Index k = 0; k < v; ++k) edited[static_cast<std::size_t>(k)] = masked(k);
       } else {
         for (Index k = 0; k < v; ++k) edited[static_cast<std::size_t>(k)] = z(k);
       }
       if (options.logits_processor) options.logits_processor(first + b, c.ids, edited);
-      if (step < options.min_tokens) edited[static_cast<std::size_t>(eos)] = -std::numeric_limits<Scalar>::infinity();
+      if (step < options.min_tokens)
+        edited[static_cast<std::size_t>(eos)] = -std::numeric_limits<Scalar>::infinity();
       Index id = -1;
       if (greedy) {
         for (Index k = 0; k < v; ++k) {
@@ -177,7 +180,8 @@ std::vector<Completion<Scalar>> sample_shard(const TransformerPolicy<Scalar>& po
         if (top > -std::numeric_limits<Scalar>::infinity()) {
           for (Index k = 0; k < v; ++k) {
             const double e = static_cast<double>(edited[static_cast<std::size_t>(k)]);
-            weights[static_cast<std::size_t>(k)] = std::isfinite(e) ? std::exp((e - static_cast<double>(top)) / tau) : 0.0;
+            weights[static_cast<std::size_t>(k)] =
+                std::isfinite(e) ? std::exp((e - static_cast<double>(top)) / tau) : 0.0;
           }
           id = static_cast<Index>(streams[static_cast<std::size_t>(b)].categorical(weights));
         }
@@ -187,14 +191,17 @@ std::vector<Completion<Scalar>> sample_shard(const TransformerPolicy<Scalar>& po
                                     std::to_string(step) + ": every token is forbidden");
       }
       if (constraint != nullptr) {
-        if (auto r = constraint->advance(states[static_cast<std::size_t>(b)], static_cast<core::TokenId>(id)); !r) {
+        if (auto r = constraint->advance(states[static_cast<std::size_t>(b)],
+                                         static_cast<core::TokenId>(id));
+            !r) {
           throw core::InvalidArgument("sample: sequence " + std::to_string(first + b) + ", step " +
                                       std::to_string(step) + ": the logits processor allowed id " +
-                                      std::to_string(id) + " that the format constraint forbids: " +
-                                      r.error().message);
+                                      std::to_string(id) +
+                                      " that the format constraint forbids: " + r.error().message);
         }
         const Scalar zmax = masked.maxCoeff();
-        const double lse = std::log(((masked.array() - zmax) / static_cast<Scalar>(tau)).exp().sum());
+        const double lse =
+            std::log(((masked.array() - zmax) / static_cast<Scalar>(tau)).exp().sum());
         c.logp.push_back(static_cast<Scalar>((masked(id) - zmax) / static_cast<Scalar>(tau) - lse));
       } else {
         const Scalar zmax = z.maxCoeff();
@@ -242,7 +249,8 @@ std::vector<Completion<Scalar>> sample_shard(const TransformerPolicy<Scalar>& po
             const Index base = active[static_cast<std::size_t>(i)] * ctx;
             const auto k = keys.block(h * dh, base, dh, pos + 1);
             const auto vv = values.block(h * dh, base, dh, pos + 1);
-            Eigen::Matrix<Scalar, Eigen::Dynamic, 1> s = (k.transpose() * qkv.col(i).segment(h * dh, dh)) * scale;
+            Eigen::Matrix<Scalar, Eigen::Dynamic, 1> s =
+                (k.transpose() * qkv.col(i).segment(h * dh, dh)) * scale;
             s = (s.array() - s.maxCoeff()).exp().matrix();
             s /= s.sum();
             attn.col(i).segment(h * dh, dh).noalias() = vv * s;
@@ -285,10 +293,12 @@ inline std::vector<core::Rng> split_streams(std::uint64_t seed, std::size_t n) {
 template <typename Scalar>
 std::vector<Completion<Scalar>> sample(const TransformerPolicy<Scalar>& policy,
                                        std::span<const Prompt<Scalar>> prompts,
-                                       const SamplingOptions<Scalar>& options, std::span<core::Rng> streams,
+                                       const SamplingOptions<Scalar>& options,
+                                       std::span<core::Rng> streams,
                                        KvCache<Scalar>* cache = nullptr) {
   KvCache<Scalar> local;
-  return detail::sample_shard(policy, prompts, options, streams, 0, cache != nullptr ? *cache : local);
+  return detail::sample_shard(policy, prompts, options, streams, 0,
+                              cache != nullptr ? *cache : local);
 }
 
 /// Samples one completion per prompt. Sequence b draws from its own stream
@@ -313,25 +323,24 @@ std::vector<Completion<Scalar>> sample_parallel(const TransformerPolicy<Scalar>&
                                                 std::span<const Prompt<Scalar>> prompts,
                                                 const SamplingOptions<Scalar>& options,
                                                 std::span<core::Rng> streams,
-                                                std::vector<KvCache<Scalar>>& caches, int shards = 0) {
+                                                std::vector<KvCache<Scalar>>& caches,
+                                                int shards = 0) {
   if (streams.size() != prompts.size()) {
-    throw core::InvalidArgument("sample_parallel: " + std::to_string(streams.size()) + " generators for " +
-                                std::to_string(prompts.size()) + " prompts");
+    throw core::InvalidArgument("sample_parallel: " + std::to_string(streams.size()) +
+                                " generators for " + std::to_string(prompts.size()) + " prompts");
   }
   if (prompts.empty()) return {};
   const std::size_t k = std::min<std::size_t>(
       prompts.size(), static_cast<std::size_t>(shards > 0 ? shards : core::default_thread_count()));
   caches.resize(k);
   std::vector<std::vector<Completion<Scalar>>> parts(k);
-  core::parallel_for(
-      static_cast<Index>(k),
-      [&](Index s, int) {
-        const std::size_t b0 = prompts.size() * static_cast<std::size_t>(s) / k;
-        const std::size_t b1 = prompts.size() * static_cast<std::size_t>(s + 1) / k;
-        parts[static_cast<std::size_t>(s)] = detail::sample_shard(
-            policy, prompts.subspan(b0, b1 - b0), options, streams.subspan(b0, b1 - b0), static_cast<Index>(b0),
-            caches[static_cast<std::size_t>(s)]);
-      });
+  core::parallel_for(static_cast<Index>(k), [&](Index s, int) {
+    const std::size_t b0 = prompts.size() * static_cast<std::size_t>(s) / k;
+    const std::size_t b1 = prompts.size() * static_cast<std::size_t>(s + 1) / k;
+    parts[static_cast<std::size_t>(s)] = detail::sample_shard(
+        policy, prompts.subspan(b0, b1 - b0), options, streams.subspan(b0, b1 - b0),
+        static_cast<Index>(b0), caches[static_cast<std::size_t>(s)]);
+  });
   std::vector<Completion<Scalar>> out;
   out.reserve(prompts.size());
   for (auto& part : parts) {
@@ -347,7 +356,8 @@ template <typename Scalar>
 std::vector<Completion<Scalar>> sample_parallel(const TransformerPolicy<Scalar>& policy,
                                                 std::span<const Prompt<Scalar>> prompts,
                                                 const SamplingOptions<Scalar>& options,
-                                                core::Rng& rng, std::vector<KvCache<Scalar>>& caches,
+                                                core::Rng& rng,
+                                                std::vector<KvCache<Scalar>>& caches,
                                                 int shards = 0) {
   std::vector<core::Rng> streams = detail::split_streams(rng(), prompts.size());
   return sample_parallel(policy, prompts, options, std::span<core::Rng>(streams), caches, shards);

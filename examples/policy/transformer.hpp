@@ -76,40 +76,40 @@ struct Tape {
 
   /// What one block keeps.
   struct Block {
-    Matrix xhat1;   ///< Normalized input of LN_1 (d x N).
-    Vector rstd1;   ///< 1 / sqrt(var + eps) of LN_1, per column.
-    Matrix ln1;     ///< LN_1 output (d x N).
-    Matrix qkv;     ///< Queries, keys, values (3d x N).
-    Matrix probs;   ///< Attention probabilities, T x T per (sequence, head), side by side.
-    Matrix attn;    ///< Attention output before W_out (d x N).
-    Matrix xhat2;   ///< Normalized input of LN_2 (d x N).
-    Vector rstd2;   ///< 1 / sqrt(var + eps) of LN_2.
-    Matrix ln2;     ///< LN_2 output (d x N).
-    Matrix pre;     ///< MLP pre-activation (d_ff x N).
-    Matrix act;     ///< GELU output (d_ff x N).
+    Matrix xhat1;  ///< Normalized input of LN_1 (d x N).
+    Vector rstd1;  ///< 1 / sqrt(var + eps) of LN_1, per column.
+    Matrix ln1;    ///< LN_1 output (d x N).
+    Matrix qkv;    ///< Queries, keys, values (3d x N).
+    Matrix probs;  ///< Attention probabilities, T x T per (sequence, head), side by side.
+    Matrix attn;   ///< Attention output before W_out (d x N).
+    Matrix xhat2;  ///< Normalized input of LN_2 (d x N).
+    Vector rstd2;  ///< 1 / sqrt(var + eps) of LN_2.
+    Matrix ln2;    ///< LN_2 output (d x N).
+    Matrix pre;    ///< MLP pre-activation (d_ff x N).
+    Matrix act;    ///< GELU output (d_ff x N).
   };
 
-  Index batch = 0;   ///< B, sequences in the pass.
-  Index steps = 0;   ///< T, positions per sequence (prefix + BOS + longest completion - 1).
-  Index outputs = 0; ///< L, predicted positions per sequence (the longest completion).
-  std::vector<Index> lengths;           ///< Completion length of each sequence.
-  std::vector<core::TokenId> targets;   ///< B*L target ids, -1 where a sequence has ended.
-  std::vector<Scalar> weights;          ///< B*L cross-entropy weights (0 where ended).
-  std::vector<std::int32_t> inputs;     ///< B*T ids read at each position (word or token).
-  Matrix states;                        ///< The states (state_dim x B).
-  Matrix x;                             ///< Residual stream (d x N), the final one after the pass.
-  std::vector<Block> blocks;            ///< Per-block activations.
-  Matrix xhatf;                         ///< Normalized input of LN_f at the predicted positions.
-  Vector rstdf;                         ///< LN_f's 1 / sqrt(var + eps) there.
-  Matrix head_in;                       ///< LN_f output at the predicted positions (d x B*L).
-  Matrix logits;                        ///< Head output (output_vocab x B*L).
-  Scalar temperature = 1;               ///< Temperature of the last log_probs call.
-  Matrix d_logits;                      ///< Scratch: d loss / d logits.
-  Matrix gathered;                      ///< Scratch: the last residual stream at the predictions.
-  Matrix d_head_in, d_gathered;         ///< Scratch: gradients at the predicted positions.
-  Matrix dx, dy, dh;                    ///< Scratch for the backward pass (d, d, d_ff x N).
-  Matrix dqkv;                          ///< Scratch: d loss / d qkv.
-  std::vector<Matrix> scratch;          ///< Per-worker T x T scratch for attention backward.
+  Index batch = 0;    ///< B, sequences in the pass.
+  Index steps = 0;    ///< T, positions per sequence (prefix + BOS + longest completion - 1).
+  Index outputs = 0;  ///< L, predicted positions per sequence (the longest completion).
+  std::vector<Index> lengths;          ///< Completion length of each sequence.
+  std::vector<core::TokenId> targets;  ///< B*L target ids, -1 where a sequence has ended.
+  std::vector<Scalar> weights;         ///< B*L cross-entropy weights (0 where ended).
+  std::vector<std::int32_t> inputs;    ///< B*T ids read at each position (word or token).
+  Matrix states;                       ///< The states (state_dim x B).
+  Matrix x;                            ///< Residual stream (d x N), the final one after the pass.
+  std::vector<Block> blocks;           ///< Per-block activations.
+  Matrix xhatf;                        ///< Normalized input of LN_f at the predicted positions.
+  Vector rstdf;                        ///< LN_f's 1 / sqrt(var + eps) there.
+  Matrix head_in;                      ///< LN_f output at the predicted positions (d x B*L).
+  Matrix logits;                       ///< Head output (output_vocab x B*L).
+  Scalar temperature = 1;              ///< Temperature of the last log_probs call.
+  Matrix d_logits;                     ///< Scratch: d loss / d logits.
+  Matrix gathered;                     ///< Scratch: the last residual stream at the predictions.
+  Matrix d_head_in, d_gathered;        ///< Scratch: gradients at the predicted positions.
+  Matrix dx, dy, dh;                   ///< Scratch for the backward pass (d, d, d_ff x N).
+  Matrix dqkv;                         ///< Scratch: d loss / d qkv.
+  std::vector<Matrix> scratch;         ///< Per-worker T x T scratch for attention backward.
 };
 
 /// A decoder-only transformer policy over action tokens (see the file comment for the
@@ -132,7 +132,9 @@ class TransformerPolicy {
   /// embeddings N(0, init_std^2), the residual projections W_out and W_proj scaled by
   /// 1 / sqrt(2 layers), biases 0, LayerNorm gains 1. Throws InvalidArgument for a bad config.
   explicit TransformerPolicy(const PolicyConfig& config, std::uint64_t seed = 0)
-      : config_((config.validate(), config)), layout_(config_), params_(Vector::Zero(layout_.size)) {
+      : config_((config.validate(), config)),
+        layout_(config_),
+        params_(Vector::Zero(layout_.size)) {
     core::Rng rng(seed);
     const double residual_scale = 1.0 / std::sqrt(2.0 * static_cast<double>(config_.layers));
     for (const TensorInfo& t : layout_.tensors) {
@@ -245,11 +247,13 @@ class TransformerPolicy {
   /// the sampling temperature before its log-softmax): a B x L matrix, 0 past each
   /// completion's end. Keeps the pass in `tape` for backward_log_probs. With `mask`, the
   /// logits are masked first (see LogitsMask) and the tape keeps the masked ones.
-  Matrix log_probs(std::span<const Sequence<Scalar>> batch, Scalar temperature,
-                   Tape<Scalar>& tape, const LogitsMask<Scalar>& mask = {}) const {
+  Matrix log_probs(std::span<const Sequence<Scalar>> batch, Scalar temperature, Tape<Scalar>& tape,
+                   const LogitsMask<Scalar>& mask = {}) const {
     if (!(temperature > 0) || !std::isfinite(static_cast<double>(temperature))) {
-      throw core::InvalidArgument("TransformerPolicy::log_probs: temperature must be positive and "
-                                  "finite, got " + std::to_string(static_cast<double>(temperature)));
+      throw core::InvalidArgument(
+          "TransformerPolicy::log_probs: temperature must be positive and "
+          "finite, got " +
+          std::to_string(static_cast<double>(temperature)));
     }
     forward(batch, tape);
     if (mask) mask(batch, tape.logits, tape.outputs);
@@ -326,8 +330,8 @@ class TransformerPolicy {
     Matrix& d_gathered = tape.d_gathered;
     d_gathered.resize(d, m);
     d_gathered.setZero();
-    layer_norm_backward(d_head_in, tape.xhatf, tape.rstdf, layout_.lnf_gain,
-                        layout_.lnf_bias, g, d_gathered);
+    layer_norm_backward(d_head_in, tape.xhatf, tape.rstdf, layout_.lnf_gain, layout_.lnf_bias, g,
+                        d_gathered);
     tape.dx.setZero(d, n);
     for (Index b = 0; b < tape.batch; ++b) {
       tape.dx.middleCols(b * tape.steps + config_.prefix_length(), tape.outputs) =
@@ -389,9 +393,11 @@ class TransformerPolicy {
       const Sequence<Scalar>& s = batch[static_cast<std::size_t>(b)];
       const Index len = static_cast<Index>(s.completion.size());
       tape.lengths[static_cast<std::size_t>(b)] = len;
-      for (Index k = 0; k < config_.state_dim; ++k) tape.states(k, b) = s.prompt.state[static_cast<std::size_t>(k)];
+      for (Index k = 0; k < config_.state_dim; ++k)
+        tape.states(k, b) = s.prompt.state[static_cast<std::size_t>(k)];
       std::int32_t* in = tape.inputs.data() + b * tape.steps;
-      for (std::size_t w = 0; w < s.prompt.words.size(); ++w) in[config_.state_tokens + static_cast<Index>(w)] = s.prompt.words[w];
+      for (std::size_t w = 0; w < s.prompt.words.size(); ++w)
+        in[config_.state_tokens + static_cast<Index>(w)] = s.prompt.words[w];
       in[p] = static_cast<std::int32_t>(config_.bos_id());
       for (Index j = 1; j < longest; ++j) {
         in[p + j] = j - 1 < len ? s.completion[static_cast<std::size_t>(j - 1)]
@@ -411,7 +417,8 @@ class TransformerPolicy {
   void check_prompt(const Prompt<Scalar>& prompt, const std::string& where) const {
     if (static_cast<Index>(prompt.state.size()) != config_.state_dim) {
       throw core::InvalidArgument(where + "state has " + std::to_string(prompt.state.size()) +
-                                  " values; the policy expects " + std::to_string(config_.state_dim));
+                                  " values; the policy expects " +
+                                  std::to_string(config_.state_dim));
     }
     for (std::size_t k = 0; k < prompt.state.size(); ++k) {
       if (!std::isfinite(static_cast<double>(prompt.state[k]))) {
@@ -474,9 +481,8 @@ class TransformerPolicy {
  private:
   /// Adds d loss / d x of LN to dx given dy; accumulates the gain and bias gradients into g.
   /// dx = rstd (dxhat - mean(dxhat) - xhat mean(dxhat . xhat)), dxhat = dy . gain.
-  void layer_norm_backward(const Matrix& dy, const Matrix& xhat, const Vector& rstd,
-                           Index gain_id, Index bias_id, Scalar* g,
-                           Matrix& dx) const {
+  void layer_norm_backward(const Matrix& dy, const Matrix& xhat, const Vector& rstd, Index gain_id,
+                           Index bias_id, Scalar* g, Matrix& dx) const {
     tensor(g, gain_id).col(0) += dy.cwiseProduct(xhat).rowwise().sum();
     tensor(g, bias_id).col(0) += dy.rowwise().sum();
     const auto gain = param(gain_id).col(0);
@@ -546,7 +552,8 @@ class TransformerPolicy {
 
   // --- one block -------------------------------------------------------------------------------
 
-  void forward_block(const BlockTensors& w, typename Tape<Scalar>::Block& a, Tape<Scalar>& tape) const {
+  void forward_block(const BlockTensors& w, typename Tape<Scalar>::Block& a,
+                     Tape<Scalar>& tape) const {
     const Index d = config_.d_model;
     const Index n = tape.batch * tape.steps;
     layer_norm(tape.x, w.ln1_gain, w.ln1_bias, a.xhat1, a.rstd1, a.ln1);
@@ -660,7 +667,8 @@ class TransformerPolicy {
           for (Index j = 0; j < t_len; ++j) {
             const Scalar dot = p.col(j).head(j + 1).dot(ds.col(j).head(j + 1));
             ds.col(j).head(j + 1) =
-                (p.col(j).head(j + 1).array() * (ds.col(j).head(j + 1).array() - dot) * scale).matrix();
+                (p.col(j).head(j + 1).array() * (ds.col(j).head(j + 1).array() - dot) * scale)
+                    .matrix();
             ds.col(j).tail(t_len - j - 1).setZero();
           }
           tape.dqkv.block(h * dh, b * t_len, dh, t_len).noalias() = k * ds;
@@ -681,8 +689,8 @@ class TransformerPolicy {
   static auto gelu_derivative(const Array& x) {
     const Scalar c = static_cast<Scalar>(std::sqrt(2.0 / std::numbers::pi));
     const auto t = (c * (x + Scalar(0.044715) * x.cube())).tanh();
-    return Scalar(0.5) * (Scalar(1) + t) +
-           Scalar(0.5) * x * (Scalar(1) - t.square()) * c * (Scalar(1) + Scalar(3 * 0.044715) * x.square());
+    return Scalar(0.5) * (Scalar(1) + t) + Scalar(0.5) * x * (Scalar(1) - t.square()) * c *
+                                               (Scalar(1) + Scalar(3 * 0.044715) * x.square());
   }
 
  private:

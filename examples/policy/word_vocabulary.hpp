@@ -23,7 +23,7 @@ namespace lrft::examples::policy {
 /// A word vocabulary built from instructions (see the file comment).
 class WordVocabulary {
  public:
-  static constexpr std::int32_t kPad = 0;  ///< The id of an empty word slot.
+  static constexpr std::int32_t kPad = 0;      ///< The id of an empty word slot.
   static constexpr std::int32_t kUnknown = 1;  ///< The id of a word not in the vocabulary.
 
   /// The vocabulary of <pad> and <unk> only.
@@ -84,16 +84,21 @@ class WordVocabulary {
   }
 
   /// Number of ids (the policy's word_vocab).
-  [[nodiscard]] std::int32_t size() const noexcept { return static_cast<std::int32_t>(words_.size()); }
+  [[nodiscard]] std::int32_t size() const noexcept {
+    return static_cast<std::int32_t>(words_.size());
+  }
   /// All words by id.
   [[nodiscard]] const std::vector<std::string>& words() const noexcept { return words_; }
 
-  friend bool operator==(const WordVocabulary& a, const WordVocabulary& b) { return a.words_ == b.words_; }
+  friend bool operator==(const WordVocabulary& a, const WordVocabulary& b) {
+    return a.words_ == b.words_;
+  }
 
  private:
   void index() {
     ids_.clear();
-    for (std::size_t i = 2; i < words_.size(); ++i) ids_.emplace(words_[i], static_cast<std::int32_t>(i));
+    for (std::size_t i = 2; i < words_.size(); ++i)
+      ids_.emplace(words_[i], static_cast<std::int32_t>(i));
   }
 
   std::vector<std::string> words_;

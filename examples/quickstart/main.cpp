@@ -17,18 +17,21 @@
 int main(int argc, char** argv) {
   namespace core = lrft::core;
   namespace tok = lrft::tokenizer;
-  const std::filesystem::path actions_path = argc > 1 ? argv[1] : std::filesystem::path(LRFT_QUICKSTART_DATA);
+  const std::filesystem::path actions_path =
+      argc > 1 ? argv[1] : std::filesystem::path(LRFT_QUICKSTART_DATA);
   const std::filesystem::path out_dir =
       argc > 2 ? argv[2] : std::filesystem::temp_directory_path() / "lrft_quickstart_fast";
   constexpr core::Index kHorizon = 10;
   try {
     const auto actions = core::read_npy(actions_path);
-    if (actions.shape.size() != 2) throw core::FileError(actions_path.string(), "shape", "expected N x D");
+    if (actions.shape.size() != 2)
+      throw core::FileError(actions_path.string(), "shape", "expected N x D");
     const auto n = static_cast<core::Index>(actions.shape[0]);
     const auto d = static_cast<core::Index>(actions.shape[1]);
     Eigen::MatrixXd samples(n, d);
     for (core::Index i = 0; i < n; ++i) {
-      for (core::Index k = 0; k < d; ++k) samples(i, k) = actions.data[static_cast<std::size_t>(i * d + k)];
+      for (core::Index k = 0; k < d; ++k)
+        samples(i, k) = actions.data[static_cast<std::size_t>(i * d + k)];
     }
     const auto ends_path = actions_path.parent_path() / "episode_ends.npy";
     std::vector<core::Index> ends;
@@ -45,11 +48,14 @@ int main(int argc, char** argv) {
     std::vector<core::ActionChunk> chunks;
     core::Index start = 0;
     for (const core::Index end : ends) {
-      if (end > n || end < start) throw core::FileError(ends_path.string(), "", "episode ends out of order");
-      for (core::Index t = start; t + kHorizon <= end; ++t) chunks.push_back(normalized->middleRows(t, kHorizon));
+      if (end > n || end < start)
+        throw core::FileError(ends_path.string(), "", "episode ends out of order");
+      for (core::Index t = start; t + kHorizon <= end; ++t)
+        chunks.push_back(normalized->middleRows(t, kHorizon));
       start = end;
     }
-    if (chunks.empty()) throw core::InvalidArgument("no episode is " + std::to_string(kHorizon) + " steps long");
+    if (chunks.empty())
+      throw core::InvalidArgument("no episode is " + std::to_string(kHorizon) + " steps long");
 
     const auto t0 = std::chrono::steady_clock::now();
     const auto fast = tok::FastTokenizer::fit(chunks);
@@ -66,7 +72,8 @@ int main(int argc, char** argv) {
     double worst = 0;
     const auto t2 = std::chrono::steady_clock::now();
     for (const auto& chunk : chunks) {
-      if (!fast.encode_into(chunk, ids, scratch) || !fast.decode_into(ids, {kHorizon, d}, decoded, scratch)) {
+      if (!fast.encode_into(chunk, ids, scratch) ||
+          !fast.decode_into(ids, {kHorizon, d}, decoded, scratch)) {
         ++failures;
         continue;
       }
@@ -77,14 +84,17 @@ int main(int argc, char** argv) {
     const auto t3 = std::chrono::steady_clock::now();
     const auto ok = static_cast<double>(chunks.size() - failures);
 
-    std::cout << "lrft " << lrft::kVersion << " quickstart: FAST on " << actions_path.filename().string() << " ("
-              << n << " steps x " << d << " dimensions, " << ends.size() << " episodes)\n"
+    std::cout << "lrft " << lrft::kVersion << " quickstart: FAST on "
+              << actions_path.filename().string() << " (" << n << " steps x " << d
+              << " dimensions, " << ends.size() << " episodes)\n"
               << "chunks (H = " << kHorizon << "):        " << chunks.size() << "\n"
-              << "alphabet [min, max]:     [" << fast.min_token() << ", " << fast.max_token().value_or(0) << "]\n"
-              << "vocabulary:              " << fast.vocab_size() << " tokens, saved to " << out_dir.string() << "\n"
+              << "alphabet [min, max]:     [" << fast.min_token() << ", "
+              << fast.max_token().value_or(0) << "]\n"
+              << "vocabulary:              " << fast.vocab_size() << " tokens, saved to "
+              << out_dir.string() << "\n"
               << std::fixed << std::setprecision(2)
-              << "tokens per chunk:        " << static_cast<double>(tokens) / ok << " (vs " << kHorizon * d
-              << " coefficients)\n"
+              << "tokens per chunk:        " << static_cast<double>(tokens) / ok << " (vs "
+              << kHorizon * d << " coefficients)\n"
               << std::setprecision(4) << "RMSE per dimension:     ";
     for (core::Index k = 0; k < d; ++k) std::cout << " " << std::sqrt(squared[k] / (ok * kHorizon));
     std::cout << "  (normalized units)\n"
@@ -93,7 +103,8 @@ int main(int argc, char** argv) {
               << std::setprecision(1) << "fit time:                "
               << std::chrono::duration<double, std::milli>(t1 - t0).count() << " ms\n"
               << "encode + decode:         "
-              << std::chrono::duration<double, std::micro>(t3 - t2).count() / static_cast<double>(chunks.size())
+              << std::chrono::duration<double, std::micro>(t3 - t2).count() /
+                     static_cast<double>(chunks.size())
               << " us per chunk\n";
     return failures == 0 ? 0 : 1;
   } catch (const std::exception& e) {

@@ -61,8 +61,8 @@ struct Demo {
 
 /// A seed derived from the run seed, a name and an index: a demonstration's seed has its lowest
 /// bit 0 and an evaluation episode's seed has it 1, so the two sets are disjoint by construction.
-[[nodiscard]] inline std::uint64_t episode_seed(std::uint64_t run_seed, std::string_view task, std::uint64_t index,
-                                                bool evaluation) {
+[[nodiscard]] inline std::uint64_t episode_seed(std::uint64_t run_seed, std::string_view task,
+                                                std::uint64_t index, bool evaluation) {
   std::uint64_t h = mix64(run_seed ^ 0x6c7266742d646d6fULL);
   for (const char c : task) h = mix64(h ^ static_cast<unsigned char>(c));
   h = mix64(h ^ index);
@@ -85,8 +85,9 @@ struct Demo {
     const auto action = expert.act(env, rng);
     demo.actions.push_back(action);
     if (auto step = env.step(action); !step) {
-      throw core::InvalidArgument("task " + task.name + ": the simulator rejected an expert action: " +
-                                  step.error().message);
+      throw core::InvalidArgument(
+          "task " + task.name +
+          ": the simulator rejected an expert action: " + step.error().message);
     }
   }
   demo.success = env.success();
@@ -104,8 +105,12 @@ inline void save_demos(const std::filesystem::path& path, std::span<const Demo> 
   nlohmann::json header = nlohmann::json::array();
   std::string payload;
   for (const Demo& d : demos) {
-    header.push_back({{"task", d.task}, {"robot", d.robot}, {"instruction", d.instruction}, {"seed", d.seed},
-                      {"success", d.success}, {"steps", d.actions.size()}});
+    header.push_back({{"task", d.task},
+                      {"robot", d.robot},
+                      {"instruction", d.instruction},
+                      {"seed", d.seed},
+                      {"success", d.success},
+                      {"steps", d.actions.size()}});
     for (const auto& o : d.observations) {
       payload.append(reinterpret_cast<const char*>(o.data()), o.size() * sizeof(double));
     }
@@ -114,21 +119,24 @@ inline void save_demos(const std::filesystem::path& path, std::span<const Demo> 
     }
   }
   const std::string body = header.dump() + "\n" + payload;
-  core::write_file_atomic(path, std::string(detail::kDemoMagic) + "fnv1a64 " + policy::fingerprint(body) + "\n" + body);
+  core::write_file_atomic(
+      path, std::string(detail::kDemoMagic) + "fnv1a64 " + policy::fingerprint(body) + "\n" + body);
 }
 
 /// Reads a file written by save_demos; throws core::FileError naming the file (and the field)
 /// when it is missing, not a demonstration file, truncated or corrupted.
 [[nodiscard]] inline std::vector<Demo> load_demos(const std::filesystem::path& path) {
   const std::string file = path.string();
-  if (!std::filesystem::exists(path)) throw core::FileError(file, "", "demonstration file not found");
+  if (!std::filesystem::exists(path))
+    throw core::FileError(file, "", "demonstration file not found");
   const std::string text = core::read_text_file(path);
   if (text.compare(0, detail::kDemoMagic.size(), detail::kDemoMagic) != 0) {
     throw core::FileError(file, "", "not an lrft demonstration file (bad magic line)");
   }
   const std::size_t sum_end = text.find('\n', detail::kDemoMagic.size());
   if (sum_end == std::string::npos) throw core::FileError(file, "", "truncated (no checksum line)");
-  const std::string sum_line = text.substr(detail::kDemoMagic.size(), sum_end - detail::kDemoMagic.size());
+  const std::string sum_line =
+      text.substr(detail::kDemoMagic.size(), sum_end - detail::kDemoMagic.size());
   const std::string_view body(text.data() + sum_end + 1, text.size() - sum_end - 1);
   if (sum_line.rfind("fnv1a64 ", 0) != 0 || sum_line.substr(8) != policy::fingerprint(body)) {
     throw core::FileError(file, "fnv1a64", "checksum mismatch: the file is corrupted or truncated");
@@ -146,8 +154,10 @@ inline void save_demos(const std::filesystem::path& path, std::span<const Demo> 
     d.robot = r.required<std::string>("robot");
     d.instruction = r.required<std::string>("instruction");
     const nlohmann::json& seed = r.at("seed");
-    if (!seed.is_number_unsigned() && !(seed.is_number_integer() && seed.get<std::int64_t>() >= 0)) {
-      throw core::FileError(file, "episodes[" + std::to_string(i) + "].seed", "expected a non-negative integer");
+    if (!seed.is_number_unsigned() &&
+        !(seed.is_number_integer() && seed.get<std::int64_t>() >= 0)) {
+      throw core::FileError(file, "episodes[" + std::to_string(i) + "].seed",
+                            "expected a non-negative integer");
     }
     d.seed = seed.get<std::uint64_t>();
     d.success = r.required<bool>("success");
@@ -181,8 +191,8 @@ inline void save_demos(const std::filesystem::path& path, std::span<const Demo> 
 struct Normalizers {
   /// The state clamp after normalization.
   static constexpr double kStateClamp = 3.0;
-  core::QuantileNormalizer state{{0.0}, {1.0}};                  ///< State normalizer (46 dims).
-  std::map<std::string, core::QuantileNormalizer> actions;       ///< Per robot (7 dims).
+  core::QuantileNormalizer state{{0.0}, {1.0}};             ///< State normalizer (46 dims).
+  std::map<std::string, core::QuantileNormalizer> actions;  ///< Per robot (7 dims).
 
   /// Fits both on `demos`.
   [[nodiscard]] static Normalizers fit(std::span<const Demo> demos, double min_half_range = 0.25) {
@@ -199,7 +209,8 @@ struct Normalizers {
     }
     const auto fitted = core::QuantileNormalizer::fit(states);
     std::vector<bool> varies(kStateDim);
-    for (std::size_t k = 0; k < kStateDim; ++k) varies[k] = fitted.q99()[k] - fitted.q01()[k] > 1e-6;
+    for (std::size_t k = 0; k < kStateDim; ++k)
+      varies[k] = fitted.q99()[k] - fitted.q01()[k] > 1e-6;
     Normalizers n;
     n.state = core::QuantileNormalizer(fitted.q01(), fitted.q99(), varies, false);
     std::map<std::string, std::vector<const Demo*>> by_robot;
@@ -228,7 +239,8 @@ struct Normalizers {
         lo[k] = centre - half;
         hi[k] = centre + half;
       }
-      if (hi[kActionDim - 1] - lo[kActionDim - 1] < 1e-6) hi[kActionDim - 1] = lo[kActionDim - 1] + 1.0;
+      if (hi[kActionDim - 1] - lo[kActionDim - 1] < 1e-6)
+        hi[kActionDim - 1] = lo[kActionDim - 1] + 1.0;
       n.actions.emplace(robot_name, core::QuantileNormalizer(lo, hi, {}, true));
     }
     return n;
@@ -244,7 +256,8 @@ struct Normalizers {
     }
     std::vector<float> f(kStateDim);
     for (std::size_t k = 0; k < kStateDim; ++k) {
-      f[k] = static_cast<float>(std::clamp(out(0, static_cast<Index>(k)), -kStateClamp, kStateClamp));
+      f[k] =
+          static_cast<float>(std::clamp(out(0, static_cast<Index>(k)), -kStateClamp, kStateClamp));
     }
     return f;
   }
@@ -252,7 +265,8 @@ struct Normalizers {
   /// The action normalizer of `robot`; throws InvalidArgument naming an unknown robot.
   [[nodiscard]] const core::QuantileNormalizer& action(const std::string& robot) const {
     const auto it = actions.find(robot);
-    if (it == actions.end()) throw core::InvalidArgument("Normalizers: no action statistics for robot '" + robot + "'");
+    if (it == actions.end())
+      throw core::InvalidArgument("Normalizers: no action statistics for robot '" + robot + "'");
     return it->second;
   }
 
@@ -270,7 +284,8 @@ struct Normalizers {
     n.state = core::QuantileNormalizer::from_json(r.at("state"), source);
     const auto& a = r.at("actions");
     if (!a.is_object()) throw core::FileError(source, "actions", "expected an object of robots");
-    for (const auto& [name, q] : a.items()) n.actions.emplace(name, core::QuantileNormalizer::from_json(q, source));
+    for (const auto& [name, q] : a.items())
+      n.actions.emplace(name, core::QuantileNormalizer::from_json(q, source));
     return n;
   }
 };
@@ -307,12 +322,14 @@ struct Example {
 };
 
 /// Chunks every `stride` steps of each demo (from step 0), normalized with the robot's normalizer.
-[[nodiscard]] inline std::vector<core::ActionChunk> demo_chunks(std::span<const Demo* const> demos, Index horizon,
-                                                                std::size_t stride, const Normalizers& normalizers) {
+[[nodiscard]] inline std::vector<core::ActionChunk> demo_chunks(std::span<const Demo* const> demos,
+                                                                Index horizon, std::size_t stride,
+                                                                const Normalizers& normalizers) {
   std::vector<core::ActionChunk> out;
   for (const Demo* d : demos) {
     const auto& q = normalizers.action(d->robot);
-    for (std::size_t t = 0; t < d->actions.size(); t += stride) out.push_back(demo_chunk(*d, t, horizon, q));
+    for (std::size_t t = 0; t < d->actions.size(); t += stride)
+      out.push_back(demo_chunk(*d, t, horizon, q));
   }
   return out;
 }
@@ -320,11 +337,12 @@ struct Example {
 /// The examples of `demos`: a chunk every `stride` steps, tokenized with `tokenizer` and
 /// followed by `eos`. Throws InvalidArgument when a chunk does not encode or its tokens do not
 /// fit `max_tokens` (eos included).
-[[nodiscard]] inline std::vector<Example> make_examples(std::span<const Demo* const> demos, Index horizon,
-                                                        std::size_t stride, const Normalizers& normalizers,
+[[nodiscard]] inline std::vector<Example> make_examples(std::span<const Demo* const> demos,
+                                                        Index horizon, std::size_t stride,
+                                                        const Normalizers& normalizers,
                                                         const tokenizer::FastTokenizer& tokenizer,
-                                                        const policy::WordVocabulary& words, core::TokenId eos,
-                                                        Index max_tokens) {
+                                                        const policy::WordVocabulary& words,
+                                                        core::TokenId eos, Index max_tokens) {
   std::vector<Example> out;
   tokenizer::FastTokenizer::Scratch scratch;
   for (const Demo* d : demos) {
@@ -337,14 +355,16 @@ struct Example {
       e.words = word_ids;
       e.chunk = demo_chunk(*d, t, horizon, q);
       if (auto enc = tokenizer.encode_into(e.chunk, e.target, scratch); !enc) {
-        throw core::InvalidArgument("make_examples: task " + d->task + " step " + std::to_string(t) +
+        throw core::InvalidArgument("make_examples: task " + d->task + " step " +
+                                    std::to_string(t) +
                                     ": the chunk does not encode: " + enc.error().message);
       }
       e.target.push_back(eos);
       if (static_cast<Index>(e.target.size()) > max_tokens) {
-        throw core::InvalidArgument("make_examples: task " + d->task + " step " + std::to_string(t) + ": " +
-                                    std::to_string(e.target.size()) + " tokens exceed the policy's " +
-                                    std::to_string(max_tokens) + " (raise --context)");
+        throw core::InvalidArgument("make_examples: task " + d->task + " step " +
+                                    std::to_string(t) + ": " + std::to_string(e.target.size()) +
+                                    " tokens exceed the policy's " + std::to_string(max_tokens) +
+                                    " (raise --context)");
       }
       out.push_back(std::move(e));
     }

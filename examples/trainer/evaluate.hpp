@@ -29,11 +29,11 @@ using core::Index;
 
 /// Evaluation settings.
 struct EvalOptions {
-  int episodes = 10;          ///< Episodes per task.
-  Index horizon = 10;         ///< H, the chunk length.
-  Index execute = 5;          ///< K, actions executed per chunk (1 <= K <= H).
-  std::uint64_t seed = 0;     ///< Run seed (episode seeds are derived, disjoint from the demos').
-  int shards = 2;             ///< Sampling shards (the result does not depend on it).
+  int episodes = 10;       ///< Episodes per task.
+  Index horizon = 10;      ///< H, the chunk length.
+  Index execute = 5;       ///< K, actions executed per chunk (1 <= K <= H).
+  std::uint64_t seed = 0;  ///< Run seed (episode seeds are derived, disjoint from the demos').
+  int shards = 2;          ///< Sampling shards (the result does not depend on it).
   /// How proposals are decoded for execution: pad_or_truncate (default; LeRobot's relaxed
   /// decoding: a wrong coefficient count is padded with zeros or cut) or strict.
   tokenizer::DecodeMode decode = tokenizer::DecodeMode::pad_or_truncate;
@@ -41,33 +41,37 @@ struct EvalOptions {
 
 /// One task's evaluation.
 struct TaskEval {
-  std::string task;        ///< Task name.
-  int episodes = 0;        ///< Episodes run.
-  int successes = 0;       ///< Episodes solved.
-  long chunks = 0;         ///< Chunks proposed.
-  long invalid_chunks = 0; ///< Of which could not be executed (did not decode in the chosen mode).
-  long strict_invalid = 0; ///< Of which fail the strict format check (the reward's FCR = 0).
-  double mean_steps = 0;   ///< Mean episode length in steps.
+  std::string task;         ///< Task name.
+  int episodes = 0;         ///< Episodes run.
+  int successes = 0;        ///< Episodes solved.
+  long chunks = 0;          ///< Chunks proposed.
+  long invalid_chunks = 0;  ///< Of which could not be executed (did not decode in the chosen mode).
+  long strict_invalid = 0;  ///< Of which fail the strict format check (the reward's FCR = 0).
+  double mean_steps = 0;    ///< Mean episode length in steps.
   /// successes / episodes.
-  [[nodiscard]] double rate() const noexcept { return episodes > 0 ? static_cast<double>(successes) / episodes : 0.0; }
+  [[nodiscard]] double rate() const noexcept {
+    return episodes > 0 ? static_cast<double>(successes) / episodes : 0.0;
+  }
 };
 
 /// What a chunk source sees of one unfinished episode.
 struct EpisodeView {
-  const sim::Env* env = nullptr;          ///< The environment (an oracle may read it).
-  policy::Prompt<float> prompt;           ///< The normalized state and the instruction's word ids.
-  std::size_t episode = 0;                ///< Index of the episode in the evaluation.
+  const sim::Env* env = nullptr;  ///< The environment (an oracle may read it).
+  policy::Prompt<float> prompt;   ///< The normalized state and the instruction's word ids.
+  std::size_t episode = 0;        ///< Index of the episode in the evaluation.
 };
 
 /// Proposes token ids (eos optional) for each episode of `views`, into `out` (same size).
-using ChunkSource = std::function<void(std::span<const EpisodeView> views, std::vector<core::TokenIds>& out)>;
+using ChunkSource =
+    std::function<void(std::span<const EpisodeView> views, std::vector<core::TokenIds>& out)>;
 
 /// A chunk source that samples `model` greedily (temperature 0) with the KV cache; with
 /// `constraint` (format_mask.hpp: built on the tokenizer, the evaluation's H x D and eos_id =
 /// the policy's eos) the greedy choice is among the ids that keep a valid chunk reachable, so
 /// every proposal decodes strictly.
-[[nodiscard]] inline ChunkSource greedy_source(const policy::TransformerPolicy<float>& model, Index max_tokens,
-                                               int shards, policy::FormatConstraintPtr constraint = nullptr) {
+[[nodiscard]] inline ChunkSource greedy_source(const policy::TransformerPolicy<float>& model,
+                                               Index max_tokens, int shards,
+                                               policy::FormatConstraintPtr constraint = nullptr) {
   if (constraint) {
     policy::check_constraint(*constraint, model.config(),
                              max_tokens == 0 ? model.config().max_completion() : max_tokens);
@@ -84,8 +88,8 @@ using ChunkSource = std::function<void(std::span<const EpisodeView> views, std::
     options.constraint = constraint;
     core::Rng rng(0);
     std::vector<policy::KvCache<float>> caches;
-    auto drawn = policy::sample_parallel(model, std::span<const policy::Prompt<float>>(prompts), options, rng,
-                                         caches, shards);
+    auto drawn = policy::sample_parallel(model, std::span<const policy::Prompt<float>>(prompts),
+                                         options, rng, caches, shards);
     out.resize(views.size());
     for (std::size_t i = 0; i < views.size(); ++i) out[i] = std::move(drawn[i].ids);
   };
@@ -93,9 +97,11 @@ using ChunkSource = std::function<void(std::span<const EpisodeView> views, std::
 
 /// A chunk source that runs the scripted expert (noise-free) for H steps on a copy of each
 /// environment and tokenizes the resulting chunk: an upper bound for any policy.
-[[nodiscard]] inline ChunkSource oracle_source(const Normalizers& normalizers, const tokenizer::FastTokenizer& tokenizer,
+[[nodiscard]] inline ChunkSource oracle_source(const Normalizers& normalizers,
+                                               const tokenizer::FastTokenizer& tokenizer,
                                                Index horizon) {
-  return [&normalizers, &tokenizer, horizon](std::span<const EpisodeView> views, std::vector<core::TokenIds>& out) {
+  return [&normalizers, &tokenizer, horizon](std::span<const EpisodeView> views,
+                                             std::vector<core::TokenIds>& out) {
     out.resize(views.size());
     const sim::Expert expert({0.0});
     core::Rng rng(0);
@@ -119,15 +125,15 @@ using ChunkSource = std::function<void(std::span<const EpisodeView> views, std::
 
 /// Evaluates `tasks` with `source`, `options.episodes` episodes each (seeds from
 /// episode_seed(seed, task, i, true)). `eos` ends a completion.
-[[nodiscard]] inline std::vector<TaskEval> evaluate(std::span<const sim::TaskSpec* const> tasks, const ChunkSource& source,
-                                                    const Normalizers& normalizers,
-                                                    const tokenizer::FastTokenizer& tokenizer,
-                                                    const policy::WordVocabulary& words, core::TokenId eos,
-                                                    const EvalOptions& options, bool progress = false,
-                                                    const std::string& label = "evaluate") {
+[[nodiscard]] inline std::vector<TaskEval> evaluate(
+    std::span<const sim::TaskSpec* const> tasks, const ChunkSource& source,
+    const Normalizers& normalizers, const tokenizer::FastTokenizer& tokenizer,
+    const policy::WordVocabulary& words, core::TokenId eos, const EvalOptions& options,
+    bool progress = false, const std::string& label = "evaluate") {
   if (options.execute < 1 || options.execute > options.horizon) {
-    throw core::InvalidArgument("evaluate: executed actions per chunk (" + std::to_string(options.execute) +
-                                ") must be in [1, horizon " + std::to_string(options.horizon) + "]");
+    throw core::InvalidArgument("evaluate: executed actions per chunk (" +
+                                std::to_string(options.execute) + ") must be in [1, horizon " +
+                                std::to_string(options.horizon) + "]");
   }
   struct Episode {
     std::size_t task = 0;
@@ -145,7 +151,8 @@ using ChunkSource = std::function<void(std::span<const EpisodeView> views, std::
       Episode ep{t, sim::Env(*tasks[t]), {}, 0.0};
       ep.env.reset(episode_seed(options.seed, tasks[t]->name, static_cast<std::uint64_t>(e), true));
       ep.words = words.encode(ep.env.instruction());
-      ep.gripper = ep.env.control().gripper == sim::ControlSpec::Gripper::absolute_open_is_one ? 1.0 : -1.0;
+      ep.gripper =
+          ep.env.control().gripper == sim::ControlSpec::Gripper::absolute_open_is_one ? 1.0 : -1.0;
       (void)normalizers.action(ep.env.robot().name());
       total_steps += ep.env.max_steps();
       episodes.push_back(std::move(ep));
@@ -173,7 +180,8 @@ using ChunkSource = std::function<void(std::span<const EpisodeView> views, std::
       views.push_back({&episodes[i].env, {states[i], episodes[i].words}, i});
     }
     source(views, proposals);
-    if (proposals.size() != views.size()) throw core::InvalidArgument("evaluate: the chunk source answered the wrong count");
+    if (proposals.size() != views.size())
+      throw core::InvalidArgument("evaluate: the chunk source answered the wrong count");
     for (std::size_t a = 0; a < active.size(); ++a) {
       Episode& ep = episodes[active[a]];
       TaskEval& r = results[ep.task];
@@ -181,10 +189,12 @@ using ChunkSource = std::function<void(std::span<const EpisodeView> views, std::
       const auto end = std::find(ids.begin(), ids.end(), eos);
       ids.erase(end, ids.end());
       ++r.chunks;
-      const bool strict_ok = !ids.empty() && static_cast<bool>(tokenizer.check(ids, shape, scratch));
+      const bool strict_ok =
+          !ids.empty() && static_cast<bool>(tokenizer.check(ids, shape, scratch));
       if (!strict_ok) ++r.strict_invalid;
-      const bool valid = !ids.empty() && static_cast<bool>(tokenizer.decode_into(ids, shape, decoded, scratch,
-                                                                                 {.mode = options.decode}));
+      const bool valid =
+          !ids.empty() && static_cast<bool>(tokenizer.decode_into(ids, shape, decoded, scratch,
+                                                                  {.mode = options.decode}));
       const auto& q = normalizers.action(ep.env.robot().name());
       if (valid) {
         raw.resize(decoded.rows(), decoded.cols());
@@ -202,8 +212,9 @@ using ChunkSource = std::function<void(std::span<const EpisodeView> views, std::
         Action action{};
         for (std::size_t d = 0; d < kActionDim; ++d) action[d] = raw(k, static_cast<Index>(d));
         if (auto step = ep.env.step(action); !step) {
-          throw core::InvalidArgument("evaluate: task " + r.task + ": the simulator rejected an action: " +
-                                      step.error().message);
+          throw core::InvalidArgument(
+              "evaluate: task " + r.task +
+              ": the simulator rejected an action: " + step.error().message);
         }
         ep.gripper = action[kActionDim - 1];
         ++done_steps;

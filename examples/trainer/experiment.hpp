@@ -54,8 +54,10 @@
 
 namespace lrft::examples::trainer {
 
-/// The tasks of `suite` (the first `limit`, 0: all); throws InvalidArgument naming an unknown suite.
-[[nodiscard]] inline std::vector<const sim::TaskSpec*> suite_tasks(const std::string& suite, int limit) {
+/// The tasks of `suite` (the first `limit`, 0: all); throws InvalidArgument naming an unknown
+/// suite.
+[[nodiscard]] inline std::vector<const sim::TaskSpec*> suite_tasks(const std::string& suite,
+                                                                   int limit) {
   std::vector<const sim::TaskSpec*> out;
   std::set<std::string> known;
   for (const auto& t : sim::all_tasks()) {
@@ -67,14 +69,16 @@ namespace lrft::examples::trainer {
     for (const auto& k : known) list += (list.empty() ? "" : ", ") + k;
     throw core::InvalidArgument("unknown suite '" + suite + "' (known: " + list + ")");
   }
-  if (limit > 0 && static_cast<std::size_t>(limit) < out.size()) out.resize(static_cast<std::size_t>(limit));
+  if (limit > 0 && static_cast<std::size_t>(limit) < out.size())
+    out.resize(static_cast<std::size_t>(limit));
   return out;
 }
 
 /// The pretraining tasks: "all" (every built-in task), "others" (every task outside `suite`)
 /// or a comma list of task names;
 /// throws InvalidArgument naming an unknown task.
-[[nodiscard]] inline std::vector<const sim::TaskSpec*> pretraining_tasks(const std::string& spec, const std::string& suite) {
+[[nodiscard]] inline std::vector<const sim::TaskSpec*> pretraining_tasks(const std::string& spec,
+                                                                         const std::string& suite) {
   std::vector<const sim::TaskSpec*> out;
   if (spec == "others" || spec == "all") {
     for (const auto& t : sim::all_tasks()) {
@@ -84,7 +88,9 @@ namespace lrft::examples::trainer {
   }
   for (const auto& name : TrainerOptions::split(spec, "--pretrain-tasks")) {
     auto task = sim::find_task(name);
-    if (!task) throw core::InvalidArgument("--pretrain-tasks: unknown task '" + name + "' (lrft sim tasks lists them)");
+    if (!task)
+      throw core::InvalidArgument("--pretrain-tasks: unknown task '" + name +
+                                  "' (lrft sim tasks lists them)");
     out.push_back(*task);
   }
   return out;
@@ -102,7 +108,10 @@ class Experiment {
  public:
   /// Prepares a run; nothing is written until run().
   Experiment(TrainerOptions options, RunFlags flags, std::ostream& log)
-      : options_(std::move(options)), flags_(std::move(flags)), log_(&log), dir_(flags_.out),
+      : options_(std::move(options)),
+        flags_(std::move(flags)),
+        log_(&log),
+        dir_(flags_.out),
         budget_(flags_.stop_after_steps) {}
 
   /// Runs every unit not finished yet and writes results.json, the CSV files and the plots.
@@ -111,8 +120,10 @@ class Experiment {
   nlohmann::json run() {
     suite_ = suite_tasks(options_.suite, options_.tasks);
     pretrain_ = pretraining_tasks(options_.pretrain_tasks, options_.suite);
-    if (options_.runs("continual") && static_cast<std::size_t>(options_.cl_base_tasks) >= suite_.size()) {
-      throw core::InvalidArgument("--cl-base-tasks " + std::to_string(options_.cl_base_tasks) + " leaves no task to learn after the base stage (the suite has " +
+    if (options_.runs("continual") &&
+        static_cast<std::size_t>(options_.cl_base_tasks) >= suite_.size()) {
+      throw core::InvalidArgument("--cl-base-tasks " + std::to_string(options_.cl_base_tasks) +
+                                  " leaves no task to learn after the base stage (the suite has " +
                                   std::to_string(suite_.size()) + ")");
     }
     dir_.check_options(options_.to_json());
@@ -133,7 +144,8 @@ class Experiment {
       mt_sft_model = sft.model;
       for (const auto& variant : rft_variants()) {
         const auto& start = variant == kSftThenRft ? sft.model : pretrained_;
-        auto rft = train_rft("mt_" + variant, start, data, rft_options(options_.rft_steps, variant));
+        auto rft =
+            train_rft("mt_" + variant, start, data, rft_options(options_.rft_steps, variant));
         evaluate_unit("mt_" + variant, rft.model, suite_, rft.log);
       }
     }
@@ -148,18 +160,22 @@ class Experiment {
           const auto learned = learned_tasks(stage);
           const auto data = stage_examples(stage);
           const std::string unit = "cl_" + method + "_" + std::to_string(stage);
-          std::vector<const sim::TaskSpec*> tasks(suite_.begin(), suite_.begin() + static_cast<std::ptrdiff_t>(learned));
+          std::vector<const sim::TaskSpec*> tasks(
+              suite_.begin(), suite_.begin() + static_cast<std::ptrdiff_t>(learned));
           const int sft_steps = stage == 0 ? options_.cl_base_sft_steps : options_.cl_sft_steps;
           const int rft_steps = stage == 0 ? options_.cl_base_rft_steps : options_.cl_rft_steps;
           if (method == kSftThenRft) {
             // The SFT half draws what the "sft" method's stage draws, so the two differ only by
             // the RFT; in stage 0 both start from the pretrained model and it is that stage.
             const std::string sft_unit = "cl_sft_" + std::to_string(stage);
-            model = stage == 0 ? train_sft(sft_unit, model, data, sft_options(sft_steps)).model
-                               : train_sft(unit + "_sft", model, data, sft_options(sft_steps), sft_unit).model;
+            model =
+                stage == 0
+                    ? train_sft(sft_unit, model, data, sft_options(sft_steps)).model
+                    : train_sft(unit + "_sft", model, data, sft_options(sft_steps), sft_unit).model;
           }
-          auto trained = method == "sft" ? train_sft(unit, model, data, sft_options(sft_steps))
-                                         : train_rft(unit, model, data, rft_options(rft_steps, method));
+          auto trained = method == "sft"
+                             ? train_sft(unit, model, data, sft_options(sft_steps))
+                             : train_rft(unit, model, data, rft_options(rft_steps, method));
           evaluate_unit(unit, trained.model, tasks, trained.log);
           model = std::move(trained.model);
         }
@@ -182,7 +198,9 @@ class Experiment {
   void say(const std::string& line) const {
     if (!flags_.quiet) *log_ << line << std::endl;
   }
-  [[nodiscard]] bool bars() const { return flags_.progress && !flags_.quiet && Progress::terminal(); }
+  [[nodiscard]] bool bars() const {
+    return flags_.progress && !flags_.quiet && Progress::terminal();
+  }
 
   // The method that runs SFT and then RFT from its result (--sft-then-rft).
   static constexpr const char* kSftThenRft = "sft_rft";
@@ -270,12 +288,14 @@ class Experiment {
       policy::TransformerPolicy<float> copy = model;
       std::vector<RftLogRow> rows;
       // Seeded by the model alone, so both decodes score the same completions.
-      run_rft(copy, model, data, *tokenizer_, o, mix64(options_.seed ^ name_hash("diag_" + model_name)), StageControl{},
-              rows);
+      run_rft(copy, model, data, *tokenizer_, o,
+              mix64(options_.seed ^ name_hash("diag_" + model_name)), StageControl{}, rows);
       const nlohmann::json row = to_json(rows.at(0));
-      say(unit + ": validity " + std::to_string(rows[0].validity).substr(0, 5) + ", validity explains " +
-          std::to_string(rows[0].validity_explained).substr(0, 5) + " of the within-group reward variance");
-      nlohmann::json record = {{"unit", unit}, {"model", model_name}, {"decode", decode}, {"stats", row}};
+      say(unit + ": validity " + std::to_string(rows[0].validity).substr(0, 5) +
+          ", validity explains " + std::to_string(rows[0].validity_explained).substr(0, 5) +
+          " of the within-group reward variance");
+      nlohmann::json record = {
+          {"unit", unit}, {"model", model_name}, {"decode", decode}, {"stats", row}};
       dir_.save_unit(unit, record);
       records_[unit] = record;
     }
@@ -297,7 +317,8 @@ class Experiment {
   [[nodiscard]] std::vector<ForgettingUnit> forgetting_units() const {
     std::vector<ForgettingUnit> units;
     for (const int steps : options_.forget_sft_step_list()) {
-      units.push_back({"fg_sft_" + std::to_string(steps), "sft", std::to_string(steps) + " steps", steps, 0});
+      units.push_back(
+          {"fg_sft_" + std::to_string(steps), "sft", std::to_string(steps) + " steps", steps, 0});
     }
     for (const auto& [text, lr] : options_.forget_rft_lr_list()) {
       units.push_back({"fg_rft_" + text, "rft", "lr " + text, 0, lr});
@@ -310,7 +331,8 @@ class Experiment {
   // of every base task); every unit is evaluated on all the suite's tasks.
   void forgetting() {
     const auto base_data = stage_examples(0);
-    const auto base = train_sft("cl_sft_0", pretrained_, base_data, sft_options(options_.cl_base_sft_steps));
+    const auto base =
+        train_sft("cl_sft_0", pretrained_, base_data, sft_options(options_.cl_base_sft_steps));
     evaluate_unit("fg_base", base.model, suite_, base.log);
     std::vector<std::size_t> fresh;
     std::vector<std::size_t> replay;
@@ -337,8 +359,10 @@ class Experiment {
     double base = 0;
     double fresh = 0;
     const auto n_base = static_cast<std::size_t>(options_.cl_base_tasks);
-    for (std::size_t k = 0; k < suite_.size(); ++k) (k < n_base ? base : fresh) += r.at(suite_[k]->name);
-    return {base / static_cast<double>(n_base), fresh / static_cast<double>(suite_.size() - n_base)};
+    for (std::size_t k = 0; k < suite_.size(); ++k)
+      (k < n_base ? base : fresh) += r.at(suite_[k]->name);
+    return {base / static_cast<double>(n_base),
+            fresh / static_cast<double>(suite_.size() - n_base)};
   }
 
   // --- data ---------------------------------------------------------------------------------
@@ -350,14 +374,16 @@ class Experiment {
   void prepare_data() {
     std::vector<std::pair<const sim::TaskSpec*, std::uint64_t>> wanted;
     for (const auto* t : pretrain_) {
-      for (int i = 0; i < options_.pretrain_demos; ++i) wanted.emplace_back(t, kPretrainIndex + static_cast<std::uint64_t>(i));
+      for (int i = 0; i < options_.pretrain_demos; ++i)
+        wanted.emplace_back(t, kPretrainIndex + static_cast<std::uint64_t>(i));
     }
     // The multi-task data (multitask, diagnosis) and the staged data (continual, forgetting).
     const bool all_tasks = options_.runs("multitask") || options_.runs("diagnosis");
     const bool staged = options_.runs("continual") || options_.runs("forgetting");
-    const int suite_demos = std::max({all_tasks ? options_.demos : 0,
-                                      staged ? std::max(options_.cl_base_demos, options_.cl_demos) : 0,
-                                      staged ? options_.cl_replay : 0});
+    const int suite_demos =
+        std::max({all_tasks ? options_.demos : 0,
+                  staged ? std::max(options_.cl_base_demos, options_.cl_demos) : 0,
+                  staged ? options_.cl_replay : 0});
     for (const auto* t : suite_) {
       for (int i = 0; i < suite_demos; ++i) wanted.emplace_back(t, static_cast<std::uint64_t>(i));
     }
@@ -366,15 +392,19 @@ class Experiment {
       bool match = demos_.size() == wanted.size();
       for (std::size_t i = 0; match && i < wanted.size(); ++i) {
         match = demos_[i].task == wanted[i].first->name &&
-                demos_[i].seed == episode_seed(options_.seed, wanted[i].first->name, wanted[i].second, false);
+                demos_[i].seed ==
+                    episode_seed(options_.seed, wanted[i].first->name, wanted[i].second, false);
       }
       if (!match) {
-        throw core::FileError(dir_.demos().string(), "episodes", "does not hold the demonstrations of this run's options");
+        throw core::FileError(dir_.demos().string(), "episodes",
+                              "does not hold the demonstrations of this run's options");
       }
-      say("demonstrations: loaded " + std::to_string(demos_.size()) + " episodes from " + dir_.demos().string());
+      say("demonstrations: loaded " + std::to_string(demos_.size()) + " episodes from " +
+          dir_.demos().string());
     } else {
       for (const auto& [t, index] : wanted) {
-        demos_.push_back(record_demo(*t, episode_seed(options_.seed, t->name, index, false), options_.noise));
+        demos_.push_back(
+            record_demo(*t, episode_seed(options_.seed, t->name, index, false), options_.noise));
       }
       save_demos(dir_.demos(), demos_);
       say("demonstrations: recorded " + std::to_string(demos_.size()) + " expert episodes");
@@ -393,7 +423,8 @@ class Experiment {
     }
 
     if (std::filesystem::exists(dir_.normalizers())) {
-      normalizers_ = Normalizers::from_json(core::read_json_file(dir_.normalizers()), dir_.normalizers().string());
+      normalizers_ = Normalizers::from_json(core::read_json_file(dir_.normalizers()),
+                                            dir_.normalizers().string());
     } else {
       normalizers_ = Normalizers::fit(demos_);
       core::write_json_file(dir_.normalizers(), normalizers_.to_json());
@@ -403,7 +434,8 @@ class Experiment {
     if (std::filesystem::exists(dir_.tokenizer() / "tokenizer.json")) {
       tokenizer_ = tokenizer::FastTokenizer::load(dir_.tokenizer());
     } else {
-      const auto chunks = demo_chunks(all, options_.horizon, static_cast<std::size_t>(options_.stride), normalizers_);
+      const auto chunks = demo_chunks(all, options_.horizon,
+                                      static_cast<std::size_t>(options_.stride), normalizers_);
       tokenizer::FastFitOptions fit;
       fit.vocab_size = static_cast<std::size_t>(options_.vocab);
       fit.scale = {options_.scale};
@@ -421,7 +453,8 @@ class Experiment {
     words_ = policy::WordVocabulary::build(instructions);
     Index max_words = 1;
     for (const auto& text : instructions) {
-      max_words = std::max<Index>(max_words, static_cast<Index>(policy::WordVocabulary::split(text).size()));
+      max_words = std::max<Index>(max_words,
+                                  static_cast<Index>(policy::WordVocabulary::split(text).size()));
     }
     config_.action_vocab = static_cast<Index>(tokenizer_->vocab_size());
     config_.word_vocab = words_.size();
@@ -435,8 +468,8 @@ class Experiment {
     config_.context = 1 + max_words + 256;  // provisional, for building the examples
     const core::TokenId eos = static_cast<core::TokenId>(config_.eos_id());
     auto examples_of = [&](const std::vector<const Demo*>& demos) {
-      return make_examples(demos, options_.horizon, static_cast<std::size_t>(options_.stride), normalizers_,
-                           *tokenizer_, words_, eos, 256);
+      return make_examples(demos, options_.horizon, static_cast<std::size_t>(options_.stride),
+                           normalizers_, *tokenizer_, words_, eos, 256);
     };
     pretrain_examples_ = examples_of(pre);
     for (const auto* t : suite_) {
@@ -461,14 +494,16 @@ class Experiment {
           tokenizer::FormatConstraintOptions{.eos_id = eos});
     }
     say("data: " + std::to_string(pretrain_examples_.size()) + " pretraining chunks over " +
-        std::to_string(pretrain_.size()) + " tasks; FAST vocabulary " + std::to_string(tokenizer_->vocab_size()) +
-        ", longest chunk " + std::to_string(longest) + " tokens (eos included); policy context " +
-        std::to_string(config_.context));
+        std::to_string(pretrain_.size()) + " tasks; FAST vocabulary " +
+        std::to_string(tokenizer_->vocab_size()) + ", longest chunk " + std::to_string(longest) +
+        " tokens (eos included); policy context " + std::to_string(config_.context));
   }
 
   // Examples of suite tasks `tasks`, demos [0, demos) each, plus [0, replay) of `replay_tasks`.
-  [[nodiscard]] std::vector<Example> suite_examples(const std::vector<std::size_t>& tasks, int demos,
-                                                    const std::vector<std::size_t>& replay_tasks, int replay) const {
+  [[nodiscard]] std::vector<Example> suite_examples(const std::vector<std::size_t>& tasks,
+                                                    int demos,
+                                                    const std::vector<std::size_t>& replay_tasks,
+                                                    int replay) const {
     std::vector<Example> out;
     auto add = [&](std::size_t k, int n) {
       const auto& list = suite_demo_examples_.at(suite_[k]->name);
@@ -513,26 +548,34 @@ class Experiment {
     const auto path = dir_.checkpoint(unit);
     if (!std::filesystem::exists(path)) return std::nullopt;
     auto ckpt = policy::load_checkpoint<float>(path, fingerprint_);
-    if (ckpt.config != config_) throw core::FileError(path.string(), "config", "the checkpoint's policy shape differs from this run's");
-    if (!ckpt.metadata.contains("log")) throw core::FileError(path.string(), "metadata.log", "missing");
+    if (ckpt.config != config_)
+      throw core::FileError(path.string(), "config",
+                            "the checkpoint's policy shape differs from this run's");
+    if (!ckpt.metadata.contains("log"))
+      throw core::FileError(path.string(), "metadata.log", "missing");
     return Trained{ckpt.policy(), ckpt.metadata.at("log")};
   }
 
   void save_trained(const std::string& unit, const Trained& t) {
-    policy::save_checkpoint(dir_.checkpoint(unit), t.model, static_cast<const policy::AdamW<float>*>(nullptr),
-                            fingerprint_, words_, {{"unit", unit}, {"log", t.log}});
+    policy::save_checkpoint(dir_.checkpoint(unit), t.model,
+                            static_cast<const policy::AdamW<float>*>(nullptr), fingerprint_, words_,
+                            {{"unit", unit}, {"log", t.log}});
     std::error_code ec;
     std::filesystem::remove(dir_.partial(unit), ec);
   }
 
   // SFT as `unit`, its randomness drawn from the name `seed_unit` (default: the unit itself).
   Trained train_sft(const std::string& unit, const policy::TransformerPolicy<float>& start,
-                    const std::vector<Example>& data, const SftOptions& o, const std::string& seed_unit = {}) {
+                    const std::vector<Example>& data, const SftOptions& o,
+                    const std::string& seed_unit = {}) {
     if (auto done = load_trained(unit)) return std::move(*done);
-    say(unit + ": SFT, " + std::to_string(o.steps) + " steps on " + std::to_string(data.size()) + " chunks");
+    say(unit + ": SFT, " + std::to_string(o.steps) + " steps on " + std::to_string(data.size()) +
+        " chunks");
     Trained t{start, nlohmann::json::array()};
     std::vector<double> losses;
-    run_sft(t.model, data, o, mix64(options_.seed ^ name_hash(seed_unit.empty() ? unit : seed_unit)), control(unit), losses);
+    run_sft(t.model, data, o,
+            mix64(options_.seed ^ name_hash(seed_unit.empty() ? unit : seed_unit)), control(unit),
+            losses);
     t.log = losses;
     save_trained(unit, t);
     return t;
@@ -541,19 +584,22 @@ class Experiment {
   Trained train_rft(const std::string& unit, const policy::TransformerPolicy<float>& start,
                     const std::vector<Example>& data, const RftOptions& o) {
     if (auto done = load_trained(unit)) return std::move(*done);
-    say(unit + ": RFT, " + std::to_string(o.steps) + " GRPO steps (B " + std::to_string(o.batch) + ", G " +
-        std::to_string(o.group) + ") on " + std::to_string(data.size()) + " chunks");
+    say(unit + ": RFT, " + std::to_string(o.steps) + " GRPO steps (B " + std::to_string(o.batch) +
+        ", G " + std::to_string(o.group) + ") on " + std::to_string(data.size()) + " chunks");
     Trained t{start, nlohmann::json::array()};
     std::vector<RftLogRow> rows;
-    const policy::TransformerPolicy<float>& reference = options_.kl_reference == "start" ? start : pretrained_;
-    run_rft(t.model, reference, data, *tokenizer_, o, mix64(options_.seed ^ name_hash(unit)), control(unit), rows);
+    const policy::TransformerPolicy<float>& reference =
+        options_.kl_reference == "start" ? start : pretrained_;
+    run_rft(t.model, reference, data, *tokenizer_, o, mix64(options_.seed ^ name_hash(unit)),
+            control(unit), rows);
     for (const auto& r : rows) t.log.push_back(to_json(r));
     save_trained(unit, t);
     return t;
   }
 
   void evaluate_unit(const std::string& unit, const policy::TransformerPolicy<float>& model,
-                     const std::vector<const sim::TaskSpec*>& tasks, const nlohmann::json& log = nullptr) {
+                     const std::vector<const sim::TaskSpec*>& tasks,
+                     const nlohmann::json& log = nullptr) {
     if (auto record = dir_.load_unit(unit)) {
       records_[unit] = *record;
       return;
@@ -564,32 +610,42 @@ class Experiment {
     eo.execute = options_.execute;
     eo.seed = options_.seed;
     eo.shards = options_.shards;
-    eo.decode = options_.decode == "strict" ? tokenizer::DecodeMode::strict : tokenizer::DecodeMode::pad_or_truncate;
-    const auto results = evaluate(tasks, greedy_source(model, model.config().max_completion(), options_.shards, constraint_),
-                                  normalizers_, *tokenizer_, words_, static_cast<core::TokenId>(config_.eos_id()), eo,
-                                  bars(), "eval " + unit);
+    eo.decode = options_.decode == "strict" ? tokenizer::DecodeMode::strict
+                                            : tokenizer::DecodeMode::pad_or_truncate;
+    const auto results = evaluate(
+        tasks, greedy_source(model, model.config().max_completion(), options_.shards, constraint_),
+        normalizers_, *tokenizer_, words_, static_cast<core::TokenId>(config_.eos_id()), eo, bars(),
+        "eval " + unit);
     nlohmann::json rows = nlohmann::json::array();
     double mean = 0;
     for (const auto& r : results) {
-      rows.push_back({{"task", r.task}, {"episodes", r.episodes}, {"successes", r.successes}, {"rate", r.rate()},
-                      {"chunks", r.chunks}, {"invalid_chunks", r.invalid_chunks}, {"strict_invalid_chunks", r.strict_invalid},
+      rows.push_back({{"task", r.task},
+                      {"episodes", r.episodes},
+                      {"successes", r.successes},
+                      {"rate", r.rate()},
+                      {"chunks", r.chunks},
+                      {"invalid_chunks", r.invalid_chunks},
+                      {"strict_invalid_chunks", r.strict_invalid},
                       {"mean_steps", r.mean_steps}});
       mean += r.rate() / static_cast<double>(results.size());
     }
     char line[160];
-    std::snprintf(line, sizeof line, "%s: mean success %.3f over %zu tasks", unit.c_str(), mean, results.size());
+    std::snprintf(line, sizeof line, "%s: mean success %.3f over %zu tasks", unit.c_str(), mean,
+                  results.size());
     say(line);
     nlohmann::json record = {{"unit", unit}, {"eval", rows}, {"log", log}};
     dir_.save_unit(unit, record);
     records_[unit] = record;
-    if (budget_ == 0) throw StopRequested("stopped after " + unit + " as asked (--stop-after-steps)");
+    if (budget_ == 0)
+      throw StopRequested("stopped after " + unit + " as asked (--stop-after-steps)");
   }
 
   // --- results ------------------------------------------------------------------------------
 
   [[nodiscard]] std::map<std::string, double> rates(const std::string& unit) const {
     std::map<std::string, double> out;
-    for (const auto& row : records_.at(unit).at("eval")) out[row.at("task").get<std::string>()] = row.at("rate").get<double>();
+    for (const auto& row : records_.at(unit).at("eval"))
+      out[row.at("task").get<std::string>()] = row.at("rate").get<double>();
     return out;
   }
 
@@ -605,7 +661,8 @@ class Experiment {
     if (options_.runs("multitask")) {
       nlohmann::json mt;
       mt["tasks"] = names;
-      std::vector<std::pair<std::string, std::string>> rows = {{"pretrained", "eval_pretrained"}, {"sft", "mt_sft"}};
+      std::vector<std::pair<std::string, std::string>> rows = {{"pretrained", "eval_pretrained"},
+                                                               {"sft", "mt_sft"}};
       for (const auto& v : rft_variants()) rows.emplace_back(v, "mt_" + v);
       for (const auto& [method, unit] : rows) {
         const auto r = rates(unit);
@@ -644,7 +701,8 @@ class Experiment {
         metrics::SuccessMatrix s;
         nlohmann::json matrix = nlohmann::json::array();
         for (std::size_t st = 0; st < stage_count(); ++st) {
-          const auto r = method == "pretrained" ? pre_rates : rates("cl_" + method + "_" + std::to_string(st));
+          const auto r =
+              method == "pretrained" ? pre_rates : rates("cl_" + method + "_" + std::to_string(st));
           std::vector<std::optional<double>> row(suite_.size());
           nlohmann::json jrow = nlohmann::json::array();
           for (std::size_t k = 0; k < suite_.size(); ++k) {
@@ -663,7 +721,8 @@ class Experiment {
         if (method != "pretrained" && method != "sft") {
           nlohmann::json curve = nlohmann::json::array();
           for (std::size_t st = 0; st < stage_count(); ++st) {
-            for (const auto& row : records_.at("cl_" + method + "_" + std::to_string(st)).at("log")) curve.push_back(row);
+            for (const auto& row : records_.at("cl_" + method + "_" + std::to_string(st)).at("log"))
+              curve.push_back(row);
           }
           results["continual"]["reward_curve"][method] = curve;
         }
@@ -676,15 +735,20 @@ class Experiment {
       fg["runs"] = nlohmann::json::array();
       for (const auto& u : forgetting_units()) {
         const auto [old_tasks, new_tasks] = base_and_new_success(u.unit);
-        fg["runs"].push_back({{"unit", u.unit}, {"method", u.method}, {"setting", u.setting}, {"base_tasks", old_tasks},
-                              {"new_tasks", new_tasks}, {"base_drop", base_old - old_tasks},
+        fg["runs"].push_back({{"unit", u.unit},
+                              {"method", u.method},
+                              {"setting", u.setting},
+                              {"base_tasks", old_tasks},
+                              {"new_tasks", new_tasks},
+                              {"base_drop", base_old - old_tasks},
                               {"success", rates(u.unit)}});
       }
       results["forgetting"] = fg;
     }
     if (options_.runs("diagnosis")) {
       for (const auto& [model_name, decode] : diagnosis_units()) {
-        results["diagnosis"][model_name][decode] = records_.at("diag_" + model_name + "_" + decode).at("stats");
+        results["diagnosis"][model_name][decode] =
+            records_.at("diag_" + model_name + "_" + decode).at("stats");
       }
     }
     results["methods"] = methods;
@@ -716,7 +780,9 @@ class Experiment {
       std::vector<std::string> methods;
       for (const auto& [m, v] : mt.at("success").items()) methods.push_back(m);
       std::sort(methods.begin(), methods.end(), [](const std::string& a, const std::string& b) {
-        auto rank = [](const std::string& x) { return x == "pretrained" ? 0 : x == "sft" ? 1 : x == "rft" ? 2 : 3; };
+        auto rank = [](const std::string& x) {
+          return x == "pretrained" ? 0 : x == "sft" ? 1 : x == "rft" ? 2 : 3;
+        };
         return rank(a) != rank(b) ? rank(a) < rank(b) : a < b;
       });
       for (const auto& m : methods) csv << ',' << m;
@@ -733,12 +799,15 @@ class Experiment {
         for (const auto& v : mt.at("success").at(m)) b.values.push_back(v.get<double>());
         bars.push_back(b);
       }
-      core::write_file_atomic(root / "multitask_success.svg",
-                              bar_chart_svg("Multi-task success rate per task (" + options_.suite + ")", task_names, bars));
+      core::write_file_atomic(
+          root / "multitask_success.svg",
+          bar_chart_svg("Multi-task success rate per task (" + options_.suite + ")", task_names,
+                        bars));
       for (const auto& [name, curve] : mt.at("reward_curve").items()) {
         curve_csv(curve, root / ("rewards_mt_" + name + ".csv"));
-        core::write_file_atomic(root / ("rewards_mt_" + name + ".svg"),
-                                reward_curve_svg("Multi-task " + name + ": reward per GRPO step", curve));
+        core::write_file_atomic(
+            root / ("rewards_mt_" + name + ".svg"),
+            reward_curve_svg("Multi-task " + name + ": reward per GRPO step", curve));
       }
     }
     if (results.contains("continual")) {
@@ -757,18 +826,23 @@ class Experiment {
           csv << '\n';
         }
         core::write_file_atomic(root / ("success_" + method + ".csv"), csv.str());
-        core::write_json_file(root / ("success_" + method + ".json"), {{"success", entry.at("success")}});
+        core::write_json_file(root / ("success_" + method + ".json"),
+                              {{"success", entry.at("success")}});
         char title[200];
-        std::snprintf(title, sizeof title, "Continual learning, %s: success[stage][task]  FWT %.2f  NBT %.2f  AUC %.2f",
+        std::snprintf(title, sizeof title,
+                      "Continual learning, %s: success[stage][task]  FWT %.2f  NBT %.2f  AUC %.2f",
                       method.c_str(), entry.at("fwt").get<double>(), entry.at("nbt").get<double>(),
                       entry.at("auc").get<double>());
-        core::write_file_atomic(root / ("success_" + method + ".svg"), matrix_svg(title, task_names, entry.at("success")));
+        core::write_file_atomic(root / ("success_" + method + ".svg"),
+                                matrix_svg(title, task_names, entry.at("success")));
       }
       if (results.at("continual").contains("reward_curve")) {
         for (const auto& [name, curve] : results.at("continual").at("reward_curve").items()) {
           curve_csv(curve, root / ("rewards_cl_" + name + ".csv"));
-          core::write_file_atomic(root / ("rewards_cl_" + name + ".svg"),
-                                  reward_curve_svg("Continual " + name + ": reward per GRPO step (stages in turn)", curve));
+          core::write_file_atomic(
+              root / ("rewards_cl_" + name + ".svg"),
+              reward_curve_svg("Continual " + name + ": reward per GRPO step (stages in turn)",
+                               curve));
         }
       }
     }
@@ -779,17 +853,19 @@ class Experiment {
       std::vector<ScatterPoint> points;
       points.push_back({"base", "base", 0.0, fg.at("base").at("new_tasks").get<double>()});
       for (const auto& run : fg.at("runs")) {
-        csv << run.at("unit").get<std::string>() << ',' << run.at("method").get<std::string>() << ','
-            << run.at("setting").get<std::string>() << ',' << run.at("base_tasks").get<double>() << ','
-            << run.at("new_tasks").get<double>() << ',' << run.at("base_drop").get<double>() << '\n';
+        csv << run.at("unit").get<std::string>() << ',' << run.at("method").get<std::string>()
+            << ',' << run.at("setting").get<std::string>() << ','
+            << run.at("base_tasks").get<double>() << ',' << run.at("new_tasks").get<double>() << ','
+            << run.at("base_drop").get<double>() << '\n';
         points.push_back({run.at("method").get<std::string>(), run.at("setting").get<std::string>(),
                           run.at("base_drop").get<double>(), run.at("new_tasks").get<double>()});
       }
       core::write_file_atomic(root / "forgetting.csv", csv.str());
-      core::write_file_atomic(root / "forgetting.svg",
-                              scatter_svg("Forgetting: new-task success against the drop on the base tasks",
-                                          "drop of the base tasks' mean success (lower is better)",
-                                          "new tasks' mean success", points));
+      core::write_file_atomic(
+          root / "forgetting.svg",
+          scatter_svg("Forgetting: new-task success against the drop on the base tasks",
+                      "drop of the base tasks' mean success (lower is better)",
+                      "new tasks' mean success", points));
     }
   }
 

@@ -61,11 +61,13 @@ int main(int argc, char** argv) {
   try {
     Experiment experiment(options, flags, std::cerr);
     const auto results = experiment.run();
-    const double wall = std::chrono::duration<double>(std::chrono::steady_clock::now() - wall0).count();
+    const double wall =
+        std::chrono::duration<double>(std::chrono::steady_clock::now() - wall0).count();
     const double cpu = process_cpu_seconds() - cpu0;
     const std::string load = load_average();
-    lrft::core::write_json_file(experiment.directory().root() / "timing.json",
-                                {{"wall_seconds", wall}, {"cpu_seconds", cpu}, {"load_average", load}});
+    lrft::core::write_json_file(
+        experiment.directory().root() / "timing.json",
+        {{"wall_seconds", wall}, {"cpu_seconds", cpu}, {"load_average", load}});
     const auto& root = experiment.directory().root();
     std::cout << "results: " << (root / "results.json").string() << "\n";
     std::cout << "plots:   " << root.string() << "/*.svg\n";
@@ -80,10 +82,11 @@ int main(int argc, char** argv) {
       std::cout << "\n";
     }
     for (const auto& [m, v] : results["methods"].items()) {
-      std::cout << "continual " << m << ": FWT " << v["fwt"].get<double>() << " NBT " << v["nbt"].get<double>() << " AUC "
-                << v["auc"].get<double>() << "\n";
+      std::cout << "continual " << m << ": FWT " << v["fwt"].get<double>() << " NBT "
+                << v["nbt"].get<double>() << " AUC " << v["auc"].get<double>() << "\n";
     }
-    std::cout << "this invocation: wall " << wall << " s, process CPU " << cpu << " s, load average " << load << "\n";
+    std::cout << "this invocation: wall " << wall << " s, process CPU " << cpu
+              << " s, load average " << load << "\n";
     return 0;
   } catch (const StopRequested& e) {
     std::cerr << "lrft_trainer: " << e.what() << "; rerun the same command to continue\n";

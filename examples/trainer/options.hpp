@@ -21,94 +21,127 @@ namespace lrft::examples::trainer {
 
 /// Every setting that changes the results of a run.
 struct TrainerOptions {
-  std::string protocol = "reduced";   ///< "reduced" (defaults below) or "full" (the paper's counts).
+  std::string protocol = "reduced";  ///< "reduced" (defaults below) or "full" (the paper's counts).
   std::string suite = "libero_spatial";  ///< The suite of the experiments.
-  int tasks = 0;                      ///< Use the first N tasks of the suite (0: all).
-  std::string pretrain_tasks = "all";  ///< "all", "others" (every task outside the suite) or a comma list.
-  int pretrain_demos = 8;             ///< Demonstrations per pretraining task.
-  int demos = 20;                     ///< Multi-task demonstrations per task.
-  int cl_base_tasks = 6;              ///< Tasks of the continual-learning base stage.
-  int cl_base_demos = 20;             ///< Demonstrations per base-stage task.
-  int cl_demos = 10;                  ///< Demonstrations of each later stage's new task.
-  int cl_replay = 5;                  ///< Replayed demonstrations of every earlier task.
-  int episodes = 20;                  ///< Evaluation episodes per task.
-  double noise = 0.1;                 ///< Expert noise of the demonstrations.
-  int horizon = 10;                   ///< H, the chunk length.
-  int execute = 5;                    ///< K, actions executed per chunk.
-  int stride = 1;                     ///< A chunk starts every `stride` steps of a demo.
+  int tasks = 0;                         ///< Use the first N tasks of the suite (0: all).
+  std::string pretrain_tasks =
+      "all";               ///< "all", "others" (every task outside the suite) or a comma list.
+  int pretrain_demos = 8;  ///< Demonstrations per pretraining task.
+  int demos = 20;          ///< Multi-task demonstrations per task.
+  int cl_base_tasks = 6;   ///< Tasks of the continual-learning base stage.
+  int cl_base_demos = 20;  ///< Demonstrations per base-stage task.
+  int cl_demos = 10;       ///< Demonstrations of each later stage's new task.
+  int cl_replay = 5;       ///< Replayed demonstrations of every earlier task.
+  int episodes = 20;       ///< Evaluation episodes per task.
+  double noise = 0.1;      ///< Expert noise of the demonstrations.
+  int horizon = 10;        ///< H, the chunk length.
+  int execute = 5;         ///< K, actions executed per chunk.
+  int stride = 1;          ///< A chunk starts every `stride` steps of a demo.
   std::string decode = "pad_or_truncate";  ///< Evaluation decode mode: pad_or_truncate or strict.
-  int vocab = 512;                    ///< FAST vocabulary size.
-  double scale = 5.0;                 ///< FAST DCT scale.
-  int d_model = 64;                   ///< Policy width.
-  int layers = 2;                     ///< Transformer blocks.
-  int heads = 4;                      ///< Attention heads.
-  int d_ff = 256;                     ///< MLP width.
-  int pretrain_steps = 1500;          ///< Pretraining SFT steps.
-  int sft_steps = 600;                ///< Multi-task SFT steps.
-  int rft_steps = 90;                 ///< Multi-task RFT (GRPO) steps.
-  int cl_base_sft_steps = 400;        ///< SFT steps of the continual-learning base stage.
-  int cl_base_rft_steps = 60;         ///< RFT steps of the continual-learning base stage.
-  int cl_sft_steps = 150;             ///< SFT steps of each later continual-learning stage.
-  int cl_rft_steps = 30;              ///< RFT steps of each later continual-learning stage.
-  int batch = 64;                     ///< SFT minibatch.
-  double lr = 3e-3;                   ///< SFT peak learning rate.
-  int rft_batch = 8;                  ///< RFT prompts per step (B).
-  int group = 8;                      ///< G.
-  double temperature = 0.8;           ///< Sampling temperature of RFT.
-  int iterations = 1;                 ///< Optimizer steps per GRPO batch (1: the clipped ratio never acts).
-  std::string reward_decode = "strict";  ///< How QACR and CTAR read completions: strict or pad_or_truncate.
-  bool constrained = false;           ///< Format-constrained sampling in RFT and in evaluation, every method.
-  std::string kl_reference = "pretrained";  ///< The KL's frozen policy: "pretrained" or "start" (the stage's start).
-  std::string forget_sft_steps = "50,150,400";   ///< Forgetting experiment: SFT step counts from the base.
-  std::string forget_rft_lrs = "1e-5,3e-5,1e-4";  ///< Forgetting experiment: RFT learning rates from the base.
-  int forget_rft_steps = 300;         ///< Forgetting experiment: RFT steps.
-  double rft_lr = 1e-5;               ///< RFT learning rate.
-  double kl = 0.001;                  ///< KL coefficient (gamma).
-  double alpha = 5.0;                 ///< CTAR decay.
-  double beta = 0.8;                  ///< CTAR pose weight.
-  double omega = 0.7;                 ///< QACR weight.
-  double lambda = 0.1;                ///< FCR weight.
-  std::string ablations;              ///< Comma list of no_qacr, no_ctar, no_fcr (extra RFT runs).
-  bool sft_then_rft = false;          ///< Also "sft_rft": RFT started from each stage's SFT model.
+  int vocab = 512;                         ///< FAST vocabulary size.
+  double scale = 5.0;                      ///< FAST DCT scale.
+  int d_model = 64;                        ///< Policy width.
+  int layers = 2;                          ///< Transformer blocks.
+  int heads = 4;                           ///< Attention heads.
+  int d_ff = 256;                          ///< MLP width.
+  int pretrain_steps = 1500;               ///< Pretraining SFT steps.
+  int sft_steps = 600;                     ///< Multi-task SFT steps.
+  int rft_steps = 90;                      ///< Multi-task RFT (GRPO) steps.
+  int cl_base_sft_steps = 400;             ///< SFT steps of the continual-learning base stage.
+  int cl_base_rft_steps = 60;              ///< RFT steps of the continual-learning base stage.
+  int cl_sft_steps = 150;                  ///< SFT steps of each later continual-learning stage.
+  int cl_rft_steps = 30;                   ///< RFT steps of each later continual-learning stage.
+  int batch = 64;                          ///< SFT minibatch.
+  double lr = 3e-3;                        ///< SFT peak learning rate.
+  int rft_batch = 8;                       ///< RFT prompts per step (B).
+  int group = 8;                           ///< G.
+  double temperature = 0.8;                ///< Sampling temperature of RFT.
+  int iterations = 1;  ///< Optimizer steps per GRPO batch (1: the clipped ratio never acts).
+  std::string reward_decode =
+      "strict";  ///< How QACR and CTAR read completions: strict or pad_or_truncate.
+  bool constrained =
+      false;  ///< Format-constrained sampling in RFT and in evaluation, every method.
+  std::string kl_reference =
+      "pretrained";  ///< The KL's frozen policy: "pretrained" or "start" (the stage's start).
+  std::string forget_sft_steps =
+      "50,150,400";  ///< Forgetting experiment: SFT step counts from the base.
+  std::string forget_rft_lrs =
+      "1e-5,3e-5,1e-4";        ///< Forgetting experiment: RFT learning rates from the base.
+  int forget_rft_steps = 300;  ///< Forgetting experiment: RFT steps.
+  double rft_lr = 1e-5;        ///< RFT learning rate.
+  double kl = 0.001;           ///< KL coefficient (gamma).
+  double alpha = 5.0;          ///< CTAR decay.
+  double beta = 0.8;           ///< CTAR pose weight.
+  double omega = 0.7;          ///< QACR weight.
+  double lambda = 0.1;         ///< FCR weight.
+  std::string ablations;       ///< Comma list of no_qacr, no_ctar, no_fcr (extra RFT runs).
+  bool sft_then_rft = false;   ///< Also "sft_rft": RFT started from each stage's SFT model.
   std::string experiments = "multitask,continual";  ///< Which experiments to run.
-  std::uint64_t seed = 0;             ///< The run seed.
-  int shards = 2;                     ///< Data-parallel shards (fixed, so results do not depend on cores).
-  int checkpoint_every = 50;          ///< Optimizer steps between mid-stage checkpoints.
+  std::uint64_t seed = 0;                           ///< The run seed.
+  int shards = 2;             ///< Data-parallel shards (fixed, so results do not depend on cores).
+  int checkpoint_every = 50;  ///< Optimizer steps between mid-stage checkpoints.
 
   /// All fields as JSON (the run directory's options.json).
   [[nodiscard]] nlohmann::json to_json() const {
-    return {{"protocol", protocol},         {"suite", suite},
-            {"tasks", tasks},               {"pretrain_tasks", pretrain_tasks},
-            {"pretrain_demos", pretrain_demos}, {"demos", demos},
-            {"cl_base_tasks", cl_base_tasks}, {"cl_base_demos", cl_base_demos},
-            {"cl_demos", cl_demos},         {"cl_replay", cl_replay},
-            {"episodes", episodes},         {"noise", noise},
-            {"horizon", horizon},           {"execute", execute},
-            {"stride", stride},             {"vocab", vocab},
+    return {{"protocol", protocol},
+            {"suite", suite},
+            {"tasks", tasks},
+            {"pretrain_tasks", pretrain_tasks},
+            {"pretrain_demos", pretrain_demos},
+            {"demos", demos},
+            {"cl_base_tasks", cl_base_tasks},
+            {"cl_base_demos", cl_base_demos},
+            {"cl_demos", cl_demos},
+            {"cl_replay", cl_replay},
+            {"episodes", episodes},
+            {"noise", noise},
+            {"horizon", horizon},
+            {"execute", execute},
+            {"stride", stride},
+            {"vocab", vocab},
             {"decode", decode},
-            {"scale", scale},               {"d_model", d_model},
-            {"layers", layers},             {"heads", heads},
-            {"d_ff", d_ff},                 {"pretrain_steps", pretrain_steps},
-            {"sft_steps", sft_steps},       {"rft_steps", rft_steps},
-            {"cl_base_sft_steps", cl_base_sft_steps}, {"cl_base_rft_steps", cl_base_rft_steps},
-            {"cl_sft_steps", cl_sft_steps}, {"cl_rft_steps", cl_rft_steps},
-            {"batch", batch},               {"lr", lr},
-            {"rft_batch", rft_batch},       {"group", group},
-            {"temperature", temperature},   {"iterations", iterations},
-            {"reward_decode", reward_decode}, {"constrained", constrained},
-            {"kl_reference", kl_reference}, {"forget_sft_steps", forget_sft_steps},
-            {"forget_rft_lrs", forget_rft_lrs}, {"forget_rft_steps", forget_rft_steps},
-            {"rft_lr", rft_lr},             {"kl", kl},
-            {"alpha", alpha},               {"beta", beta},
-            {"omega", omega},               {"lambda", lambda},
-            {"ablations", ablations},       {"sft_then_rft", sft_then_rft},
+            {"scale", scale},
+            {"d_model", d_model},
+            {"layers", layers},
+            {"heads", heads},
+            {"d_ff", d_ff},
+            {"pretrain_steps", pretrain_steps},
+            {"sft_steps", sft_steps},
+            {"rft_steps", rft_steps},
+            {"cl_base_sft_steps", cl_base_sft_steps},
+            {"cl_base_rft_steps", cl_base_rft_steps},
+            {"cl_sft_steps", cl_sft_steps},
+            {"cl_rft_steps", cl_rft_steps},
+            {"batch", batch},
+            {"lr", lr},
+            {"rft_batch", rft_batch},
+            {"group", group},
+            {"temperature", temperature},
+            {"iterations", iterations},
+            {"reward_decode", reward_decode},
+            {"constrained", constrained},
+            {"kl_reference", kl_reference},
+            {"forget_sft_steps", forget_sft_steps},
+            {"forget_rft_lrs", forget_rft_lrs},
+            {"forget_rft_steps", forget_rft_steps},
+            {"rft_lr", rft_lr},
+            {"kl", kl},
+            {"alpha", alpha},
+            {"beta", beta},
+            {"omega", omega},
+            {"lambda", lambda},
+            {"ablations", ablations},
+            {"sft_then_rft", sft_then_rft},
             {"experiments", experiments},
-            {"seed", seed},                 {"shards", shards},
+            {"seed", seed},
+            {"shards", shards},
             {"checkpoint_every", checkpoint_every}};
   }
 
   /// The ablation names, validated.
-  [[nodiscard]] std::vector<std::string> ablation_list() const { return split(ablations, "--ablation"); }
+  [[nodiscard]] std::vector<std::string> ablation_list() const {
+    return split(ablations, "--ablation");
+  }
 
   /// Whether experiment `name` ("multitask", "continual" or "diagnosis") runs.
   [[nodiscard]] bool runs(const std::string& name) const {
@@ -121,10 +154,14 @@ struct TrainerOptions {
   /// Throws cli::UsageError naming the first option out of range.
   void validate() const {
     auto positive = [](int v, const char* name) {
-      if (v < 1) throw cli::UsageError(std::string("--") + name + " must be at least 1, got " + std::to_string(v));
+      if (v < 1)
+        throw cli::UsageError(std::string("--") + name + " must be at least 1, got " +
+                              std::to_string(v));
     };
     auto non_negative = [](int v, const char* name) {
-      if (v < 0) throw cli::UsageError(std::string("--") + name + " must not be negative, got " + std::to_string(v));
+      if (v < 0)
+        throw cli::UsageError(std::string("--") + name + " must not be negative, got " +
+                              std::to_string(v));
     };
     if (protocol != "reduced" && protocol != "full") {
       throw cli::UsageError("--protocol must be 'reduced' or 'full', got '" + protocol + "'");
@@ -145,10 +182,12 @@ struct TrainerOptions {
       throw cli::UsageError("--decode must be 'pad_or_truncate' or 'strict', got '" + decode + "'");
     }
     if (reward_decode != "strict" && reward_decode != "pad_or_truncate") {
-      throw cli::UsageError("--reward-decode must be 'strict' or 'pad_or_truncate', got '" + reward_decode + "'");
+      throw cli::UsageError("--reward-decode must be 'strict' or 'pad_or_truncate', got '" +
+                            reward_decode + "'");
     }
     if (kl_reference != "pretrained" && kl_reference != "start") {
-      throw cli::UsageError("--kl-reference must be 'pretrained' or 'start', got '" + kl_reference + "'");
+      throw cli::UsageError("--kl-reference must be 'pretrained' or 'start', got '" + kl_reference +
+                            "'");
     }
     positive(vocab, "vocab");
     positive(d_model, "d-model");
@@ -176,7 +215,8 @@ struct TrainerOptions {
     if (!(noise >= 0)) throw cli::UsageError("--noise must not be negative");
     for (const auto& a : ablation_list()) {
       if (a != "no_qacr" && a != "no_ctar" && a != "no_fcr") {
-        throw cli::UsageError("--ablation: unknown ablation '" + a + "' (known: no_qacr, no_ctar, no_fcr)");
+        throw cli::UsageError("--ablation: unknown ablation '" + a +
+                              "' (known: no_qacr, no_ctar, no_fcr)");
       }
     }
     bool any = false;
@@ -187,7 +227,9 @@ struct TrainerOptions {
       }
       any = true;
     }
-    if (!any) throw cli::UsageError("--experiments: name at least one of multitask, continual, diagnosis, forgetting");
+    if (!any)
+      throw cli::UsageError(
+          "--experiments: name at least one of multitask, continual, diagnosis, forgetting");
     if (forget_sft_step_list().empty() || forget_rft_lr_list().empty()) {
       throw cli::UsageError("--forget-sft-steps and --forget-rft-lrs need at least one value each");
     }
@@ -258,10 +300,12 @@ struct RunFlags {
 
 /// The usage text.
 inline constexpr std::string_view kTrainerUsage =
-    "usage: lrft_trainer [--out DIR] [--protocol reduced|full] [--suite NAME] [--seed S] [--quiet]\n"
+    "usage: lrft_trainer [--out DIR] [--protocol reduced|full] [--suite NAME] [--seed S] "
+    "[--quiet]\n"
     "                    [--ablation no_qacr,no_ctar,no_fcr] [--sft-then-rft]\n"
     "                    [--experiments multitask,continual,diagnosis,forgetting]\n"
-    "                    [--constrained] [--stop-after-steps N] [any setting below as --name value]\n"
+    "                    [--constrained] [--stop-after-steps N] [any setting below as --name "
+    "value]\n"
     "\n"
     "Runs the reference experiments of LifeLong-RFT in the simulator: pretraining (SFT on a broad\n"
     "mix of tasks of all three robots), then, from the same pretrained checkpoint, SFT and RFT\n"
@@ -269,36 +313,92 @@ inline constexpr std::string_view kTrainerUsage =
     "and a continual-learning experiment (a base stage on the first 6 tasks, then the others one\n"
     "after another with experience replay). Results go to DIR (results.json, CSV files, SVG\n"
     "plots); a killed run restarted with the same command continues from its last checkpoint.\n"
-    "--ablation adds RFT runs without one reward term; --sft-then-rft adds \"sft_rft\", RFT started\n"
+    "--ablation adds RFT runs without one reward term; --sft-then-rft adds \"sft_rft\", RFT "
+    "started\n"
     "from the SFT model of the same experiment or stage (SFT, then RFT, in every stage).\n"
     "--experiments forgetting: from one competent base (SFT on the continual base stage's tasks),\n"
     "each method learns the remaining tasks at once (cl-demos each plus cl-replay of every base\n"
     "task) at several settings (forget-sft-steps, forget-rft-lrs with forget-rft-steps); every\n"
     "task is evaluated, so new-task success can be read against the drop on the base tasks.\n"
-    "--experiments diagnosis adds the reward statistics of one batch of 64 prompts x G completions\n"
-    "sampled from the pretrained (and multitask SFT) model, under both reward decodes, no training.\n"
-    "--reward-decode pad_or_truncate scores QACR and CTAR on the chunk the policy would execute (a\n"
-    "wrong coefficient count padded or cut; FCR stays strict); --constrained samples every method's\n"
-    "completions under the FAST format constraint (RFT and evaluation); --kl-reference start takes\n"
+    "--experiments diagnosis adds the reward statistics of one batch of 64 prompts x G "
+    "completions\n"
+    "sampled from the pretrained (and multitask SFT) model, under both reward decodes, no "
+    "training.\n"
+    "--reward-decode pad_or_truncate scores QACR and CTAR on the chunk the policy would execute "
+    "(a\n"
+    "wrong coefficient count padded or cut; FCR stays strict); --constrained samples every "
+    "method's\n"
+    "completions under the FAST format constraint (RFT and evaluation); --kl-reference start "
+    "takes\n"
     "the KL to the model each RFT stage starts from instead of the pretrained one.\n"
     "\n"
     "Settings (reduced defaults; --protocol full sets demos 50, cl-base-demos 50, episodes 50,\n"
-    "pretrain-demos 20, rft-batch 16 and longer training): tasks, pretrain-tasks, pretrain-demos, demos,\n"
+    "pretrain-demos 20, rft-batch 16 and longer training): tasks, pretrain-tasks, pretrain-demos, "
+    "demos,\n"
     "cl-base-tasks, cl-base-demos, cl-demos, cl-replay, episodes, noise, horizon, execute,\n"
-    "stride, decode, vocab, scale, d-model, layers, heads, d-ff, pretrain-steps, sft-steps, rft-steps,\n"
-    "cl-base-sft-steps, cl-base-rft-steps, cl-sft-steps, cl-rft-steps, batch, lr, rft-batch, group, temperature, iterations, rft-lr,\n"
-    "kl, kl-reference, alpha, beta, omega, lambda, reward-decode, forget-sft-steps, forget-rft-lrs,\n"
+    "stride, decode, vocab, scale, d-model, layers, heads, d-ff, pretrain-steps, sft-steps, "
+    "rft-steps,\n"
+    "cl-base-sft-steps, cl-base-rft-steps, cl-sft-steps, cl-rft-steps, batch, lr, rft-batch, "
+    "group, temperature, iterations, rft-lr,\n"
+    "kl, kl-reference, alpha, beta, omega, lambda, reward-decode, forget-sft-steps, "
+    "forget-rft-lrs,\n"
     "forget-rft-steps, shards, checkpoint-every.\n";
 
 /// Parses the command line (without the program name). Throws cli::UsageError.
 inline TrainerOptions parse_options(std::span<const std::string> argv, RunFlags& flags) {
-  const std::set<std::string, std::less<>> valued = {
-      "out", "protocol", "suite", "tasks", "pretrain-tasks", "pretrain-demos", "demos", "cl-base-tasks",
-      "cl-base-demos", "cl-demos", "cl-replay", "episodes", "noise", "horizon", "execute", "stride", "decode", "vocab",
-      "scale", "d-model", "layers", "heads", "d-ff", "pretrain-steps", "sft-steps", "rft-steps", "cl-base-sft-steps", "cl-base-rft-steps", "cl-sft-steps",
-      "cl-rft-steps", "batch", "lr", "rft-batch", "group", "temperature", "iterations", "rft-lr", "kl", "alpha",
-      "beta", "omega", "lambda", "ablation", "experiments", "seed", "shards", "checkpoint-every",
-      "stop-after-steps", "reward-decode", "kl-reference", "forget-sft-steps", "forget-rft-lrs", "forget-rft-steps"};
+  const std::set<std::string, std::less<>> valued = {"out",
+                                                     "protocol",
+                                                     "suite",
+                                                     "tasks",
+                                                     "pretrain-tasks",
+                                                     "pretrain-demos",
+                                                     "demos",
+                                                     "cl-base-tasks",
+                                                     "cl-base-demos",
+                                                     "cl-demos",
+                                                     "cl-replay",
+                                                     "episodes",
+                                                     "noise",
+                                                     "horizon",
+                                                     "execute",
+                                                     "stride",
+                                                     "decode",
+                                                     "vocab",
+                                                     "scale",
+                                                     "d-model",
+                                                     "layers",
+                                                     "heads",
+                                                     "d-ff",
+                                                     "pretrain-steps",
+                                                     "sft-steps",
+                                                     "rft-steps",
+                                                     "cl-base-sft-steps",
+                                                     "cl-base-rft-steps",
+                                                     "cl-sft-steps",
+                                                     "cl-rft-steps",
+                                                     "batch",
+                                                     "lr",
+                                                     "rft-batch",
+                                                     "group",
+                                                     "temperature",
+                                                     "iterations",
+                                                     "rft-lr",
+                                                     "kl",
+                                                     "alpha",
+                                                     "beta",
+                                                     "omega",
+                                                     "lambda",
+                                                     "ablation",
+                                                     "experiments",
+                                                     "seed",
+                                                     "shards",
+                                                     "checkpoint-every",
+                                                     "stop-after-steps",
+                                                     "reward-decode",
+                                                     "kl-reference",
+                                                     "forget-sft-steps",
+                                                     "forget-rft-lrs",
+                                                     "forget-rft-steps"};
   const cli::Args args(argv, valued, {"quiet", "help", "sft-then-rft", "constrained"});
   if (args.flag("help")) throw cli::UsageError("");
   TrainerOptions o;
@@ -319,7 +419,8 @@ inline TrainerOptions parse_options(std::span<const std::string> argv, RunFlags&
   }
   auto i = [&](const char* name, int& field) {
     const long long v = args.get_int(name, field);
-    if (v < -1000000000LL || v > 1000000000LL) throw cli::UsageError(std::string("--") + name + " is out of range");
+    if (v < -1000000000LL || v > 1000000000LL)
+      throw cli::UsageError(std::string("--") + name + " is out of range");
     field = static_cast<int>(v);
   };
   auto d = [&](const char* name, double& field) { field = args.get_double(name, field); };

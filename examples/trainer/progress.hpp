@@ -18,13 +18,17 @@ class Progress {
 
   /// A bar for `total` units of work; draws nothing when `enabled` is false.
   Progress(std::string label, long total, bool enabled)
-      : label_(std::move(label)), total_(total > 0 ? total : 1), enabled_(enabled),
-        start_(std::chrono::steady_clock::now()), last_(start_) {}
+      : label_(std::move(label)),
+        total_(total > 0 ? total : 1),
+        enabled_(enabled),
+        start_(std::chrono::steady_clock::now()),
+        last_(start_) {}
   Progress(const Progress&) = delete;
   Progress& operator=(const Progress&) = delete;
   ~Progress() { finish(); }
 
-  /// Sets the work done to `done` (of total) with an optional note; redraws at most 5 times a second.
+  /// Sets the work done to `done` (of total) with an optional note; redraws at most 5 times a
+  /// second.
   void update(long done, const std::string& note = {}) {
     if (!enabled_ || finished_) return;
     const auto now = std::chrono::steady_clock::now();
@@ -37,8 +41,9 @@ class Progress {
     std::string bar(static_cast<std::size_t>(filled), '#');
     bar.append(static_cast<std::size_t>(width - filled), '.');
     const double left = done > 0 ? elapsed * (1.0 - fraction) / fraction : 0.0;
-    std::fprintf(stderr, "\r%-14s [%s] %ld/%ld  %d:%02d left  %-30s", label_.c_str(), bar.c_str(), done, total_,
-                 static_cast<int>(left) / 60, static_cast<int>(left) % 60, note.c_str());
+    std::fprintf(stderr, "\r%-14s [%s] %ld/%ld  %d:%02d left  %-30s", label_.c_str(), bar.c_str(),
+                 done, total_, static_cast<int>(left) / 60, static_cast<int>(left) % 60,
+                 note.c_str());
     std::fflush(stderr);
     drawn_ = true;
   }

@@ -37,19 +37,23 @@ class RunDirectory {
       return;
     }
     const nlohmann::json stored = core::read_json_file(path);
-    if (!stored.is_object()) throw core::FileError(path.string(), "", "expected an object of options");
+    if (!stored.is_object())
+      throw core::FileError(path.string(), "", "expected an object of options");
     for (const auto& [key, value] : options.items()) {
       if (!stored.contains(key)) {
-        throw core::FileError(path.string(), key, "the run directory was made without this setting; use another --out");
+        throw core::FileError(path.string(), key,
+                              "the run directory was made without this setting; use another --out");
       }
       if (stored[key] != value) {
         throw core::FileError(path.string(), key,
-                              "the run directory was made with " + stored[key].dump() + ", this command has " +
-                                  value.dump() + ": rerun with the same options or use another --out");
+                              "the run directory was made with " + stored[key].dump() +
+                                  ", this command has " + value.dump() +
+                                  ": rerun with the same options or use another --out");
       }
     }
     for (const auto& [key, value] : stored.items()) {
-      if (!options.contains(key)) throw core::FileError(path.string(), key, "unknown setting in the run directory");
+      if (!options.contains(key))
+        throw core::FileError(path.string(), key, "unknown setting in the run directory");
     }
   }
 
@@ -70,7 +74,9 @@ class RunDirectory {
     return root_ / "checkpoints" / (unit + ".partial.ckpt");
   }
   /// The record of a finished unit.
-  [[nodiscard]] std::filesystem::path unit(const std::string& unit) const { return root_ / "units" / (unit + ".json"); }
+  [[nodiscard]] std::filesystem::path unit(const std::string& unit) const {
+    return root_ / "units" / (unit + ".json");
+  }
 
   /// The record of a finished unit, if it exists (FileError when it is not valid JSON).
   [[nodiscard]] std::optional<nlohmann::json> load_unit(const std::string& name) const {
@@ -79,7 +85,9 @@ class RunDirectory {
     return core::read_json_file(path);
   }
   /// Writes the record of a finished unit.
-  void save_unit(const std::string& name, const nlohmann::json& record) const { core::write_json_file(unit(name), record); }
+  void save_unit(const std::string& name, const nlohmann::json& record) const {
+    core::write_json_file(unit(name), record);
+  }
 
  private:
   std::filesystem::path root_;

@@ -59,8 +59,8 @@ struct StageControl {
   long* step_budget = nullptr;    ///< Optimizer steps left to this invocation (negative: no limit).
   std::string fingerprint;        ///< The tokenizer fingerprint stored in checkpoints.
   const policy::WordVocabulary* words = nullptr;  ///< The word vocabulary stored in checkpoints.
-  bool progress = false;          ///< Draw a progress bar.
-  std::string label;              ///< The bar's label.
+  bool progress = false;                          ///< Draw a progress bar.
+  std::string label;                              ///< The bar's label.
 };
 
 /// Settings of an SFT stage.
@@ -85,26 +85,26 @@ struct RftOptions {
   double kl = 0.001;           ///< KL coefficient to the reference (the paper's gamma).
   double max_grad_norm = 1.0;  ///< Global-norm clipping.
   int shards = 2;              ///< Data-parallel shards of the backward pass.
-  reward::ProcessRewardOptions reward = {};  ///< Reward weights (paper defaults).
+  reward::ProcessRewardOptions reward = {};          ///< Reward weights (paper defaults).
   policy::FormatConstraintPtr constraint = nullptr;  ///< Sample under the FAST format constraint.
 };
 
 /// One RFT step as logged (the reward curves and the statistics that say whether it learns).
 /// Error and count figures are shares of the step's B x G completions.
 struct RftLogRow {
-  double total = 0;          ///< Mean total reward.
-  double qacr = 0;           ///< Mean QACR.
-  double ctar = 0;           ///< Mean CTAR.
-  double fcr = 0;            ///< Mean FCR.
-  double validity = 0;       ///< Share of valid completions.
-  double kl = 0;             ///< Mean token KL to the reference.
-  double clip_fraction = 0;  ///< Mean clip fraction.
-  double reward_std = 0;     ///< Mean over groups of the reward's sample std.
+  double total = 0;                 ///< Mean total reward.
+  double qacr = 0;                  ///< Mean QACR.
+  double ctar = 0;                  ///< Mean CTAR.
+  double fcr = 0;                   ///< Mean FCR.
+  double validity = 0;              ///< Share of valid completions.
+  double kl = 0;                    ///< Mean token KL to the reference.
+  double clip_fraction = 0;         ///< Mean clip fraction.
+  double reward_std = 0;            ///< Mean over groups of the reward's sample std.
   double zero_variance_groups = 0;  ///< Share of groups whose rewards are all equal.
   double validity_explained = 0;    ///< Share of within-group reward variance validity explains.
-  double wrong_count = 0;       ///< Share failing with a coefficient count other than H x D.
-  double out_of_alphabet = 0;   ///< Share failing with a code point outside the alphabet.
-  double invalid_utf8 = 0;      ///< Share failing with invalid UTF-8.
+  double wrong_count = 0;           ///< Share failing with a coefficient count other than H x D.
+  double out_of_alphabet = 0;       ///< Share failing with a code point outside the alphabet.
+  double invalid_utf8 = 0;          ///< Share failing with invalid UTF-8.
   double other_errors = 0;      ///< Share failing otherwise (empty, id out of range, non-finite).
   double count_exact = 0;       ///< Share whose coefficient count is exactly H x D.
   double count_off_1 = 0;       ///< Share whose count is H x D +- 1.
@@ -114,16 +114,47 @@ struct RftLogRow {
 };
 
 /// The names of RftLogRow's fields, in the order of the CSV columns and of to_json.
-inline constexpr std::array<const char*, 19> kRftLogFields = {
-    "total", "qacr", "ctar", "fcr", "validity", "kl", "clip_fraction", "reward_std", "zero_variance_groups",
-    "validity_explained", "wrong_count", "out_of_alphabet", "invalid_utf8", "other_errors", "count_exact",
-    "count_off_1", "count_off_2", "count_off_3_plus", "count_distance"};
+inline constexpr std::array<const char*, 19> kRftLogFields = {"total",
+                                                              "qacr",
+                                                              "ctar",
+                                                              "fcr",
+                                                              "validity",
+                                                              "kl",
+                                                              "clip_fraction",
+                                                              "reward_std",
+                                                              "zero_variance_groups",
+                                                              "validity_explained",
+                                                              "wrong_count",
+                                                              "out_of_alphabet",
+                                                              "invalid_utf8",
+                                                              "other_errors",
+                                                              "count_exact",
+                                                              "count_off_1",
+                                                              "count_off_2",
+                                                              "count_off_3_plus",
+                                                              "count_distance"};
 
 /// The fields of `r` in the order of kRftLogFields.
 inline std::array<double, kRftLogFields.size()> rft_row_values(const RftLogRow& r) {
-  return {r.total, r.qacr, r.ctar, r.fcr, r.validity, r.kl, r.clip_fraction, r.reward_std, r.zero_variance_groups,
-          r.validity_explained, r.wrong_count, r.out_of_alphabet, r.invalid_utf8, r.other_errors, r.count_exact,
-          r.count_off_1, r.count_off_2, r.count_off_3_plus, r.count_distance};
+  return {r.total,
+          r.qacr,
+          r.ctar,
+          r.fcr,
+          r.validity,
+          r.kl,
+          r.clip_fraction,
+          r.reward_std,
+          r.zero_variance_groups,
+          r.validity_explained,
+          r.wrong_count,
+          r.out_of_alphabet,
+          r.invalid_utf8,
+          r.other_errors,
+          r.count_exact,
+          r.count_off_1,
+          r.count_off_2,
+          r.count_off_3_plus,
+          r.count_distance};
 }
 
 /// Row as JSON (field names as in the CSV header).
@@ -138,18 +169,35 @@ inline nlohmann::json to_json(const RftLogRow& r) {
 inline RftLogRow rft_row_from_json(const nlohmann::json& j, const std::string& source) {
   core::JsonObjectReader r(j, source, "log");
   RftLogRow row;
-  double* fields[] = {&row.total, &row.qacr, &row.ctar, &row.fcr, &row.validity, &row.kl, &row.clip_fraction,
-                      &row.reward_std, &row.zero_variance_groups, &row.validity_explained, &row.wrong_count,
-                      &row.out_of_alphabet, &row.invalid_utf8, &row.other_errors, &row.count_exact,
-                      &row.count_off_1, &row.count_off_2, &row.count_off_3_plus, &row.count_distance};
+  double* fields[] = {&row.total,
+                      &row.qacr,
+                      &row.ctar,
+                      &row.fcr,
+                      &row.validity,
+                      &row.kl,
+                      &row.clip_fraction,
+                      &row.reward_std,
+                      &row.zero_variance_groups,
+                      &row.validity_explained,
+                      &row.wrong_count,
+                      &row.out_of_alphabet,
+                      &row.invalid_utf8,
+                      &row.other_errors,
+                      &row.count_exact,
+                      &row.count_off_1,
+                      &row.count_off_2,
+                      &row.count_off_3_plus,
+                      &row.count_distance};
   static_assert(std::size(fields) == kRftLogFields.size());
-  for (std::size_t k = 0; k < kRftLogFields.size(); ++k) *fields[k] = r.required<double>(kRftLogFields[k]);
+  for (std::size_t k = 0; k < kRftLogFields.size(); ++k)
+    *fields[k] = r.required<double>(kRftLogFields[k]);
   return row;
 }
 
 /// The log row of one GRPO step: the step's statistics and the format figures of its scores.
 template <typename Breakdown>
-RftLogRow rft_log_row(const rl::GrpoStepStats& stats, std::span<const Breakdown> scores, core::ChunkShape shape) {
+RftLogRow rft_log_row(const rl::GrpoStepStats& stats, std::span<const Breakdown> scores,
+                      core::ChunkShape shape) {
   RftLogRow row;
   row.total = stats.mean_reward;
   for (const auto& [name, value] : stats.terms) {
@@ -173,7 +221,9 @@ RftLogRow rft_log_row(const rl::GrpoStepStats& stats, std::span<const Breakdown>
                                          f.error_count(core::Errc::out_of_alphabet) -
                                          f.error_count(core::Errc::invalid_utf8)) /
                      n;
-  auto at = [&](std::size_t k) { return k < f.count_distance.size() ? f.count_distance[k] : std::size_t{0}; };
+  auto at = [&](std::size_t k) {
+    return k < f.count_distance.size() ? f.count_distance[k] : std::size_t{0};
+  };
   row.count_exact = static_cast<double>(at(0)) / n;
   row.count_off_1 = static_cast<double>(at(1)) / n;
   row.count_off_2 = static_cast<double>(at(2)) / n;
@@ -200,7 +250,8 @@ inline bool spend(const StageControl& control) {
 }
 
 inline void save_partial(const StageControl& control, const policy::TransformerPolicy<float>& model,
-                         const policy::AdamW<float>& optimizer, int step, const nlohmann::json& log) {
+                         const policy::AdamW<float>& optimizer, int step,
+                         const nlohmann::json& log) {
   if (control.partial.empty()) return;
   policy::save_checkpoint(control.partial, model, &optimizer, control.fingerprint, *control.words,
                           {{"step", step}, {"log", log}});
@@ -208,12 +259,14 @@ inline void save_partial(const StageControl& control, const policy::TransformerP
 
 // Loads a mid-stage checkpoint when there is one: the parameters, the optimizer, the step and
 // the log so far. Throws FileError naming the file when it is corrupt or from another tokenizer.
-inline std::optional<nlohmann::json> load_partial(const StageControl& control, policy::TransformerPolicy<float>& model,
+inline std::optional<nlohmann::json> load_partial(const StageControl& control,
+                                                  policy::TransformerPolicy<float>& model,
                                                   policy::AdamW<float>& optimizer) {
   if (control.partial.empty() || !std::filesystem::exists(control.partial)) return std::nullopt;
   const auto ckpt = policy::load_checkpoint<float>(control.partial, control.fingerprint);
   if (ckpt.config != model.config()) {
-    throw core::FileError(control.partial.string(), "config", "the checkpoint's policy shape differs from this run's");
+    throw core::FileError(control.partial.string(), "config",
+                          "the checkpoint's policy shape differs from this run's");
   }
   model.parameters() = ckpt.parameters;
   optimizer.restore(ckpt.optimizer_step, ckpt.first_moment, ckpt.second_moment);
@@ -225,11 +278,13 @@ inline std::optional<nlohmann::json> load_partial(const StageControl& control, p
 /// SFT on `data` for options.steps steps from `model`'s parameters, with a fresh AdamW (or the
 /// state of a mid-stage checkpoint). Appends the mean loss of each step to `loss_log`. Throws
 /// StopRequested when the step budget runs out (after writing the mid-stage checkpoint).
-inline void run_sft(policy::TransformerPolicy<float>& model, std::span<const Example> data, const SftOptions& options,
-                    std::uint64_t stage_seed, const StageControl& control, std::vector<double>& loss_log) {
+inline void run_sft(policy::TransformerPolicy<float>& model, std::span<const Example> data,
+                    const SftOptions& options, std::uint64_t stage_seed,
+                    const StageControl& control, std::vector<double>& loss_log) {
   if (data.empty()) throw core::InvalidArgument("run_sft: no training examples");
-  policy::AdamW<float> optimizer(model.parameter_count(), {.learning_rate = options.lr, .weight_decay = options.weight_decay},
-                                 policy::decay_mask<float>(model.layout()));
+  policy::AdamW<float> optimizer(
+      model.parameter_count(), {.learning_rate = options.lr, .weight_decay = options.weight_decay},
+      policy::decay_mask<float>(model.layout()));
   int start = 0;
   loss_log.clear();
   if (auto meta = detail::load_partial(control, model, optimizer)) {
@@ -256,12 +311,14 @@ inline void run_sft(policy::TransformerPolicy<float>& model, std::span<const Exa
     loss_log.push_back(static_cast<double>(loss));
     bar.update(step + 1, "loss " + std::to_string(loss).substr(0, 6));
     const bool stop = detail::spend(control);
-    const bool periodic = control.checkpoint_every > 0 && (step + 1) % control.checkpoint_every == 0;
-    if ((stop || periodic) && step + 1 < options.steps) detail::save_partial(control, model, optimizer, step + 1, loss_log);
+    const bool periodic =
+        control.checkpoint_every > 0 && (step + 1) % control.checkpoint_every == 0;
+    if ((stop || periodic) && step + 1 < options.steps)
+      detail::save_partial(control, model, optimizer, step + 1, loss_log);
     if (stop && step + 1 < options.steps) {
       bar.finish();
-      throw StopRequested(control.label + ": stopped after step " + std::to_string(step + 1) + " of " +
-                          std::to_string(options.steps));
+      throw StopRequested(control.label + ": stopped after step " + std::to_string(step + 1) +
+                          " of " + std::to_string(options.steps));
     }
   }
   bar.finish();
@@ -271,9 +328,11 @@ inline void run_sft(policy::TransformerPolicy<float>& model, std::span<const Exa
 /// draws options.batch examples, samples options.group completions per prompt and scores each
 /// with the process reward against the example's tokens and chunk (no simulator). Appends one
 /// row per step to `log`; throws StopRequested as run_sft does.
-inline void run_rft(policy::TransformerPolicy<float>& model, const policy::TransformerPolicy<float>& reference,
-                    std::span<const Example> data, const tokenizer::FastTokenizer& tokenizer, const RftOptions& options,
-                    std::uint64_t stage_seed, const StageControl& control, std::vector<RftLogRow>& log) {
+inline void run_rft(policy::TransformerPolicy<float>& model,
+                    const policy::TransformerPolicy<float>& reference,
+                    std::span<const Example> data, const tokenizer::FastTokenizer& tokenizer,
+                    const RftOptions& options, std::uint64_t stage_seed,
+                    const StageControl& control, std::vector<RftLogRow>& log) {
   if (data.empty()) throw core::InvalidArgument("run_rft: no training examples");
   using Grpo = policy::GrpoPolicy<float>;
   Grpo::Options po;
@@ -303,7 +362,8 @@ inline void run_rft(policy::TransformerPolicy<float>& model, const policy::Trans
   log.clear();
   if (auto meta = detail::load_partial(control, policy.model(), policy.optimizer())) {
     start = (*meta).at("step").get<int>();
-    for (const auto& row : (*meta).at("log")) log.push_back(rft_row_from_json(row, control.partial.string()));
+    for (const auto& row : (*meta).at("log"))
+      log.push_back(rft_row_from_json(row, control.partial.string()));
   }
   const core::Rng base(stage_seed);
   std::vector<Grpo::Prompt> prompts;
@@ -321,14 +381,18 @@ inline void run_rft(policy::TransformerPolicy<float>& model, const policy::Trans
     }
     auto stats = rl::grpo_step(policy, frozen, reward, std::span<const Grpo::Prompt>(prompts),
                                std::span<const Reward::Target>(targets), rng, so, &scores);
-    if (!stats) throw core::InvalidArgument(control.label + ": GRPO step " + std::to_string(step) + ": " + stats.error().message);
-    const RftLogRow row = rft_log_row(*stats, std::span<const Reward::Breakdown>(scores), targets.front().shape());
+    if (!stats)
+      throw core::InvalidArgument(control.label + ": GRPO step " + std::to_string(step) + ": " +
+                                  stats.error().message);
+    const RftLogRow row =
+        rft_log_row(*stats, std::span<const Reward::Breakdown>(scores), targets.front().shape());
     log.push_back(row);
     char note[48];
     std::snprintf(note, sizeof note, "reward %.3f valid %.2f", row.total, row.validity);
     bar.update(step + 1, note);
     const bool stop = detail::spend(control);
-    const bool periodic = control.checkpoint_every > 0 && (step + 1) % control.checkpoint_every == 0;
+    const bool periodic =
+        control.checkpoint_every > 0 && (step + 1) % control.checkpoint_every == 0;
     if ((stop || periodic) && step + 1 < options.steps) {
       nlohmann::json rows = nlohmann::json::array();
       for (const auto& r : log) rows.push_back(to_json(r));
@@ -336,8 +400,8 @@ inline void run_rft(policy::TransformerPolicy<float>& model, const policy::Trans
     }
     if (stop && step + 1 < options.steps) {
       bar.finish();
-      throw StopRequested(control.label + ": stopped after step " + std::to_string(step + 1) + " of " +
-                          std::to_string(options.steps));
+      throw StopRequested(control.label + ": stopped after step " + std::to_string(step + 1) +
+                          " of " + std::to_string(options.steps));
     }
   }
   bar.finish();

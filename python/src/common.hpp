@@ -6,9 +6,9 @@
 
 #include "lrft/core/types.hpp"
 
-#include <nlohmann/json.hpp>
 #include <pybind11/numpy.h>
 #include <pybind11/pybind11.h>
+#include <nlohmann/json.hpp>
 
 #include <cstdint>
 #include <optional>
@@ -46,15 +46,17 @@ py::array require_array(py::handle obj, const char* name);
 /// Checks a numpy array of dtype T with `ndim` dimensions, C-contiguous (TypeError on another
 /// dtype, ValueError on another ndim or non-contiguous memory) and returns it typed.
 template <typename T>
-py::array_t<T, py::array::c_style> require_typed(py::handle obj, const char* name, py::ssize_t ndim) {
+py::array_t<T, py::array::c_style> require_typed(py::handle obj, const char* name,
+                                                 py::ssize_t ndim) {
   py::array a = require_array(obj, name);
   if (!a.dtype().is(py::dtype::of<T>())) {
-    throw py::type_error(std::string(name) + " must have dtype " + std::string(py::str(py::dtype::of<T>())) +
-                         ", got " + std::string(py::str(a.dtype())));
+    throw py::type_error(std::string(name) + " must have dtype " +
+                         std::string(py::str(py::dtype::of<T>())) + ", got " +
+                         std::string(py::str(a.dtype())));
   }
   if (a.ndim() != ndim) {
-    throw py::value_error(std::string(name) + " must have " + std::to_string(ndim) + " dimension(s), got " +
-                          std::to_string(a.ndim()));
+    throw py::value_error(std::string(name) + " must have " + std::to_string(ndim) +
+                          " dimension(s), got " + std::to_string(a.ndim()));
   }
   if (!(a.flags() & py::array::c_style)) {
     throw py::value_error(std::string(name) +
@@ -76,7 +78,8 @@ std::vector<core::TokenIds> to_id_lists(py::handle obj, const std::string& name)
 
 /// An array of actions or values as float64: a float64 array as it is (C-contiguous, else
 /// ValueError), a float32 one converted; TypeError on other dtypes, ValueError on another ndim.
-py::array_t<double, py::array::c_style> require_float64(py::handle obj, const char* name, py::ssize_t ndim);
+py::array_t<double, py::array::c_style> require_float64(py::handle obj, const char* name,
+                                                        py::ssize_t ndim);
 
 /// Rows of token ids as trainers hold them: a list (or tuple) of id sequences as to_ids reads
 /// them, or a padded 2-D integer array (one row each, a torch tensor included). `mask` (None,

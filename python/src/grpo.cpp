@@ -31,7 +31,8 @@ using rl::GrpoOptions;
 GrpoOptions grpo_options_with(const GrpoOptions& base, const py::kwargs& kwargs) {
   nlohmann::json json = rl::to_json(base);
   if (!base.max_len) json.erase("max_len");
-  for (const auto& [key, value] : kwargs) json[key.cast<std::string>()] = to_json(value, key.cast<std::string>());
+  for (const auto& [key, value] : kwargs)
+    json[key.cast<std::string>()] = to_json(value, key.cast<std::string>());
   try {
     return rl::grpo_options_from_json(json, "GrpoOptions");
   } catch (const core::FileError& e) {
@@ -52,7 +53,8 @@ GrpoOptions call_options(py::handle options, const py::kwargs& kwargs) {
 }
 
 [[noreturn]] void raise_failure(const char* what, const core::Error& error) {
-  throw py::value_error(std::string(what) + ": " + std::string(core::to_string(error.code)) + ": " + error.message);
+  throw py::value_error(std::string(what) + ": " + std::string(core::to_string(error.code)) + ": " +
+                        error.message);
 }
 
 /// Group ids as integers: an integer array as it is; otherwise (verl's uid strings, a list of
@@ -76,18 +78,21 @@ std::vector<std::int64_t> group_indices(py::handle group_ids) {
                            std::string(py::str(a.dtype())));
     }
   } else if (!py::isinstance<py::list>(group_ids) && !py::isinstance<py::tuple>(group_ids)) {
-    throw py::type_error("group_ids must be a list or array of group ids (ints or strings), got " + type_name(group_ids));
+    throw py::type_error("group_ids must be a list or array of group ids (ints or strings), got " +
+                         type_name(group_ids));
   }
   py::dict index;
   std::size_t i = 0;
   for (const py::handle id : group_ids) {
     if (id.is_none() || PyFloat_Check(id.ptr()) != 0) {
-      throw py::type_error("group_ids[" + std::to_string(i) + "] must be an int or a str, got " + type_name(id));
+      throw py::type_error("group_ids[" + std::to_string(i) + "] must be an int or a str, got " +
+                           type_name(id));
     }
     py::object key = py::reinterpret_borrow<py::object>(id);
     if (PyObject_Hash(key.ptr()) == -1) {
       PyErr_Clear();
-      throw py::type_error("group_ids[" + std::to_string(i) + "] (a " + type_name(id) + ") cannot be a group id");
+      throw py::type_error("group_ids[" + std::to_string(i) + "] (a " + type_name(id) +
+                           ") cannot be a group id");
     }
     if (!index.contains(key)) index[key] = py::int_(py::len(index));
     out.push_back(index[key].cast<std::int64_t>());
@@ -97,8 +102,8 @@ std::vector<std::int64_t> group_indices(py::handle group_ids) {
 }
 
 template <typename Scalar>
-py::array_t<Scalar> advantages_impl(py::handle rewards_obj, py::handle group_size, py::handle group_ids,
-                                    const GrpoOptions& options) {
+py::array_t<Scalar> advantages_impl(py::handle rewards_obj, py::handle group_size,
+                                    py::handle group_ids, const GrpoOptions& options) {
   const auto rewards = require_typed<Scalar>(rewards_obj, "rewards", 1);
   const std::span<const Scalar> r(rewards.data(), static_cast<std::size_t>(rewards.size()));
   py::array_t<Scalar> out(rewards.size());
@@ -131,7 +136,8 @@ Eigen::Map<const RowMajor<Scalar>> as_matrix(const py::array_t<Scalar, py::array
 
 template <typename Scalar>
 py::dict loss_impl(py::handle logp_obj, py::handle old_obj, py::handle mask_obj, py::handle adv_obj,
-                   py::handle ref_obj, py::handle num_items, bool with_grad, const GrpoOptions& options) {
+                   py::handle ref_obj, py::handle num_items, bool with_grad,
+                   const GrpoOptions& options) {
   const auto logp = require_typed<Scalar>(logp_obj, "logp", 2);
   const auto old_logp = require_typed<Scalar>(old_obj, "old_logp", 2);
   // A boolean padding mask (what frameworks keep) is taken as 0 / 1 of logp's dtype.
@@ -149,10 +155,15 @@ py::dict loss_impl(py::handle logp_obj, py::handle old_obj, py::handle mask_obj,
   if (!num_items.is_none()) items = num_items.cast<Scalar>();
 
   const RowMajor<Scalar> no_ref;
-  const auto ref_map = ref ? as_matrix<Scalar>(*ref) : Eigen::Map<const RowMajor<Scalar>>(no_ref.data(), 0, 0);
-  const rl::GrpoBatch<Scalar> batch{as_matrix<Scalar>(logp), as_matrix<Scalar>(old_logp), ref_map,
-                                    as_matrix<Scalar>(mask),
-                                    std::span<const Scalar>(adv.data(), static_cast<std::size_t>(adv.size())), items};
+  const auto ref_map =
+      ref ? as_matrix<Scalar>(*ref) : Eigen::Map<const RowMajor<Scalar>>(no_ref.data(), 0, 0);
+  const rl::GrpoBatch<Scalar> batch{
+      as_matrix<Scalar>(logp),
+      as_matrix<Scalar>(old_logp),
+      ref_map,
+      as_matrix<Scalar>(mask),
+      std::span<const Scalar>(adv.data(), static_cast<std::size_t>(adv.size())),
+      items};
   py::object grad = py::none();
   core::Result<rl::GrpoLoss<Scalar>> result = rl::GrpoLoss<Scalar>{};
   if (with_grad) {
@@ -182,85 +193,123 @@ py::dict loss_impl(py::handle logp_obj, py::handle old_obj, py::handle mask_obj,
 }  // namespace
 
 void bind_grpo(py::module_& m) {
-  py::class_<GrpoOptions>(m, "GrpoOptions",
-                          "Every setting of GRPO advantages and loss, with grpo.json's names and defaults "
-                          "(std, adv_eps, scale, clip_low, clip_high, kl_coef, kl, loss_type, max_len, importance, "
-                          "clip_ratio_c, log_ratio_clamp).")
-      .def(py::init([](const py::kwargs& kwargs) { return grpo_options_with(GrpoOptions{}, kwargs); }),
-           "GrpoOptions(**settings): the defaults with the given settings (grpo.json's keys and values).")
+  py::class_<GrpoOptions>(
+      m, "GrpoOptions",
+      "Every setting of GRPO advantages and loss, with grpo.json's names and defaults "
+      "(std, adv_eps, scale, clip_low, clip_high, kl_coef, kl, loss_type, max_len, importance, "
+      "clip_ratio_c, log_ratio_clamp).")
+      .def(py::init(
+               [](const py::kwargs& kwargs) { return grpo_options_with(GrpoOptions{}, kwargs); }),
+           "GrpoOptions(**settings): the defaults with the given settings (grpo.json's keys and "
+           "values).")
       .def_static(
           "load",
-          [](const std::filesystem::path& file) { return rl::grpo_options_from_json(core::read_json_file(file), file.string()); },
+          [](const std::filesystem::path& file) {
+            return rl::grpo_options_from_json(core::read_json_file(file), file.string());
+          },
           py::arg("file"), "Reads grpo.json; raises lrft.FileError naming the file and the field.")
       .def("replace", &grpo_options_with, "A copy with the given settings changed.")
-      .def("to_dict", [](const GrpoOptions& o) { return from_json(rl::to_json(o)); }, "The settings as grpo.json's dict.")
-      .def_property_readonly("std", [](const GrpoOptions& o) { return std::string(rl::to_string(o.std)); })
+      .def(
+          "to_dict", [](const GrpoOptions& o) { return from_json(rl::to_json(o)); },
+          "The settings as grpo.json's dict.")
+      .def_property_readonly("std",
+                             [](const GrpoOptions& o) { return std::string(rl::to_string(o.std)); })
       .def_readonly("adv_eps", &GrpoOptions::adv_eps)
-      .def_property_readonly("scale", [](const GrpoOptions& o) { return std::string(rl::to_string(o.scale)); })
+      .def_property_readonly(
+          "scale", [](const GrpoOptions& o) { return std::string(rl::to_string(o.scale)); })
       .def_readonly("clip_low", &GrpoOptions::clip_low)
       .def_readonly("clip_high", &GrpoOptions::clip_high)
       .def_readonly("kl_coef", &GrpoOptions::kl_coef)
-      .def_property_readonly("kl", [](const GrpoOptions& o) { return std::string(rl::to_string(o.kl)); })
-      .def_property_readonly("loss_type", [](const GrpoOptions& o) { return std::string(rl::to_string(o.loss_type)); })
-      .def_property_readonly("max_len", [](const GrpoOptions& o) -> py::object {
-        return o.max_len ? py::object(py::int_(*o.max_len)) : py::object(py::none());
-      })
-      .def_property_readonly("importance", [](const GrpoOptions& o) { return std::string(rl::to_string(o.importance)); },
-                             "'token', 'sequence_sum' or 'sequence_mean' (given as 'sequence', TRL's GSPO spelling).")
-      .def_readonly("clip_ratio_c", &GrpoOptions::clip_ratio_c, "verl's dual clip c, or None (off).")
-      .def_readonly("log_ratio_clamp", &GrpoOptions::log_ratio_clamp, "The log-ratio clamp L, or None (off).")
+      .def_property_readonly("kl",
+                             [](const GrpoOptions& o) { return std::string(rl::to_string(o.kl)); })
+      .def_property_readonly(
+          "loss_type", [](const GrpoOptions& o) { return std::string(rl::to_string(o.loss_type)); })
+      .def_property_readonly("max_len",
+                             [](const GrpoOptions& o) -> py::object {
+                               return o.max_len ? py::object(py::int_(*o.max_len))
+                                                : py::object(py::none());
+                             })
+      .def_property_readonly(
+          "importance",
+          [](const GrpoOptions& o) { return std::string(rl::to_string(o.importance)); },
+          "'token', 'sequence_sum' or 'sequence_mean' (given as 'sequence', TRL's GSPO spelling).")
+      .def_readonly("clip_ratio_c", &GrpoOptions::clip_ratio_c,
+                    "verl's dual clip c, or None (off).")
+      .def_readonly("log_ratio_clamp", &GrpoOptions::log_ratio_clamp,
+                    "The log-ratio clamp L, or None (off).")
       .def("__eq__",
            [](const GrpoOptions& a, py::handle b) {
-             return py::isinstance<GrpoOptions>(b) && rl::to_json(a) == rl::to_json(b.cast<GrpoOptions>());
+             return py::isinstance<GrpoOptions>(b) &&
+                    rl::to_json(a) == rl::to_json(b.cast<GrpoOptions>());
            })
-      .def("__hash__", [](const GrpoOptions& o) { return py::hash(py::str(rl::to_json(o).dump())); })
+      .def("__hash__",
+           [](const GrpoOptions& o) { return py::hash(py::str(rl::to_json(o).dump())); })
       .def(py::pickle([](const GrpoOptions& o) { return py::make_tuple(rl::to_json(o).dump()); },
                       [](const py::tuple& t) {
-                        return rl::grpo_options_from_json(nlohmann::json::parse(t[0].cast<std::string>()), "GrpoOptions");
+                        return rl::grpo_options_from_json(
+                            nlohmann::json::parse(t[0].cast<std::string>()), "GrpoOptions");
                       }))
-      .def("__repr__", [](const GrpoOptions& o) { return "GrpoOptions(" + rl::to_json(o).dump() + ")"; });
+      .def("__repr__",
+           [](const GrpoOptions& o) { return "GrpoOptions(" + rl::to_json(o).dump() + ")"; });
 
   m.def(
       "group_advantages",
-      [](py::handle rewards, py::handle group_size, py::handle group_ids, py::handle options, const py::kwargs& kwargs) {
+      [](py::handle rewards, py::handle group_size, py::handle group_ids, py::handle options,
+         const py::kwargs& kwargs) {
         if (group_size.is_none() == group_ids.is_none()) {
-          throw py::type_error("group_advantages: pass exactly one of group_size (consecutive groups) and group_ids");
+          throw py::type_error(
+              "group_advantages: pass exactly one of group_size (consecutive groups) and "
+              "group_ids");
         }
         const GrpoOptions o = call_options(options, kwargs);
         const auto a = require_array(rewards, "rewards");
-        if (a.dtype().is(py::dtype::of<float>())) return py::object(advantages_impl<float>(rewards, group_size, group_ids, o));
-        if (a.dtype().is(py::dtype::of<double>())) return py::object(advantages_impl<double>(rewards, group_size, group_ids, o));
-        throw py::type_error("rewards must have dtype float64 or float32, got " + std::string(py::str(a.dtype())));
+        if (a.dtype().is(py::dtype::of<float>()))
+          return py::object(advantages_impl<float>(rewards, group_size, group_ids, o));
+        if (a.dtype().is(py::dtype::of<double>()))
+          return py::object(advantages_impl<double>(rewards, group_size, group_ids, o));
+        throw py::type_error("rewards must have dtype float64 or float32, got " +
+                             std::string(py::str(a.dtype())));
       },
-      py::arg("rewards"), py::arg("group_size") = py::none(), py::kw_only(), py::arg("group_ids") = py::none(),
-      py::arg("options") = py::none(),
-      "Group-relative advantages (r - group mean) / (std + adv_eps) of a 1-D float64 / float32 array: groups "
-      "of group_size consecutive completions (TRL's layout), or completions sharing a group id (group_ids: "
+      py::arg("rewards"), py::arg("group_size") = py::none(), py::kw_only(),
+      py::arg("group_ids") = py::none(), py::arg("options") = py::none(),
+      "Group-relative advantages (r - group mean) / (std + adv_eps) of a 1-D float64 / float32 "
+      "array: groups "
+      "of group_size consecutive completions (TRL's layout), or completions sharing a group id "
+      "(group_ids: "
       "integers, or verl's uid strings). "
-      "Settings from options and/or keyword arguments (std, adv_eps, scale). Raises ValueError on a "
+      "Settings from options and/or keyword arguments (std, adv_eps, scale). Raises ValueError on "
+      "a "
       "non-finite reward or groups that do not fit.");
 
   m.def(
       "grpo_loss",
-      [](py::handle logp, py::handle old_logp, py::handle mask, py::handle advantages, py::handle ref_logp,
-         py::handle options, py::handle num_items_in_batch, bool with_grad, const py::kwargs& kwargs) {
+      [](py::handle logp, py::handle old_logp, py::handle mask, py::handle advantages,
+         py::handle ref_logp, py::handle options, py::handle num_items_in_batch, bool with_grad,
+         const py::kwargs& kwargs) {
         const GrpoOptions o = call_options(options, kwargs);
         const auto a = require_array(logp, "logp");
         if (a.dtype().is(py::dtype::of<float>())) {
-          return loss_impl<float>(logp, old_logp, mask, advantages, ref_logp, num_items_in_batch, with_grad, o);
+          return loss_impl<float>(logp, old_logp, mask, advantages, ref_logp, num_items_in_batch,
+                                  with_grad, o);
         }
         if (a.dtype().is(py::dtype::of<double>())) {
-          return loss_impl<double>(logp, old_logp, mask, advantages, ref_logp, num_items_in_batch, with_grad, o);
+          return loss_impl<double>(logp, old_logp, mask, advantages, ref_logp, num_items_in_batch,
+                                   with_grad, o);
         }
-        throw py::type_error("logp must have dtype float64 or float32, got " + std::string(py::str(a.dtype())));
+        throw py::type_error("logp must have dtype float64 or float32, got " +
+                             std::string(py::str(a.dtype())));
       },
-      py::arg("logp"), py::arg("old_logp"), py::arg("mask"), py::arg("advantages"), py::arg("ref_logp") = py::none(),
-      py::kw_only(), py::arg("options") = py::none(), py::arg("num_items_in_batch") = py::none(),
-      py::arg("with_grad") = true,
-      "The GRPO loss of N completions padded to T tokens: logp, old_logp, mask (and ref_logp when kl_coef > 0) "
-      "are N x T arrays of one dtype (mask may be bool), advantages has N. Returns a dict with loss, "
-      "policy_loss, kl, clip_fraction, tokens and grad (N x T d loss / d logp, 0 at padding; None without "
-      "with_grad). Settings from options and/or keyword arguments (loss_type, kl, kl_coef, clip_low, ...).");
+      py::arg("logp"), py::arg("old_logp"), py::arg("mask"), py::arg("advantages"),
+      py::arg("ref_logp") = py::none(), py::kw_only(), py::arg("options") = py::none(),
+      py::arg("num_items_in_batch") = py::none(), py::arg("with_grad") = true,
+      "The GRPO loss of N completions padded to T tokens: logp, old_logp, mask (and ref_logp when "
+      "kl_coef > 0) "
+      "are N x T arrays of one dtype (mask may be bool), advantages has N. Returns a dict with "
+      "loss, "
+      "policy_loss, kl, clip_fraction, tokens and grad (N x T d loss / d logp, 0 at padding; None "
+      "without "
+      "with_grad). Settings from options and/or keyword arguments (loss_type, kl, kl_coef, "
+      "clip_low, ...).");
 }
 
 }  // namespace lrft::python

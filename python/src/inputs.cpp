@@ -13,16 +13,18 @@ namespace lrft::python {
 
 using namespace pybind11::literals;
 
-py::array_t<double, py::array::c_style> require_float64(py::handle obj, const char* name, py::ssize_t ndim) {
+py::array_t<double, py::array::c_style> require_float64(py::handle obj, const char* name,
+                                                        py::ssize_t ndim) {
   py::array a = require_array(obj, name);
   if (a.dtype().is(py::dtype::of<float>())) {
     if (a.ndim() != ndim) {
-      throw py::value_error(std::string(name) + " must have " + std::to_string(ndim) + " dimension(s), got " +
-                            std::to_string(a.ndim()));
+      throw py::value_error(std::string(name) + " must have " + std::to_string(ndim) +
+                            " dimension(s), got " + std::to_string(a.ndim()));
     }
     a = a.attr("astype")(py::dtype::of<double>(), "order"_a = "C");
   } else if (!a.dtype().is(py::dtype::of<double>())) {
-    throw py::type_error(std::string(name) + " must have dtype float64 or float32, got " + std::string(py::str(a.dtype())));
+    throw py::type_error(std::string(name) + " must have dtype float64 or float32, got " +
+                         std::string(py::str(a.dtype())));
   }
   return require_typed<double>(a, name, ndim);
 }
@@ -30,18 +32,19 @@ py::array_t<double, py::array::c_style> require_float64(py::handle obj, const ch
 namespace {
 
 /// The mask as a C-contiguous bool array of `shape`.
-py::array_t<bool, py::array::c_style> mask_of(py::handle mask, const std::string& name, py::ssize_t rows,
-                                              py::ssize_t cols) {
+py::array_t<bool, py::array::c_style> mask_of(py::handle mask, const std::string& name,
+                                              py::ssize_t rows, py::ssize_t cols) {
   const py::array m = require_array(mask, "mask");
   const char kind = m.dtype().kind();
   if (kind != 'b' && kind != 'i' && kind != 'u') {
-    throw py::type_error("mask must be a bool or integer array, got dtype " + std::string(py::str(m.dtype())));
+    throw py::type_error("mask must be a bool or integer array, got dtype " +
+                         std::string(py::str(m.dtype())));
   }
   if (m.ndim() != 2 || m.shape(0) != rows || m.shape(1) != cols) {
     std::string got = "(";
     for (py::ssize_t k = 0; k < m.ndim(); ++k) got += (k ? ", " : "") + std::to_string(m.shape(k));
-    throw py::value_error("mask must have the shape of " + name + " (" + std::to_string(rows) + ", " +
-                          std::to_string(cols) + "), got " + got + ")");
+    throw py::value_error("mask must have the shape of " + name + " (" + std::to_string(rows) +
+                          ", " + std::to_string(cols) + "), got " + got + ")");
   }
   if (kind != 'b') {
     const auto v = py::array_t<std::int64_t, py::array::c_style | py::array::forcecast>::ensure(m);
@@ -67,10 +70,12 @@ std::vector<core::TokenIds> to_id_rows(py::handle obj, const std::string& name, 
       // A 1-D object array of id lists (what a dataset column can hold) reads as a list.
       if (a.ndim() == 1 && a.dtype().kind() == 'O') {
         std::size_t i = 0;
-        for (const py::handle item : a) rows.push_back(to_ids(item, name + "[" + std::to_string(i++) + "]"));
+        for (const py::handle item : a)
+          rows.push_back(to_ids(item, name + "[" + std::to_string(i++) + "]"));
       } else {
-        throw py::value_error(name + " must be a list of id sequences or a 2-D integer array (rows x tokens), got " +
-                              std::to_string(a.ndim()) + " dimension(s) of dtype " + std::string(py::str(a.dtype())));
+        throw py::value_error(
+            name + " must be a list of id sequences or a 2-D integer array (rows x tokens), got " +
+            std::to_string(a.ndim()) + " dimension(s) of dtype " + std::string(py::str(a.dtype())));
       }
     } else {
       const auto n = a.shape(0);
@@ -92,7 +97,9 @@ std::vector<core::TokenIds> to_id_rows(py::handle obj, const std::string& name, 
       }
     }
   } else {
-    if (!mask.is_none()) throw py::type_error("mask is given only with a 2-D id array; " + name + " is a " + type_name(obj));
+    if (!mask.is_none())
+      throw py::type_error("mask is given only with a 2-D id array; " + name + " is a " +
+                           type_name(obj));
     rows = to_id_lists(obj, name);
   }
   if (pad_id) {

@@ -50,24 +50,28 @@ class FastLogitsProcessor {
   py::object call(py::handle input_ids, py::handle scores) {
     const py::array ids_any = require_array(input_ids, "input_ids");
     if (ids_any.dtype().kind() != 'i' && ids_any.dtype().kind() != 'u') {
-      throw py::type_error("input_ids must hold integer token ids, got dtype " + std::string(py::str(ids_any.dtype())));
+      throw py::type_error("input_ids must hold integer token ids, got dtype " +
+                           std::string(py::str(ids_any.dtype())));
     }
     if (ids_any.ndim() != 2) {
-      throw py::value_error("input_ids must be batch x sequence, got " + std::to_string(ids_any.ndim()) +
-                            " dimension(s)");
+      throw py::value_error("input_ids must be batch x sequence, got " +
+                            std::to_string(ids_any.ndim()) + " dimension(s)");
     }
-    const auto ids = py::array_t<std::int64_t, py::array::c_style | py::array::forcecast>::ensure(ids_any);
+    const auto ids =
+        py::array_t<std::int64_t, py::array::c_style | py::array::forcecast>::ensure(ids_any);
     if (!ids) throw py::error_already_set();
     py::array s = require_array(scores, "scores");
     if (s.ndim() != 2) {
-      throw py::value_error("scores must be batch x vocabulary, got " + std::to_string(s.ndim()) + " dimension(s)");
+      throw py::value_error("scores must be batch x vocabulary, got " + std::to_string(s.ndim()) +
+                            " dimension(s)");
     }
     if (s.shape(0) != ids.shape(0)) {
       throw py::value_error("scores has " + std::to_string(s.shape(0)) + " rows, input_ids " +
                             std::to_string(ids.shape(0)));
     }
     if (static_cast<std::size_t>(s.shape(1)) < constraint_.min_row_size()) {
-      throw py::value_error("scores has " + std::to_string(s.shape(1)) + " columns; the action tokens and eos need " +
+      throw py::value_error("scores has " + std::to_string(s.shape(1)) +
+                            " columns; the action tokens and eos need " +
                             std::to_string(constraint_.min_row_size()));
     }
     if (!s.writeable()) throw py::value_error("scores is read-only; it is masked in place");
@@ -78,16 +82,19 @@ class FastLogitsProcessor {
     } else if (s.dtype().is(py::dtype::of<double>())) {
       mask_rows<double>(ids, s);
     } else {
-      throw py::type_error("scores must have dtype float32 or float64, got " + std::string(py::str(s.dtype())));
+      throw py::type_error("scores must have dtype float32 or float64, got " +
+                           std::string(py::str(s.dtype())));
     }
     return s;
   }
 
  private:
   template <typename Scalar>
-  void mask_rows(const py::array_t<std::int64_t, py::array::c_style | py::array::forcecast>& ids, py::array& s) {
+  void mask_rows(const py::array_t<std::int64_t, py::array::c_style | py::array::forcecast>& ids,
+                 py::array& s) {
     if (s.strides(1) != static_cast<py::ssize_t>(sizeof(Scalar))) {
-      throw py::value_error("scores must have contiguous rows; pass numpy.ascontiguousarray(scores)");
+      throw py::value_error(
+          "scores must have contiguous rows; pass numpy.ascontiguousarray(scores)");
     }
     const auto ids_view = ids.unchecked<2>();
     auto* base = static_cast<char*>(s.mutable_data());
@@ -97,14 +104,15 @@ class FastLogitsProcessor {
       for (py::ssize_t j = *prompt_length_; j < ids.shape(1) && !state.ended(); ++j) {
         const std::int64_t id = ids_view(row, j);
         if (id < 0 || id > std::numeric_limits<core::TokenId>::max()) {
-          throw py::value_error("FastLogitsProcessor: row " + std::to_string(row) + ", completion token " +
-                                std::to_string(j - *prompt_length_) + ": id " + std::to_string(id) +
-                                " is not a token id");
+          throw py::value_error("FastLogitsProcessor: row " + std::to_string(row) +
+                                ", completion token " + std::to_string(j - *prompt_length_) +
+                                ": id " + std::to_string(id) + " is not a token id");
         }
         const auto r = constraint_.advance(state, static_cast<core::TokenId>(id));
         if (!r) {
-          throw py::value_error("FastLogitsProcessor: row " + std::to_string(row) + ", completion token " +
-                                std::to_string(j - *prompt_length_) + " (id " + std::to_string(id) +
+          throw py::value_error("FastLogitsProcessor: row " + std::to_string(row) +
+                                ", completion token " + std::to_string(j - *prompt_length_) +
+                                " (id " + std::to_string(id) +
                                 ") was not allowed: " + r.error().message);
         }
       }
@@ -128,32 +136,37 @@ void bind_logits_processor(py::module_& m) {
       "time_horizon x action_dim chunk (or ends the sequence too early) to -inf, in place, and "
       "returns scores. input_ids: batch x sequence integers; scores: batch x vocabulary float32 or "
       "float64 (numpy). The first call sees only the prompt; the completion starts where its "
-      "input_ids end (call reset() before reusing the processor for another prompt length). Ids are "
+      "input_ids end (call reset() before reusing the processor for another prompt length). Ids "
+      "are "
       "action ids without an lm_map, else LM ids through it; eos_id is the model's end-of-sequence "
       "id (default: the action vocabulary size without an lm_map; required with one). "
       "max_new_tokens keeps the end reachable within that many new tokens, the eos included.")
-      .def(py::init([](const FastTokenizer& tok, py::object time_horizon, py::object action_dim, py::object lm_map,
-                       py::object eos_id, py::object max_new_tokens) {
+      .def(py::init([](const FastTokenizer& tok, py::object time_horizon, py::object action_dim,
+                       py::object lm_map, py::object eos_id, py::object max_new_tokens) {
              core::ChunkShape shape = tok.shape();
              if (!time_horizon.is_none()) shape.horizon = time_horizon.cast<core::Index>();
              if (!action_dim.is_none()) shape.dim = action_dim.cast<core::Index>();
              if (!shape.valid()) {
-               throw py::value_error("FastLogitsProcessor: time_horizon and action_dim must be positive (the "
-                                     "tokenizer's processor_config.json gives " +
-                                     std::to_string(tok.shape().horizon) + " x " + std::to_string(tok.shape().dim) +
-                                     ")");
+               throw py::value_error(
+                   "FastLogitsProcessor: time_horizon and action_dim must be positive (the "
+                   "tokenizer's processor_config.json gives " +
+                   std::to_string(tok.shape().horizon) + " x " + std::to_string(tok.shape().dim) +
+                   ")");
              }
              LmMap map;
              if (!lm_map.is_none()) {
                if (!py::isinstance<LmMap>(lm_map)) {
-                 throw py::type_error("lm_map must be an lrft.LmMap or None, got " + type_name(lm_map));
+                 throw py::type_error("lm_map must be an lrft.LmMap or None, got " +
+                                      type_name(lm_map));
                }
                map = lm_map.cast<LmMap>();
              }
              std::optional<core::TokenId> eos = optional_id(eos_id, "eos_id");
              if (!eos) {
                if (map.kind() != LmMap::Kind::identity) {
-                 throw py::value_error("FastLogitsProcessor: eos_id is required with an lm_map (the LM's eos_token_id)");
+                 throw py::value_error(
+                     "FastLogitsProcessor: eos_id is required with an lm_map (the LM's "
+                     "eos_token_id)");
                }
                eos = static_cast<core::TokenId>(tok.vocab_size());
              }
@@ -166,11 +179,13 @@ void bind_logits_processor(py::module_& m) {
              }
            }),
            py::arg("tokenizer"), py::kw_only(), py::arg("time_horizon") = py::none(),
-           py::arg("action_dim") = py::none(), py::arg("lm_map") = py::none(), py::arg("eos_id") = py::none(),
-           py::arg("max_new_tokens") = py::none())
+           py::arg("action_dim") = py::none(), py::arg("lm_map") = py::none(),
+           py::arg("eos_id") = py::none(), py::arg("max_new_tokens") = py::none())
       .def("__call__", &FastLogitsProcessor::call, py::arg("input_ids"), py::arg("scores"),
-           "Masks scores in place (batch x vocabulary) given input_ids (batch x sequence); returns scores.")
-      .def("reset", &FastLogitsProcessor::reset, "Forgets the prompt length: the next call starts a new generation.")
+           "Masks scores in place (batch x vocabulary) given input_ids (batch x sequence); returns "
+           "scores.")
+      .def("reset", &FastLogitsProcessor::reset,
+           "Forgets the prompt length: the next call starts a new generation.")
       .def(
           "allowed",
           [](const FastLogitsProcessor& p, py::handle completion) {
@@ -178,7 +193,8 @@ void bind_logits_processor(py::module_& m) {
             FormatState s = p.constraint().start();
             for (std::size_t j = 0; j < ids.size(); ++j) {
               if (auto r = p.constraint().advance(s, ids[j]); !r) {
-                throw py::value_error("completion[" + std::to_string(j) + "] = " + std::to_string(ids[j]) +
+                throw py::value_error("completion[" + std::to_string(j) +
+                                      "] = " + std::to_string(ids[j]) +
                                       " is not allowed: " + r.error().message);
               }
             }
@@ -190,7 +206,8 @@ void bind_logits_processor(py::module_& m) {
             return out;
           },
           py::arg("completion"),
-          "The ids allowed after `completion` (a list of ids after the prompt), as a bool array over "
+          "The ids allowed after `completion` (a list of ids after the prompt), as a bool array "
+          "over "
           "ids 0 .. one past the largest id the constraint masks.")
       .def_property_readonly(
           "prompt_length", &FastLogitsProcessor::prompt_length,

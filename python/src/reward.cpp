@@ -78,7 +78,8 @@ ProcessRewardOptions call_reward_options(py::handle options, const py::dict& kwa
   ProcessRewardOptions base;
   if (!options.is_none()) {
     if (!py::isinstance<ProcessRewardOptions>(options)) {
-      throw py::type_error("options must be a lrft.ProcessRewardOptions or None, got " + type_name(options));
+      throw py::type_error("options must be a lrft.ProcessRewardOptions or None, got " +
+                           type_name(options));
     }
     base = options.cast<ProcessRewardOptions>();
   }
@@ -120,7 +121,8 @@ IdEnd id_end_from(py::dict& kwargs, IdEnd base) {
   }
   if (kwargs.contains("trailing_eos")) {
     const py::object v = kwargs["trailing_eos"];
-    if (!PyBool_Check(v.ptr())) throw py::type_error("trailing_eos must be a bool, got " + type_name(v));
+    if (!PyBool_Check(v.ptr()))
+      throw py::type_error("trailing_eos must be a bool, got " + type_name(v));
     base.trailing_eos = v.cast<bool>();
     PyDict_DelItemString(kwargs.ptr(), "trailing_eos");
   }
@@ -130,19 +132,21 @@ IdEnd id_end_from(py::dict& kwargs, IdEnd base) {
 /// Whether a completion is text (a str, or a conversational list of message dicts).
 bool is_text_completion(py::handle obj) {
   return py::isinstance<py::str>(obj) ||
-         (py::isinstance<py::list>(obj) && py::len(obj) > 0 && py::isinstance<py::dict>(py::reinterpret_borrow<py::list>(obj)[0]));
+         (py::isinstance<py::list>(obj) && py::len(obj) > 0 &&
+          py::isinstance<py::dict>(py::reinterpret_borrow<py::list>(obj)[0]));
 }
 
 /// The LM ids of a completion: its ids (ended as `end` says), or its text's action tokens
 /// mapped into the LM vocabulary (ids that are no action token, and other text under
 /// strict_text, become -1, which fails the format check as id_out_of_range).
-core::TokenIds completion_lm_ids(py::handle obj, const std::string& name, const LmMap& map, std::size_t vocab,
-                                 bool strict_text, const IdEnd& end = {}) {
+core::TokenIds completion_lm_ids(py::handle obj, const std::string& name, const LmMap& map,
+                                 std::size_t vocab, bool strict_text, const IdEnd& end = {}) {
   if (obj.is_none()) throw py::type_error(name + " must be token ids or text, got None");
   if (is_text_completion(obj)) {
     core::TokenIds ids = parse_action_text(completion_text(obj, name), strict_text);
     for (auto& id : ids) {
-      const bool in_table = map.kind() != LmMap::Kind::table || static_cast<std::size_t>(id) < map.table_values().size();
+      const bool in_table = map.kind() != LmMap::Kind::table ||
+                            static_cast<std::size_t>(id) < map.table_values().size();
       id = (id >= 0 && static_cast<std::size_t>(id) < vocab && in_table) ? map.to_lm(id) : -1;
     }
     return ids;
@@ -154,9 +158,9 @@ core::TokenIds completion_lm_ids(py::handle obj, const std::string& name, const 
 
 /// A target as Python gave it: action-token ids (or text, parsed to them), or actions.
 struct TargetSpec {
-  bool is_actions = false;    ///< Actions (encoded by the tokenizer) rather than ids.
-  core::TokenIds ids;         ///< Action-token ids (is_actions false).
-  core::ActionChunk chunk;    ///< Normalized H x D actions (is_actions true).
+  bool is_actions = false;  ///< Actions (encoded by the tokenizer) rather than ids.
+  core::TokenIds ids;       ///< Action-token ids (is_actions false).
+  core::ActionChunk chunk;  ///< Normalized H x D actions (is_actions true).
 };
 
 /// How targets are read.
@@ -168,7 +172,8 @@ TargetKind target_kind(const std::string& kind) {
   if (kind == "lm_ids") return TargetKind::lm_ids;
   if (kind == "actions") return TargetKind::actions;
   if (kind == "text") return TargetKind::text;
-  throw py::value_error("target kind must be 'auto', 'ids', 'lm_ids', 'actions' or 'text', got '" + kind + "'");
+  throw py::value_error("target kind must be 'auto', 'ids', 'lm_ids', 'actions' or 'text', got '" +
+                        kind + "'");
 }
 
 /// Guesses what a target is from its Python type: str -> text; an integer array or a list of
@@ -180,24 +185,30 @@ TargetKind guess_kind(py::handle obj, const std::string& name) {
     const char kind = a.dtype().kind();
     if ((kind == 'i' || kind == 'u') && a.ndim() == 1) return TargetKind::ids;
     if (kind == 'O' || a.ndim() == 2) return TargetKind::actions;
-    throw py::type_error(name + ": cannot tell ids from actions in an array of dtype " + std::string(py::str(a.dtype())) +
-                         " and " + std::to_string(a.ndim()) + " dimension(s); pass a 1-D integer array of ids or an "
+    throw py::type_error(name + ": cannot tell ids from actions in an array of dtype " +
+                         std::string(py::str(a.dtype())) + " and " + std::to_string(a.ndim()) +
+                         " dimension(s); pass a 1-D integer array of ids or an "
                          "H x D array of actions");
   }
   if (py::isinstance<py::list>(obj) || py::isinstance<py::tuple>(obj)) {
     const auto seq = py::reinterpret_borrow<py::sequence>(obj);
     if (seq.size() == 0) return TargetKind::ids;
     const py::handle first = seq[0];
-    if (py::isinstance<py::list>(first) || py::isinstance<py::tuple>(first) || py::isinstance<py::array>(first)) {
+    if (py::isinstance<py::list>(first) || py::isinstance<py::tuple>(first) ||
+        py::isinstance<py::array>(first)) {
       return TargetKind::actions;
     }
     if (py::isinstance<py::float_>(first)) {
-      throw py::type_error(name + " is a flat list of floats: pass target actions as H x D (nested lists or a 2-D "
-                                  "array), or target ids as ints");
+      throw py::type_error(
+          name +
+          " is a flat list of floats: pass target actions as H x D (nested lists or a 2-D "
+          "array), or target ids as ints");
     }
     return TargetKind::ids;
   }
-  throw py::type_error(name + " must be target ids, `<robot_action_k>` text or H x D actions, got " + type_name(obj));
+  throw py::type_error(name +
+                       " must be target ids, `<robot_action_k>` text or H x D actions, got " +
+                       type_name(obj));
 }
 
 TargetSpec target_spec(py::handle obj, const std::string& name, TargetKind kind, const LmMap& map,
@@ -221,7 +232,9 @@ TargetSpec target_spec(py::handle obj, const std::string& name, TargetKind kind,
       break;
     }
     case TargetKind::ids:
-    case TargetKind::automatic: spec.ids = to_ids(obj, name); break;
+    case TargetKind::automatic:
+      spec.ids = to_ids(obj, name);
+      break;
   }
   return spec;
 }
@@ -241,7 +254,8 @@ struct PyProcessReward {
   /// What pickle keeps: the tokenizer, reward.json's settings as text, pad_id and trailing_eos.
   [[nodiscard]] py::tuple state() const {
     return py::make_tuple(tokenizer, reward::to_json(reward.options()).dump(),
-                          end.pad_id ? py::object(py::int_(*end.pad_id)) : py::object(py::none()), end.trailing_eos);
+                          end.pad_id ? py::object(py::int_(*end.pad_id)) : py::object(py::none()),
+                          end.trailing_eos);
   }
 
   /// The reward pickled by state().
@@ -251,8 +265,8 @@ struct PyProcessReward {
     e.pad_id = optional_id(t[2], "pad_id");
     e.trailing_eos = t[3].cast<bool>();
     return PyProcessReward(t[0].cast<std::shared_ptr<FastTokenizer>>(),
-                           reward::process_reward_options_from_json(nlohmann::json::parse(t[1].cast<std::string>()),
-                                                                    "ProcessReward"),
+                           reward::process_reward_options_from_json(
+                               nlohmann::json::parse(t[1].cast<std::string>()), "ProcessReward"),
                            e);
   }
 };
@@ -274,7 +288,8 @@ struct Scores {
       ctar.mutable_data()[i] = b.ctar;
       total.mutable_data()[i] = b.total;
       valid.mutable_data()[i] = b.valid;
-      errors[i] = b.error ? py::object(py::str(std::string(core::to_string(*b.error)))) : py::object(py::none());
+      errors[i] = b.error ? py::object(py::str(std::string(core::to_string(*b.error))))
+                          : py::object(py::none());
     }
     py::dict out;
     out["total"] = total;
@@ -288,21 +303,25 @@ struct Scores {
 };
 
 /// Targets decoded (or encoded) in parallel; ValueError naming the first that fails.
-std::vector<Reward::Target> make_targets(const PyProcessReward& r, const std::vector<TargetSpec>& specs,
-                                         py::handle shape_obj, bool ctar_against_actions, int threads,
+std::vector<Reward::Target> make_targets(const PyProcessReward& r,
+                                         const std::vector<TargetSpec>& specs, py::handle shape_obj,
+                                         bool ctar_against_actions, int threads,
                                          const std::string& name = "targets",
                                          const std::vector<std::size_t>* rows = nullptr) {
   const core::ChunkShape tokenizer_shape = r.tokenizer->shape();
   bool need_shape = false;
   for (const auto& s : specs) need_shape = need_shape || !s.is_actions;
-  const core::ChunkShape shape = need_shape ? to_shape(shape_obj, tokenizer_shape, "targets") : core::ChunkShape{};
+  const core::ChunkShape shape =
+      need_shape ? to_shape(shape_obj, tokenizer_shape, "targets") : core::ChunkShape{};
   for (std::size_t i = 0; i < specs.size(); ++i) {
     if (specs[i].is_actions && !shape_obj.is_none()) {
       const core::ChunkShape given = to_shape(shape_obj, {}, "targets");
       if (given.horizon != specs[i].chunk.rows() || given.dim != specs[i].chunk.cols()) {
-        throw py::value_error("targets[" + std::to_string(i) + "] has shape (" + std::to_string(specs[i].chunk.rows()) +
-                              ", " + std::to_string(specs[i].chunk.cols()) + "), shape is (" +
-                              std::to_string(given.horizon) + ", " + std::to_string(given.dim) + ")");
+        throw py::value_error("targets[" + std::to_string(i) + "] has shape (" +
+                              std::to_string(specs[i].chunk.rows()) + ", " +
+                              std::to_string(specs[i].chunk.cols()) + "), shape is (" +
+                              std::to_string(given.horizon) + ", " + std::to_string(given.dim) +
+                              ")");
       }
     }
   }
@@ -349,8 +368,8 @@ std::vector<Reward::Target> make_targets(const PyProcessReward& r, const std::ve
   for (std::size_t i = 0; i < errors.size(); ++i) {
     if (errors[i]) {
       const std::size_t row = rows == nullptr ? i : (*rows)[i];
-      throw py::value_error(name + "[" + std::to_string(row) + "] (the target of row " + std::to_string(row) +
-                            ") " + *errors[i]);
+      throw py::value_error(name + "[" + std::to_string(row) + "] (the target of row " +
+                            std::to_string(row) + ") " + *errors[i]);
     }
   }
   return targets;
@@ -366,33 +385,39 @@ Scores score_all(const PyProcessReward& r, const std::vector<Reward::Target>& ta
 }
 
 /// Converts a list of Python completions to LM ids.
-std::vector<core::TokenIds> completions_from(const PyProcessReward& r, py::handle obj, const std::string& name,
-                                             bool strict_text, py::handle mask = py::none()) {
+std::vector<core::TokenIds> completions_from(const PyProcessReward& r, py::handle obj,
+                                             const std::string& name, bool strict_text,
+                                             py::handle mask = py::none()) {
   if (obj.is_none()) throw py::type_error(name + " must be a list of completions, got None");
   const LmMap& map = r.reward.options().lm_map;
   const std::size_t vocab = r.tokenizer->vocab_size();
-  const bool object_array = is_array_like(obj) && require_array(obj, name.c_str()).dtype().kind() == 'O';
+  const bool object_array =
+      is_array_like(obj) && require_array(obj, name.c_str()).dtype().kind() == 'O';
   if (is_array_like(obj) && !object_array) {
     // A padded N x T array of LM ids (a torch tensor included), with a mask or the pad id.
     std::vector<core::TokenIds> rows = to_id_rows(obj, name, mask, r.end.pad_id);
     for (auto& row : rows) r.end.apply(row, map, vocab);
     return rows;
   }
-  if (!mask.is_none()) throw py::type_error("mask is given only with a 2-D array of completion ids");
+  if (!mask.is_none())
+    throw py::type_error("mask is given only with a 2-D array of completion ids");
   if (!py::isinstance<py::list>(obj) && !py::isinstance<py::tuple>(obj) && !object_array) {
-    throw py::type_error(name + " must be a list of completions (token-id lists or text) or a 2-D id array, got " +
-                         type_name(obj));
+    throw py::type_error(
+        name + " must be a list of completions (token-id lists or text) or a 2-D id array, got " +
+        type_name(obj));
   }
   std::vector<core::TokenIds> out;
   std::size_t i = 0;
   for (const py::handle c : obj) {
-    out.push_back(completion_lm_ids(c, name + "[" + std::to_string(i++) + "]", map, vocab, strict_text, r.end));
+    out.push_back(completion_lm_ids(c, name + "[" + std::to_string(i++) + "]", map, vocab,
+                                    strict_text, r.end));
   }
   return out;
 }
 
 /// Converts a list (or an N x H x D array) of Python targets.
-std::vector<TargetSpec> targets_from(const PyProcessReward& r, py::handle obj, const std::string& name, TargetKind kind) {
+std::vector<TargetSpec> targets_from(const PyProcessReward& r, py::handle obj,
+                                     const std::string& name, TargetKind kind) {
   if (obj.is_none()) throw py::type_error(name + " must be a list of targets, got None");
   std::vector<TargetSpec> out;
   const auto& o = r.reward.options();
@@ -408,13 +433,17 @@ std::vector<TargetSpec> targets_from(const PyProcessReward& r, py::handle obj, c
       return out;
     }
   }
-  if (!py::isinstance<py::list>(obj) && !py::isinstance<py::tuple>(obj) && !py::isinstance<py::array>(obj)) {
-    throw py::type_error(name + " must be a list of targets (ids, text or H x D actions) or an N x H x D array, got " +
-                         type_name(obj));
+  if (!py::isinstance<py::list>(obj) && !py::isinstance<py::tuple>(obj) &&
+      !py::isinstance<py::array>(obj)) {
+    throw py::type_error(
+        name +
+        " must be a list of targets (ids, text or H x D actions) or an N x H x D array, got " +
+        type_name(obj));
   }
   std::size_t i = 0;
   for (const py::handle t : obj) {
-    out.push_back(target_spec(t, name + "[" + std::to_string(i++) + "]", kind, o.lm_map, o.eos_id, r.tokenizer->vocab_size()));
+    out.push_back(target_spec(t, name + "[" + std::to_string(i++) + "]", kind, o.lm_map, o.eos_id,
+                              r.tokenizer->vocab_size()));
   }
   return out;
 }
@@ -425,15 +454,20 @@ std::size_t component_index(const std::string& component) {
   for (std::size_t i = 0; i < kNames.size(); ++i) {
     if (component == kNames[i]) return i;
   }
-  throw py::value_error("component must be 'total', 'fcr', 'qacr' or 'ctar', got '" + component + "'");
+  throw py::value_error("component must be 'total', 'fcr', 'qacr' or 'ctar', got '" + component +
+                        "'");
 }
 
 double component_of(const Reward::Breakdown& b, std::size_t component) {
   switch (component) {
-    case 1: return b.fcr;
-    case 2: return b.qacr;
-    case 3: return b.ctar;
-    default: return b.total;
+    case 1:
+      return b.fcr;
+    case 2:
+      return b.qacr;
+    case 3:
+      return b.ctar;
+    default:
+      return b.total;
   }
 }
 
@@ -442,13 +476,14 @@ double component_of(const Reward::Breakdown& b, std::size_t component) {
 
 /// Settings shared by the TRL and verl reward functions.
 struct AdapterSettings {
-  py::object shape = py::none();   ///< (H, D) for id / text targets; None: the tokenizer's.
-  std::size_t component = 0;       ///< Which term is returned (0 total, 1 fcr, 2 qacr, 3 ctar).
-  bool strict_text = true;         ///< Other text than action tokens fails the format check.
-  bool ctar_against_actions = false;  ///< CTAR against target actions rather than their decoded encoding.
+  py::object shape = py::none();  ///< (H, D) for id / text targets; None: the tokenizer's.
+  std::size_t component = 0;      ///< Which term is returned (0 total, 1 fcr, 2 qacr, 3 ctar).
+  bool strict_text = true;        ///< Other text than action tokens fails the format check.
+  bool ctar_against_actions =
+      false;  ///< CTAR against target actions rather than their decoded encoding.
   TargetKind target_kind = TargetKind::automatic;  ///< How targets are read.
-  std::string target_kind_name = "auto";  ///< target_kind as it was spelled.
-  int threads = 0;                 ///< Workers (0: all cores).
+  std::string target_kind_name = "auto";           ///< target_kind as it was spelled.
+  int threads = 0;                                 ///< Workers (0: all cores).
 
   /// The settings as the constructors' keyword arguments (for pickling and equality).
   [[nodiscard]] py::dict to_kwargs() const {
@@ -465,14 +500,16 @@ struct AdapterSettings {
 };
 
 AdapterSettings adapter_settings(py::object shape, const std::string& component, bool strict_text,
-                                 const std::string& ctar_against, const std::string& target_kind_name, int threads) {
+                                 const std::string& ctar_against,
+                                 const std::string& target_kind_name, int threads) {
   AdapterSettings s;
   if (!shape.is_none()) (void)to_shape(shape, {}, "shape");
   s.shape = shape.is_none() ? shape : py::object(py::tuple(shape));
   s.component = component_index(component);
   s.strict_text = strict_text;
   if (ctar_against != "decoded" && ctar_against != "actions") {
-    throw py::value_error("ctar_against must be 'decoded' or 'actions', got '" + ctar_against + "'");
+    throw py::value_error("ctar_against must be 'decoded' or 'actions', got '" + ctar_against +
+                          "'");
   }
   s.ctar_against_actions = ctar_against == "actions";
   s.target_kind = target_kind(target_kind_name);
@@ -493,8 +530,9 @@ PyProcessReward make_reward(py::handle tokenizer, py::handle options, const py::
 /// The reward with `kwargs` (reward.json's keys, pad_id, trailing_eos) applied to its settings.
 PyProcessReward derive_reward(const PyProcessReward& r, py::dict kwargs) {
   const IdEnd end = id_end_from(kwargs, r.end);
-  return PyProcessReward(r.tokenizer, kwargs.empty() ? r.reward.options() : reward_options_with(r.reward.options(), kwargs),
-                         end);
+  return PyProcessReward(
+      r.tokenizer,
+      kwargs.empty() ? r.reward.options() : reward_options_with(r.reward.options(), kwargs), end);
 }
 
 /// Whether `key` is a setting of the process reward (reward.json's keys, lambda_, pad_id,
@@ -506,20 +544,21 @@ bool is_reward_setting(const std::string& key) {
 
 /// A reward function for TRL's GRPOTrainer: reward_funcs=[TrlReward(...)].
 struct TrlReward {
-  PyProcessReward reward;        ///< The process reward.
-  AdapterSettings settings;      ///< Shared settings.
+  PyProcessReward reward;                    ///< The process reward.
+  AdapterSettings settings;                  ///< Shared settings.
   std::optional<std::string> target_column;  ///< The keyword column of targets; None: auto.
   bool use_completion_ids = false;  ///< Score TRL's completion_ids rather than completions.
-  std::string name;              ///< Reported as __name__ (TRL logs rewards/<name>).
-  bool log_terms = true;         ///< Log the call's mean terms through TRL's log_metric.
-  py::object last = py::none();  ///< The last call's terms (a dict of arrays).
-  bool warned_text = false;      ///< The skip_special_tokens warning was given once.
+  std::string name;                 ///< Reported as __name__ (TRL logs rewards/<name>).
+  bool log_terms = true;            ///< Log the call's mean terms through TRL's log_metric.
+  py::object last = py::none();     ///< The last call's terms (a dict of arrays).
+  bool warned_text = false;         ///< The skip_special_tokens warning was given once.
 
   /// The constructor's arguments, for pickling and equality.
   [[nodiscard]] py::tuple state() const {
-    return py::make_tuple(reward.state(), settings.to_kwargs(),
-                          target_column ? py::object(py::str(*target_column)) : py::object(py::none()),
-                          use_completion_ids, name, log_terms);
+    return py::make_tuple(
+        reward.state(), settings.to_kwargs(),
+        target_column ? py::object(py::str(*target_column)) : py::object(py::none()),
+        use_completion_ids, name, log_terms);
   }
 
   /// Warns once when text completions hold no action token at all while the call has
@@ -532,12 +571,14 @@ struct TrlReward {
       if (completion_text(c, "completions").find("<robot_action_") != std::string::npos) return;
     }
     warned_text = true;
-    PyErr_WarnEx(PyExc_RuntimeWarning,
-                 (name + ": no completion holds a <robot_action_k> token, so every one scores 0. TRL (and verl) "
-                         "decode completions with skip_special_tokens=True, which drops action tokens registered "
-                         "as special tokens; score the generated ids with use_completion_ids=True instead.")
-                     .c_str(),
-                 1);
+    PyErr_WarnEx(
+        PyExc_RuntimeWarning,
+        (name +
+         ": no completion holds a <robot_action_k> token, so every one scores 0. TRL (and verl) "
+         "decode completions with skip_special_tokens=True, which drops action tokens registered "
+         "as special tokens; score the generated ids with use_completion_ids=True instead.")
+            .c_str(),
+        1);
   }
 
   /// Scores `completions` against the targets in kwargs[target column], one per completion;
@@ -550,7 +591,8 @@ struct TrlReward {
     if (args.size() > 2) throw py::type_error(name + ": expected (completions, **kwargs)");
     if (use_completion_ids) {
       if (!kwargs.contains("completion_ids")) {
-        throw py::type_error(name + ": use_completion_ids=True but the call has no completion_ids keyword");
+        throw py::type_error(
+            name + ": use_completion_ids=True but the call has no completion_ids keyword");
       }
       completions = kwargs["completion_ids"];
     }
@@ -567,28 +609,37 @@ struct TrlReward {
         }
       }
       if (column.empty()) {
-        throw py::type_error(name + ": no target column among the keyword arguments (expected a dataset column "
-                                    "named target_ids, target_actions or target_text, or pass target_column=...)");
+        throw py::type_error(
+            name +
+            ": no target column among the keyword arguments (expected a dataset column "
+            "named target_ids, target_actions or target_text, or pass target_column=...)");
       }
     }
     if (!kwargs.contains(column.c_str())) {
-      throw py::type_error(name + ": the keyword argument '" + column + "' (the target column) is missing");
+      throw py::type_error(name + ": the keyword argument '" + column +
+                           "' (the target column) is missing");
     }
     const py::object column_values = kwargs[column.c_str()];
     TargetKind kind = settings.target_kind;
     if (kind == TargetKind::automatic && !target_column) {
-      kind = column == "target_ids" ? TargetKind::ids : column == "target_actions" ? TargetKind::actions : TargetKind::text;
+      kind = column == "target_ids"       ? TargetKind::ids
+             : column == "target_actions" ? TargetKind::actions
+                                          : TargetKind::text;
     }
-    const std::vector<core::TokenIds> lm = completions_from(reward, completions, "completions", settings.strict_text);
-    if (column_values.is_none() || (!py::isinstance<py::list>(column_values) && !py::isinstance<py::tuple>(column_values) &&
-                                    !is_array_like(column_values))) {
-      throw py::type_error(name + ": the column '" + column + "' must be a list with one target per completion, got " +
+    const std::vector<core::TokenIds> lm =
+        completions_from(reward, completions, "completions", settings.strict_text);
+    if (column_values.is_none() ||
+        (!py::isinstance<py::list>(column_values) && !py::isinstance<py::tuple>(column_values) &&
+         !is_array_like(column_values))) {
+      throw py::type_error(name + ": the column '" + column +
+                           "' must be a list with one target per completion, got " +
                            type_name(column_values));
     }
     // Rows whose target is None do not take this reward (TRL's convention): they get None.
     std::vector<std::size_t> rows;
     py::list present;
-    const bool whole_array = is_array_like(column_values) && require_array(column_values, column.c_str()).ndim() == 3;
+    const bool whole_array =
+        is_array_like(column_values) && require_array(column_values, column.c_str()).ndim() == 3;
     std::size_t n_column = 0;
     if (whole_array) {
       n_column = py::len(column_values);
@@ -603,8 +654,8 @@ struct TrlReward {
       }
     }
     if (n_column != lm.size()) {
-      throw py::value_error(name + ": " + std::to_string(lm.size()) + " completions but " + std::to_string(n_column) +
-                            " values in the column '" + column + "'");
+      throw py::value_error(name + ": " + std::to_string(lm.size()) + " completions but " +
+                            std::to_string(n_column) + " values in the column '" + column + "'");
     }
     if (lm.empty()) return py::list();
     std::vector<TargetSpec> specs;
@@ -623,20 +674,23 @@ struct TrlReward {
     for (const std::size_t i : rows) scored.push_back(lm[i]);
     Scores scores;
     if (!rows.empty()) {
-      const auto targets = make_targets(reward, specs, settings.shape, settings.ctar_against_actions, settings.threads,
-                                        column, &rows);
+      const auto targets =
+          make_targets(reward, specs, settings.shape, settings.ctar_against_actions,
+                       settings.threads, column, &rows);
       scores = score_all(reward, targets, scored, settings.threads);
     }
     record(scores, rows, lm.size(), kwargs);
     py::list out(lm.size());
     for (std::size_t i = 0; i < lm.size(); ++i) out[i] = py::none();
-    for (std::size_t k = 0; k < rows.size(); ++k) out[rows[k]] = component_of(scores.items[k], settings.component);
+    for (std::size_t k = 0; k < rows.size(); ++k)
+      out[rows[k]] = component_of(scores.items[k], settings.component);
     return out;
   }
 
   /// Keeps the terms in `last` (NaN, invalid and error "no_target" for rows without a target)
   /// and logs their means over the scored rows through TRL's log_metric when it is given.
-  void record(const Scores& scores, const std::vector<std::size_t>& rows, std::size_t n, const py::kwargs& kwargs) {
+  void record(const Scores& scores, const std::vector<std::size_t>& rows, std::size_t n,
+              const py::kwargs& kwargs) {
     Scores all;
     all.items.resize(n);
     std::vector<bool> scored(n, false);
@@ -657,7 +711,9 @@ struct TrlReward {
       if (!scored[i]) errors[i] = py::str("no_target");
     }
     last = d;
-    if (!log_terms || rows.empty() || !kwargs.contains("log_metric") || kwargs["log_metric"].is_none()) return;
+    if (!log_terms || rows.empty() || !kwargs.contains("log_metric") ||
+        kwargs["log_metric"].is_none())
+      return;
     const py::object log_metric = kwargs["log_metric"];
     double fcr = 0, qacr = 0, ctar = 0, valid = 0;
     for (const auto& b : scores.items) {
@@ -678,12 +734,15 @@ struct TrlReward {
 struct VerlReward {
   PyProcessReward reward;    ///< The process reward.
   AdapterSettings settings;  ///< Shared settings.
-  bool return_dict = false;  ///< Return {"score", "fcr", "qacr", "ctar", "valid"} instead of a float.
+  bool return_dict =
+      false;  ///< Return {"score", "fcr", "qacr", "ctar", "valid"} instead of a float.
   /// Rewards with the settings of verl's reward_kwargs applied, by their JSON.
   std::map<std::string, std::shared_ptr<VerlReward>> derived;
 
   /// The constructor's arguments, for pickling and equality.
-  [[nodiscard]] py::tuple state() const { return py::make_tuple(reward.state(), settings.to_kwargs(), return_dict); }
+  [[nodiscard]] py::tuple state() const {
+    return py::make_tuple(reward.state(), settings.to_kwargs(), return_dict);
+  }
 
   [[nodiscard]] py::object result(const Reward::Breakdown& b) const {
     const double score = component_of(b, settings.component);
@@ -713,48 +772,55 @@ struct VerlReward {
       } else if (is_reward_setting(key)) {
         settings_kwargs[key_obj] = value;
       } else {
-        throw py::type_error(std::string(what) + ": unknown keyword argument '" + key +
-                             "' (from verl's reward_kwargs?); VerlReward takes reward.json's settings (alpha, beta, "
-                             "omega, lambda, gripper_threshold, ...), pad_id, trailing_eos and component");
+        throw py::type_error(
+            std::string(what) + ": unknown keyword argument '" + key +
+            "' (from verl's reward_kwargs?); VerlReward takes reward.json's settings (alpha, beta, "
+            "omega, lambda, gripper_threshold, ...), pad_id, trailing_eos and component");
       }
     }
     if (settings_kwargs.empty() && !component) return *this;
-    const std::string key = to_json(settings_kwargs, "reward_kwargs").dump() + "|" + component.value_or("");
+    const std::string key =
+        to_json(settings_kwargs, "reward_kwargs").dump() + "|" + component.value_or("");
     auto it = derived.find(key);
     if (it == derived.end()) {
       AdapterSettings s = settings;
       if (component) s.component = component_index(*component);
-      auto made = std::make_shared<VerlReward>(VerlReward{derive_reward(reward, settings_kwargs), s, return_dict, {}});
+      auto made = std::make_shared<VerlReward>(
+          VerlReward{derive_reward(reward, settings_kwargs), s, return_dict, {}});
       it = derived.emplace(key, std::move(made)).first;
     }
     return *it->second;
   }
 
   py::list batch(py::handle solutions, py::handle ground_truths) {
-    const std::vector<core::TokenIds> lm = completions_from(reward, solutions, "solution_strs", settings.strict_text);
-    const std::vector<TargetSpec> specs = targets_from(reward, ground_truths, "ground_truths", settings.target_kind);
+    const std::vector<core::TokenIds> lm =
+        completions_from(reward, solutions, "solution_strs", settings.strict_text);
+    const std::vector<TargetSpec> specs =
+        targets_from(reward, ground_truths, "ground_truths", settings.target_kind);
     if (specs.size() != lm.size()) {
-      throw py::value_error("compute_score_batch: " + std::to_string(lm.size()) + " solution_strs but " +
-                            std::to_string(specs.size()) + " ground_truths");
+      throw py::value_error("compute_score_batch: " + std::to_string(lm.size()) +
+                            " solution_strs but " + std::to_string(specs.size()) +
+                            " ground_truths");
     }
     py::list out(lm.size());
     if (lm.empty()) return out;
-    const auto targets =
-        make_targets(reward, specs, settings.shape, settings.ctar_against_actions, settings.threads, "ground_truths");
+    const auto targets = make_targets(reward, specs, settings.shape, settings.ctar_against_actions,
+                                      settings.threads, "ground_truths");
     const Scores scores = score_all(reward, targets, lm, settings.threads);
     for (std::size_t i = 0; i < scores.items.size(); ++i) out[i] = result(scores.items[i]);
     return out;
   }
 
   py::object single(py::handle solution, py::handle ground_truth) {
-    const std::vector<core::TokenIds> lm{completion_lm_ids(solution, "solution_str", reward.reward.options().lm_map,
-                                                           reward.tokenizer->vocab_size(), settings.strict_text,
-                                                           reward.end)};
+    const std::vector<core::TokenIds> lm{
+        completion_lm_ids(solution, "solution_str", reward.reward.options().lm_map,
+                          reward.tokenizer->vocab_size(), settings.strict_text, reward.end)};
     std::vector<TargetSpec> specs;
     const auto& o = reward.reward.options();
-    specs.push_back(target_spec(ground_truth, "ground_truth", settings.target_kind, o.lm_map, o.eos_id,
-                                reward.tokenizer->vocab_size()));
-    const auto targets = make_targets(reward, specs, settings.shape, settings.ctar_against_actions, 1, "ground_truth");
+    specs.push_back(target_spec(ground_truth, "ground_truth", settings.target_kind, o.lm_map,
+                                o.eos_id, reward.tokenizer->vocab_size()));
+    const auto targets = make_targets(reward, specs, settings.shape, settings.ctar_against_actions,
+                                      1, "ground_truth");
     const Scores scores = score_all(reward, targets, lm, 1);
     return result(scores.items[0]);
   }
@@ -763,60 +829,85 @@ struct VerlReward {
 }  // namespace
 
 void bind_reward(py::module_& m) {
-  py::class_<LmMap>(m, "LmMap",
-                    "Where action tokens live in a language model's vocabulary: identity, offset (NORA: "
-                    "151665 + k), from_end (pi0-FAST: vocab_size - 1 - skip - k) or a table.")
+  py::class_<LmMap>(
+      m, "LmMap",
+      "Where action tokens live in a language model's vocabulary: identity, offset (NORA: "
+      "151665 + k), from_end (pi0-FAST: vocab_size - 1 - skip - k) or a table.")
       .def(py::init<>(), "The identity map (completions hold action-token ids).")
-      .def_static("identity", [] { return LmMap(); }, "The identity map.")
-      .def_static("offset", &LmMap::offset, py::arg("offset"), "Action token k is LM id offset + k (NORA: 151665).")
-      .def_static("from_end", &LmMap::from_end, py::arg("vocab_size"), py::arg("skip") = 128,
-                  "Action token k is LM id vocab_size - 1 - skip - k (openpi pi0-FAST on PaliGemma).")
       .def_static(
-          "table", [](py::handle ids) { return LmMap::table(to_ids(ids, "table")); }, py::arg("table"),
-          "Action token k is LM id table[k].")
-      .def_property_readonly("kind", [](const LmMap& map) {
-        switch (map.kind()) {
-          case LmMap::Kind::identity: return "identity";
-          case LmMap::Kind::offset: return "offset";
-          case LmMap::Kind::from_end: return "from_end";
-          case LmMap::Kind::table: return "table";
-        }
-        return "identity";
-      })
+          "identity", [] { return LmMap(); }, "The identity map.")
+      .def_static("offset", &LmMap::offset, py::arg("offset"),
+                  "Action token k is LM id offset + k (NORA: 151665).")
+      .def_static(
+          "from_end", &LmMap::from_end, py::arg("vocab_size"), py::arg("skip") = 128,
+          "Action token k is LM id vocab_size - 1 - skip - k (openpi pi0-FAST on PaliGemma).")
+      .def_static(
+          "table", [](py::handle ids) { return LmMap::table(to_ids(ids, "table")); },
+          py::arg("table"), "Action token k is LM id table[k].")
+      .def_property_readonly("kind",
+                             [](const LmMap& map) {
+                               switch (map.kind()) {
+                                 case LmMap::Kind::identity:
+                                   return "identity";
+                                 case LmMap::Kind::offset:
+                                   return "offset";
+                                 case LmMap::Kind::from_end:
+                                   return "from_end";
+                                 case LmMap::Kind::table:
+                                   return "table";
+                               }
+                               return "identity";
+                             })
       .def(
           "to_action",
           [](const LmMap& map, core::TokenId lm_id, std::size_t action_vocab) -> py::object {
             const core::TokenId k = map.to_action(lm_id, action_vocab);
             return k < 0 ? py::object(py::none()) : py::object(py::int_(k));
           },
-          py::arg("lm_id"), py::arg("action_vocab"), "The action token of an LM id, or None when it maps to none.")
+          py::arg("lm_id"), py::arg("action_vocab"),
+          "The action token of an LM id, or None when it maps to none.")
       .def("to_lm", &LmMap::to_lm, py::arg("action_id"), "The LM id of action token k.")
-      .def("to_dict", [](const LmMap& map) { return from_json(lm_map_json(map)); }, "reward.json's lm_map value.")
+      .def(
+          "to_dict", [](const LmMap& map) { return from_json(lm_map_json(map)); },
+          "reward.json's lm_map value.")
       .def("__eq__",
-           [](const LmMap& a, py::handle b) { return py::isinstance<LmMap>(b) && lm_map_json(a) == lm_map_json(b.cast<LmMap>()); })
+           [](const LmMap& a, py::handle b) {
+             return py::isinstance<LmMap>(b) && lm_map_json(a) == lm_map_json(b.cast<LmMap>());
+           })
       .def("__hash__", [](const LmMap& map) { return py::hash(py::str(lm_map_json(map).dump())); })
-      .def(py::pickle([](const LmMap& map) { return py::make_tuple(lm_map_json(map).dump()); },
-                      [](const py::tuple& t) {
-                        ProcessRewardOptions o = reward::process_reward_options_from_json(
-                            nlohmann::json{{"lm_map", nlohmann::json::parse(t[0].cast<std::string>())}}, "LmMap");
-                        return o.lm_map;
-                      }))
+      .def(py::pickle(
+          [](const LmMap& map) { return py::make_tuple(lm_map_json(map).dump()); },
+          [](const py::tuple& t) {
+            ProcessRewardOptions o = reward::process_reward_options_from_json(
+                nlohmann::json{{"lm_map", nlohmann::json::parse(t[0].cast<std::string>())}},
+                "LmMap");
+            return o.lm_map;
+          }))
       .def("__repr__", [](const LmMap& map) { return "LmMap(" + lm_map_json(map).dump() + ")"; });
 
-  py::class_<ProcessRewardOptions>(
-      m, "ProcessRewardOptions",
-      "Every setting of the process reward, with reward.json's names and defaults: alpha 5, beta 0.8, "
-      "omega 0.7, lambda 0.1 (pass lambda_ or **{'lambda': x}), pose_dims, gripper_dims, gripper_threshold, "
-      "lm_map (an LmMap or reward.json's dict), eos_id, strict_utf8, decode ('strict' or 'pad_or_truncate').")
-      .def(py::init([](const py::kwargs& kwargs) { return reward_options_with(ProcessRewardOptions{}, kwargs); }))
+  py::class_<ProcessRewardOptions>(m, "ProcessRewardOptions",
+                                   "Every setting of the process reward, with reward.json's names "
+                                   "and defaults: alpha 5, beta 0.8, "
+                                   "omega 0.7, lambda 0.1 (pass lambda_ or **{'lambda': x}), "
+                                   "pose_dims, gripper_dims, gripper_threshold, "
+                                   "lm_map (an LmMap or reward.json's dict), eos_id, strict_utf8, "
+                                   "decode ('strict' or 'pad_or_truncate').")
+      .def(py::init([](const py::kwargs& kwargs) {
+        return reward_options_with(ProcessRewardOptions{}, kwargs);
+      }))
       .def_static(
           "load",
           [](const std::filesystem::path& file) {
-            return reward::process_reward_options_from_json(core::read_json_file(file), file.string());
+            return reward::process_reward_options_from_json(core::read_json_file(file),
+                                                            file.string());
           },
-          py::arg("file"), "Reads reward.json; raises lrft.FileError naming the file and the field.")
+          py::arg("file"),
+          "Reads reward.json; raises lrft.FileError naming the file and the field.")
       .def(
-          "replace", [](const ProcessRewardOptions& o, const py::kwargs& kwargs) { return reward_options_with(o, kwargs); },
+          "replace",
+          [](const ProcessRewardOptions& o, const py::kwargs& kwargs) {
+            return reward_options_with(o, kwargs);
+          },
           "A copy with the given settings changed.")
       .def("to_dict", [](const ProcessRewardOptions& o) { return from_json(reward::to_json(o)); })
       .def_readonly("alpha", &ProcessRewardOptions::alpha)
@@ -830,47 +921,61 @@ void bind_reward(py::module_& m) {
       .def_readonly("eos_id", &ProcessRewardOptions::eos_id)
       .def_readonly("strict_utf8", &ProcessRewardOptions::strict_utf8)
       .def_property_readonly(
-          "decode", [](const ProcessRewardOptions& o) { return std::string(reward::to_string(o.decode)); },
+          "decode",
+          [](const ProcessRewardOptions& o) { return std::string(reward::to_string(o.decode)); },
           "How QACR and CTAR read a completion: 'strict' (the paper's: an invalid one scores 0) or "
           "'pad_or_truncate' (as a FAST policy executes it; FCR stays the strict check).")
       .def("__eq__",
            [](const ProcessRewardOptions& a, py::handle b) {
-             return py::isinstance<ProcessRewardOptions>(b) && reward::to_json(a) == reward::to_json(b.cast<ProcessRewardOptions>());
+             return py::isinstance<ProcessRewardOptions>(b) &&
+                    reward::to_json(a) == reward::to_json(b.cast<ProcessRewardOptions>());
            })
-      .def("__hash__", [](const ProcessRewardOptions& o) { return py::hash(py::str(reward::to_json(o).dump())); })
-      .def(py::pickle([](const ProcessRewardOptions& o) { return py::make_tuple(reward::to_json(o).dump()); },
-                      [](const py::tuple& t) {
-                        return reward::process_reward_options_from_json(nlohmann::json::parse(t[0].cast<std::string>()),
-                                                                        "ProcessRewardOptions");
-                      }))
-      .def("__repr__", [](const ProcessRewardOptions& o) { return "ProcessRewardOptions(" + reward::to_json(o).dump() + ")"; });
+      .def("__hash__",
+           [](const ProcessRewardOptions& o) {
+             return py::hash(py::str(reward::to_json(o).dump()));
+           })
+      .def(py::pickle(
+          [](const ProcessRewardOptions& o) { return py::make_tuple(reward::to_json(o).dump()); },
+          [](const py::tuple& t) {
+            return reward::process_reward_options_from_json(
+                nlohmann::json::parse(t[0].cast<std::string>()), "ProcessRewardOptions");
+          }))
+      .def("__repr__", [](const ProcessRewardOptions& o) {
+        return "ProcessRewardOptions(" + reward::to_json(o).dump() + ")";
+      });
 
   m.def(
       "format_check",
-      [](py::handle tokenizer_obj, py::handle completion, py::handle shape_obj, py::handle lm_map, py::handle eos_id,
-         const std::string& mode, bool strict_text, py::handle pad_id, bool trailing_eos) {
+      [](py::handle tokenizer_obj, py::handle completion, py::handle shape_obj, py::handle lm_map,
+         py::handle eos_id, const std::string& mode, bool strict_text, py::handle pad_id,
+         bool trailing_eos) {
         const auto t = require_tokenizer(tokenizer_obj);
         const LmMap map = lm_map.is_none() ? LmMap() : lm_map.cast<LmMap>();
         const std::optional<core::TokenId> eos = optional_id(eos_id, "eos_id");
         const core::ChunkShape shape = to_shape(shape_obj, t->shape(), "format_check");
         const IdEnd end{optional_id(pad_id, "pad_id"), trailing_eos};
-        const core::TokenIds lm = completion_lm_ids(completion, "completion", map, t->vocab_size(), strict_text, end);
+        const core::TokenIds lm =
+            completion_lm_ids(completion, "completion", map, t->vocab_size(), strict_text, end);
         core::TokenIds action;
-        if (auto r = reward::to_action_ids(lm, map, eos, t->vocab_size(), action); !r) return FormatCheck::from(r);
+        if (auto r = reward::to_action_ids(lm, map, eos, t->vocab_size(), action); !r)
+          return FormatCheck::from(r);
         FastTokenizer::Scratch scratch;
         return FormatCheck::from(t->check(action, shape, scratch, decode_options(mode)));
       },
       py::arg("tokenizer"), py::arg("completion"), py::arg("shape") = py::none(), py::kw_only(),
       py::arg("lm_map") = py::none(), py::arg("eos_id") = py::none(), py::arg("mode") = "strict",
       py::arg("strict_text") = true, py::arg("pad_id") = py::none(), py::arg("trailing_eos") = true,
-      "The format check (FCR) of one completion: LM ids mapped to action tokens with lm_map (stopping at "
-      "eos_id; trailing pad_id dropped; with trailing_eos a last id that is no action token ends it), or "
+      "The format check (FCR) of one completion: LM ids mapped to action tokens with lm_map "
+      "(stopping at "
+      "eos_id; trailing pad_id dropped; with trailing_eos a last id that is no action token ends "
+      "it), or "
       "`<robot_action_k>` text; then the tokenizer's check. Returns a FormatCheck.");
 
   m.def(
       "format_check_batch",
-      [](py::handle tokenizer_obj, py::handle completions, py::handle shape_obj, py::handle lm_map, py::handle eos_id,
-         const std::string& mode, bool strict_text, int threads, py::handle pad_id, bool trailing_eos, py::handle mask) {
+      [](py::handle tokenizer_obj, py::handle completions, py::handle shape_obj, py::handle lm_map,
+         py::handle eos_id, const std::string& mode, bool strict_text, int threads,
+         py::handle pad_id, bool trailing_eos, py::handle mask) {
         const auto t = require_tokenizer(tokenizer_obj);
         const LmMap map = lm_map.is_none() ? LmMap() : lm_map.cast<LmMap>();
         const std::optional<core::TokenId> eos = optional_id(eos_id, "eos_id");
@@ -878,18 +983,21 @@ void bind_reward(py::module_& m) {
         const tokenizer::DecodeOptions options = decode_options(mode);
         const IdEnd end{optional_id(pad_id, "pad_id"), trailing_eos};
         std::vector<core::TokenIds> lm;
-        if (is_array_like(completions) && require_array(completions, "completions").dtype().kind() != 'O') {
+        if (is_array_like(completions) &&
+            require_array(completions, "completions").dtype().kind() != 'O') {
           lm = to_id_rows(completions, "completions", mask, end.pad_id);
           for (auto& row : lm) end.apply(row, map, t->vocab_size());
         } else {
-          if (completions.is_none() || (!py::isinstance<py::list>(completions) && !py::isinstance<py::tuple>(completions))) {
-            throw py::type_error("completions must be a list of completions or a 2-D id array, got " +
-                                 type_name(completions));
+          if (completions.is_none() ||
+              (!py::isinstance<py::list>(completions) && !py::isinstance<py::tuple>(completions))) {
+            throw py::type_error(
+                "completions must be a list of completions or a 2-D id array, got " +
+                type_name(completions));
           }
           std::size_t i = 0;
           for (const py::handle c : completions) {
-            lm.push_back(
-                completion_lm_ids(c, "completions[" + std::to_string(i++) + "]", map, t->vocab_size(), strict_text, end));
+            lm.push_back(completion_lm_ids(c, "completions[" + std::to_string(i++) + "]", map,
+                                           t->vocab_size(), strict_text, end));
           }
         }
         const auto n = static_cast<py::ssize_t>(lm.size());
@@ -905,7 +1013,8 @@ void bind_reward(py::module_& m) {
               static_cast<core::Index>(n),
               [&](core::Index k, int worker) {
                 const auto w = static_cast<std::size_t>(worker);
-                auto r = reward::to_action_ids(lm[static_cast<std::size_t>(k)], map, eos, t->vocab_size(), action[w]);
+                auto r = reward::to_action_ids(lm[static_cast<std::size_t>(k)], map, eos,
+                                               t->vocab_size(), action[w]);
                 if (r) r = t->check(action[w], shape, scratch[w], options);
                 ok[k] = r.has_value();
                 if (!r) codes[static_cast<std::size_t>(k)] = r.error().code;
@@ -914,7 +1023,8 @@ void bind_reward(py::module_& m) {
         }
         py::list errors(lm.size());
         for (std::size_t k = 0; k < codes.size(); ++k) {
-          errors[k] = codes[k] ? py::object(py::str(std::string(core::to_string(*codes[k])))) : py::object(py::none());
+          errors[k] = codes[k] ? py::object(py::str(std::string(core::to_string(*codes[k]))))
+                               : py::object(py::none());
         }
         return py::make_tuple(valid, errors);
       },
@@ -922,25 +1032,31 @@ void bind_reward(py::module_& m) {
       py::arg("lm_map") = py::none(), py::arg("eos_id") = py::none(), py::arg("mode") = "strict",
       py::arg("strict_text") = true, py::arg("threads") = 0, py::arg("pad_id") = py::none(),
       py::arg("trailing_eos") = true, py::arg("mask") = py::none(),
-      "format_check over a list of completions (or a padded N x T id array with pad_id or mask) without the "
+      "format_check over a list of completions (or a padded N x T id array with pad_id or mask) "
+      "without the "
       "GIL: (valid, errors), a bool array and a list of error codes (None where valid).");
 
-  py::class_<PyProcessReward>(m, "ProcessReward",
-                              "The LifeLong-RFT process reward r = omega QACR + (1 - omega) CTAR + lambda FCR over "
-                              "a FastTokenizer.")
+  py::class_<PyProcessReward>(
+      m, "ProcessReward",
+      "The LifeLong-RFT process reward r = omega QACR + (1 - omega) CTAR + lambda FCR over "
+      "a FastTokenizer.")
       .def(py::init([](py::handle tokenizer, py::handle options, const py::kwargs& kwargs) {
              return make_reward(tokenizer, options, kwargs);
            }),
            py::arg("tokenizer"), py::arg("options") = py::none(),
-           "ProcessReward(tokenizer, options=None, **settings): settings as ProcessRewardOptions takes them, plus "
-           "pad_id (trailing ids equal to it are padding) and trailing_eos (default True: a last id that is no "
+           "ProcessReward(tokenizer, options=None, **settings): settings as ProcessRewardOptions "
+           "takes them, plus "
+           "pad_id (trailing ids equal to it are padding) and trailing_eos (default True: a last "
+           "id that is no "
            "action token, the end-of-sequence id a trainer keeps, ends a completion given as ids).")
       .def_property_readonly("options", [](const PyProcessReward& r) { return r.reward.options(); })
       .def_property_readonly("pad_id", [](const PyProcessReward& r) { return r.end.pad_id; })
-      .def_property_readonly("trailing_eos", [](const PyProcessReward& r) { return r.end.trailing_eos; })
+      .def_property_readonly("trailing_eos",
+                             [](const PyProcessReward& r) { return r.end.trailing_eos; })
       .def("__eq__",
            [](const PyProcessReward& a, py::handle b) {
-             return py::isinstance<PyProcessReward>(b) && a.state().equal(b.cast<const PyProcessReward&>().state());
+             return py::isinstance<PyProcessReward>(b) &&
+                    a.state().equal(b.cast<const PyProcessReward&>().state());
            })
       .def(py::pickle([](const PyProcessReward& r) { return r.state(); },
                       [](const py::tuple& t) { return PyProcessReward::from_state(t); }))
@@ -948,41 +1064,50 @@ void bind_reward(py::module_& m) {
       .def(
           "score_batch",
           [](const PyProcessReward& r, py::handle targets, py::handle completions, py::handle shape,
-             const std::string& target_kind_name, const std::string& ctar_against, bool strict_text, int threads,
-             py::handle mask) {
-            const AdapterSettings s = adapter_settings(py::reinterpret_borrow<py::object>(shape), "total", strict_text,
-                                                       ctar_against, target_kind_name, threads);
-            const std::vector<TargetSpec> specs = targets_from(r, targets, "targets", s.target_kind);
-            const std::vector<core::TokenIds> lm = completions_from(r, completions, "completions", strict_text, mask);
+             const std::string& target_kind_name, const std::string& ctar_against, bool strict_text,
+             int threads, py::handle mask) {
+            const AdapterSettings s =
+                adapter_settings(py::reinterpret_borrow<py::object>(shape), "total", strict_text,
+                                 ctar_against, target_kind_name, threads);
+            const std::vector<TargetSpec> specs =
+                targets_from(r, targets, "targets", s.target_kind);
+            const std::vector<core::TokenIds> lm =
+                completions_from(r, completions, "completions", strict_text, mask);
             if (specs.empty() || lm.empty()) throw py::value_error("score_batch: empty batch");
             if (lm.size() % specs.size() != 0) {
               throw py::value_error("score_batch: " + std::to_string(lm.size()) +
-                                    " completions do not form equal groups for " + std::to_string(specs.size()) +
-                                    " targets");
+                                    " completions do not form equal groups for " +
+                                    std::to_string(specs.size()) + " targets");
             }
             const auto made = make_targets(r, specs, shape, s.ctar_against_actions, threads);
             return score_all(r, made, lm, threads).to_python();
           },
           py::arg("targets"), py::arg("completions"), py::arg("shape") = py::none(), py::kw_only(),
-          py::arg("target_kind") = "auto", py::arg("ctar_against") = "actions", py::arg("strict_text") = true,
-          py::arg("threads") = 0, py::arg("mask") = py::none(),
-          "Scores B targets x G completions (prompt-major: completions[b * G + g] answers targets[b]) without the "
-          "GIL. targets: action-token id lists, `<robot_action_k>` text, H x D actions, or an N x H x D array; "
-          "completions: LM id lists, text, or an N x T id array padded with the reward's pad_id or with `mask` "
-          "(N x T, the tokens to keep). Returns a dict of numpy arrays total, fcr, qacr, ctar (float64) and "
+          py::arg("target_kind") = "auto", py::arg("ctar_against") = "actions",
+          py::arg("strict_text") = true, py::arg("threads") = 0, py::arg("mask") = py::none(),
+          "Scores B targets x G completions (prompt-major: completions[b * G + g] answers "
+          "targets[b]) without the "
+          "GIL. targets: action-token id lists, `<robot_action_k>` text, H x D actions, or an N x "
+          "H x D array; "
+          "completions: LM id lists, text, or an N x T id array padded with the reward's pad_id or "
+          "with `mask` "
+          "(N x T, the tokens to keep). Returns a dict of numpy arrays total, fcr, qacr, ctar "
+          "(float64) and "
           "valid (bool), and error (a list of error codes, None where valid).")
       .def(
           "score",
           [](const PyProcessReward& r, py::handle target, py::handle completion, py::handle shape,
-             const std::string& target_kind_name, const std::string& ctar_against, bool strict_text) {
-            const AdapterSettings s = adapter_settings(py::reinterpret_borrow<py::object>(shape), "total", strict_text,
-                                                       ctar_against, target_kind_name, 1);
+             const std::string& target_kind_name, const std::string& ctar_against,
+             bool strict_text) {
+            const AdapterSettings s =
+                adapter_settings(py::reinterpret_borrow<py::object>(shape), "total", strict_text,
+                                 ctar_against, target_kind_name, 1);
             std::vector<TargetSpec> specs;
             specs.push_back(target_spec(target, "target", s.target_kind, r.reward.options().lm_map,
                                         r.reward.options().eos_id, r.tokenizer->vocab_size()));
             std::vector<core::TokenIds> lm;
-            lm.push_back(completion_lm_ids(completion, "completion", r.reward.options().lm_map, r.tokenizer->vocab_size(),
-                                           strict_text, r.end));
+            lm.push_back(completion_lm_ids(completion, "completion", r.reward.options().lm_map,
+                                           r.tokenizer->vocab_size(), strict_text, r.end));
             const auto made = make_targets(r, specs, shape, s.ctar_against_actions, 1);
             const Scores scores = score_all(r, made, lm, 1);
             const auto& b = scores.items[0];
@@ -992,39 +1117,58 @@ void bind_reward(py::module_& m) {
             out["qacr"] = static_cast<double>(b.qacr);
             out["ctar"] = static_cast<double>(b.ctar);
             out["valid"] = b.valid;
-            out["error"] = b.error ? py::object(py::str(std::string(core::to_string(*b.error)))) : py::object(py::none());
+            out["error"] = b.error ? py::object(py::str(std::string(core::to_string(*b.error))))
+                                   : py::object(py::none());
             return out;
           },
           py::arg("target"), py::arg("completion"), py::arg("shape") = py::none(), py::kw_only(),
-          py::arg("target_kind") = "auto", py::arg("ctar_against") = "actions", py::arg("strict_text") = true,
-          "Scores one completion against one target: a dict of floats total, fcr, qacr, ctar, valid and error.");
+          py::arg("target_kind") = "auto", py::arg("ctar_against") = "actions",
+          py::arg("strict_text") = true,
+          "Scores one completion against one target: a dict of floats total, fcr, qacr, ctar, "
+          "valid and error.");
 
   py::class_<TrlReward>(m, "TrlReward",
                         "A reward function for TRL's GRPOTrainer(reward_funcs=[...]): called as "
-                        "f(completions=..., completion_ids=..., **dataset_columns), returns one float per completion.")
-      .def(py::init([](py::handle tokenizer, py::handle options, py::object target_column, py::object shape,
-                       const std::string& component, const std::string& name, bool use_completion_ids,
-                       bool strict_text, const std::string& ctar_against, const std::string& target_kind_name,
-                       int threads, bool log_terms, const py::kwargs& kwargs) {
+                        "f(completions=..., completion_ids=..., **dataset_columns), returns one "
+                        "float per completion.")
+      .def(py::init([](py::handle tokenizer, py::handle options, py::object target_column,
+                       py::object shape, const std::string& component, const std::string& name,
+                       bool use_completion_ids, bool strict_text, const std::string& ctar_against,
+                       const std::string& target_kind_name, int threads, bool log_terms,
+                       const py::kwargs& kwargs) {
              TrlReward r{make_reward(tokenizer, options, kwargs),
-                         adapter_settings(std::move(shape), component, strict_text, ctar_against, target_kind_name, threads),
-                         std::nullopt, use_completion_ids, name, log_terms};
+                         adapter_settings(std::move(shape), component, strict_text, ctar_against,
+                                          target_kind_name, threads),
+                         std::nullopt,
+                         use_completion_ids,
+                         name,
+                         log_terms};
              if (!target_column.is_none()) r.target_column = target_column.cast<std::string>();
-             if (r.name.empty()) r.name = component == "total" ? "lrft_process_reward" : "lrft_" + component;
+             if (r.name.empty())
+               r.name = component == "total" ? "lrft_process_reward" : "lrft_" + component;
              return r;
            }),
-           py::arg("tokenizer"), py::arg("options") = py::none(), py::kw_only(), py::arg("target_column") = py::none(),
-           py::arg("shape") = py::none(), py::arg("component") = "total", py::arg("name") = "",
-           py::arg("use_completion_ids") = false, py::arg("strict_text") = true, py::arg("ctar_against") = "actions",
-           py::arg("target_kind") = "auto", py::arg("threads") = 1, py::arg("log_terms") = true,
-           "TrlReward(tokenizer, options=None, *, target_column=None, shape=None, component='total', name='', "
-           "use_completion_ids=False, strict_text=True, ctar_against='actions', target_kind='auto', threads=1, "
-           "log_terms=True, **settings). Targets come from the dataset column target_column, or the first of "
-           "target_ids (action-token ids), target_actions (H x D normalized actions) and target_text "
-           "(`<robot_action_k>` text) present; a row whose target is None scores None. settings: reward.json's "
-           "keys, pad_id and trailing_eos (as ProcessReward takes them). With log_terms, the mean fcr, qacr, ctar "
+           py::arg("tokenizer"), py::arg("options") = py::none(), py::kw_only(),
+           py::arg("target_column") = py::none(), py::arg("shape") = py::none(),
+           py::arg("component") = "total", py::arg("name") = "",
+           py::arg("use_completion_ids") = false, py::arg("strict_text") = true,
+           py::arg("ctar_against") = "actions", py::arg("target_kind") = "auto",
+           py::arg("threads") = 1, py::arg("log_terms") = true,
+           "TrlReward(tokenizer, options=None, *, target_column=None, shape=None, "
+           "component='total', name='', "
+           "use_completion_ids=False, strict_text=True, ctar_against='actions', "
+           "target_kind='auto', threads=1, "
+           "log_terms=True, **settings). Targets come from the dataset column target_column, or "
+           "the first of "
+           "target_ids (action-token ids), target_actions (H x D normalized actions) and "
+           "target_text "
+           "(`<robot_action_k>` text) present; a row whose target is None scores None. settings: "
+           "reward.json's "
+           "keys, pad_id and trailing_eos (as ProcessReward takes them). With log_terms, the mean "
+           "fcr, qacr, ctar "
            "and valid of each call go to TRL's log_metric as <name>/fcr, ...")
-      .def("__call__", &TrlReward::call, "Scores completions against the targets of the keyword columns.")
+      .def("__call__", &TrlReward::call,
+           "Scores completions against the targets of the keyword columns.")
       // `__name__` (which TRL logs as rewards/<name>) cannot be a property: assigning one to the
       // class would rename the class. Instance lookup falls back to __getattr__, which has it.
       .def("__getattr__",
@@ -1032,23 +1176,32 @@ void bind_reward(py::module_& m) {
              if (attr == "__name__") return py::str(r.name);
              throw py::attribute_error("'TrlReward' object has no attribute '" + attr + "'");
            })
-      .def_property_readonly("last", [](const TrlReward& r) { return r.last; },
-                             "The last call's terms: a dict of numpy arrays (total, fcr, qacr, ctar, valid, error).")
-      .def_property_readonly("options", [](const TrlReward& r) { return r.reward.reward.options(); })
+      .def_property_readonly(
+          "last", [](const TrlReward& r) { return r.last; },
+          "The last call's terms: a dict of numpy arrays (total, fcr, qacr, ctar, valid, error).")
+      .def_property_readonly("options",
+                             [](const TrlReward& r) { return r.reward.reward.options(); })
       .def_property_readonly("tokenizer", [](const TrlReward& r) { return r.reward.tokenizer; })
       .def("__eq__",
            [](const TrlReward& a, py::handle b) {
-             return py::isinstance<TrlReward>(b) && a.state().equal(b.cast<const TrlReward&>().state());
+             return py::isinstance<TrlReward>(b) &&
+                    a.state().equal(b.cast<const TrlReward&>().state());
            })
       .def(py::pickle([](const TrlReward& r) { return r.state(); },
                       [](const py::tuple& t) {
-                        if (t.size() != 6) throw py::value_error("TrlReward: not a pickled TrlReward state");
+                        if (t.size() != 6)
+                          throw py::value_error("TrlReward: not a pickled TrlReward state");
                         const py::dict s = t[1];
                         TrlReward r{PyProcessReward::from_state(t[0]),
                                     adapter_settings(s["shape"], s["component"].cast<std::string>(),
-                                                     s["strict_text"].cast<bool>(), s["ctar_against"].cast<std::string>(),
-                                                     s["target_kind"].cast<std::string>(), s["threads"].cast<int>()),
-                                    std::nullopt, t[3].cast<bool>(), t[4].cast<std::string>(), t[5].cast<bool>()};
+                                                     s["strict_text"].cast<bool>(),
+                                                     s["ctar_against"].cast<std::string>(),
+                                                     s["target_kind"].cast<std::string>(),
+                                                     s["threads"].cast<int>()),
+                                    std::nullopt,
+                                    t[3].cast<bool>(),
+                                    t[4].cast<std::string>(),
+                                    t[5].cast<bool>()};
                         if (!t[2].is_none()) r.target_column = t[2].cast<std::string>();
                         return r;
                       }));
@@ -1056,71 +1209,82 @@ void bind_reward(py::module_& m) {
   // verl's compute_score(data_source, solution_str, ground_truth, extra_info=None); served both
   // as compute_score and as the object's __call__. data_source and extra_info are not used.
   // Keyword arguments beyond verl's four are its reward_kwargs (honoured: see VerlReward::with).
-  const auto verl_single_score = [](VerlReward& r, py::handle /*data_source*/, py::handle solution_str,
-                                    py::handle ground_truth, py::handle /*extra_info*/, const py::kwargs& kwargs) {
+  const auto verl_single_score = [](VerlReward& r, py::handle /*data_source*/,
+                                    py::handle solution_str, py::handle ground_truth,
+                                    py::handle /*extra_info*/, const py::kwargs& kwargs) {
     return r.with(kwargs, "compute_score").single(solution_str, ground_truth);
   };
 
-  py::class_<VerlReward>(m, "VerlReward",
-                         "verl's custom reward function: compute_score(data_source, solution_str, ground_truth, "
-                         "extra_info=None) -> float, and compute_score_batch(data_sources, solution_strs, "
-                         "ground_truths, extra_infos) -> list (for reward_model.reward_manager=batch).")
-      .def(py::init([](py::handle tokenizer, py::handle options, py::object shape, const std::string& component,
-                       bool return_dict, bool strict_text, const std::string& ctar_against,
-                       const std::string& target_kind_name, int threads, const py::kwargs& kwargs) {
+  py::class_<VerlReward>(
+      m, "VerlReward",
+      "verl's custom reward function: compute_score(data_source, solution_str, ground_truth, "
+      "extra_info=None) -> float, and compute_score_batch(data_sources, solution_strs, "
+      "ground_truths, extra_infos) -> list (for reward_model.reward_manager=batch).")
+      .def(py::init([](py::handle tokenizer, py::handle options, py::object shape,
+                       const std::string& component, bool return_dict, bool strict_text,
+                       const std::string& ctar_against, const std::string& target_kind_name,
+                       int threads, const py::kwargs& kwargs) {
              return VerlReward{make_reward(tokenizer, options, kwargs),
-                               adapter_settings(std::move(shape), component, strict_text, ctar_against, target_kind_name,
-                                                threads),
-                               return_dict, {}};
+                               adapter_settings(std::move(shape), component, strict_text,
+                                                ctar_against, target_kind_name, threads),
+                               return_dict,
+                               {}};
            }),
-           py::arg("tokenizer"), py::arg("options") = py::none(), py::kw_only(), py::arg("shape") = py::none(),
-           py::arg("component") = "total", py::arg("return_dict") = false, py::arg("strict_text") = true,
-           py::arg("ctar_against") = "actions", py::arg("target_kind") = "auto", py::arg("threads") = 1,
-           "VerlReward(tokenizer, options=None, *, shape=None, component='total', return_dict=False, "
+           py::arg("tokenizer"), py::arg("options") = py::none(), py::kw_only(),
+           py::arg("shape") = py::none(), py::arg("component") = "total",
+           py::arg("return_dict") = false, py::arg("strict_text") = true,
+           py::arg("ctar_against") = "actions", py::arg("target_kind") = "auto",
+           py::arg("threads") = 1,
+           "VerlReward(tokenizer, options=None, *, shape=None, component='total', "
+           "return_dict=False, "
            "strict_text=True, ctar_against='actions', target_kind='auto', threads=1, **settings).")
-      .def(
-          "compute_score",
-          verl_single_score,
-          py::arg("data_source"), py::arg("solution_str"), py::arg("ground_truth"), py::arg("extra_info") = py::none(),
-          "The reward of one response (text with `<robot_action_k>` tokens, or LM ids) against its ground truth "
-          "(action-token ids, such text, or H x D actions).")
-      .def(
-          "__call__",
-          verl_single_score,
-          py::arg("data_source"), py::arg("solution_str"), py::arg("ground_truth"), py::arg("extra_info") = py::none(),
-          "Same as compute_score.")
+      .def("compute_score", verl_single_score, py::arg("data_source"), py::arg("solution_str"),
+           py::arg("ground_truth"), py::arg("extra_info") = py::none(),
+           "The reward of one response (text with `<robot_action_k>` tokens, or LM ids) against "
+           "its ground truth "
+           "(action-token ids, such text, or H x D actions).")
+      .def("__call__", verl_single_score, py::arg("data_source"), py::arg("solution_str"),
+           py::arg("ground_truth"), py::arg("extra_info") = py::none(), "Same as compute_score.")
       .def(
           "compute_score_batch",
-          [](VerlReward& r, py::handle data_sources, py::handle solution_strs, py::handle ground_truths,
-             py::handle extra_infos, const py::kwargs& kwargs) {
+          [](VerlReward& r, py::handle data_sources, py::handle solution_strs,
+             py::handle ground_truths, py::handle extra_infos, const py::kwargs& kwargs) {
             (void)extra_infos;
             VerlReward& used = r.with(kwargs, "compute_score_batch");
             if (!data_sources.is_none() && py::len(data_sources) != py::len(solution_strs)) {
-              throw py::value_error("compute_score_batch: " + std::to_string(py::len(data_sources)) +
-                                    " data_sources for " + std::to_string(py::len(solution_strs)) + " solution_strs");
+              throw py::value_error(
+                  "compute_score_batch: " + std::to_string(py::len(data_sources)) +
+                  " data_sources for " + std::to_string(py::len(solution_strs)) + " solution_strs");
             }
             return used.batch(solution_strs, ground_truths);
           },
           py::arg("data_sources"), py::arg("solution_strs"), py::arg("ground_truths"),
           py::arg("extra_infos") = py::none(),
-          "The rewards of a batch, in parallel without the GIL (verl's BatchRewardManager calls it with these "
+          "The rewards of a batch, in parallel without the GIL (verl's BatchRewardManager calls it "
+          "with these "
           "keyword arguments).")
-      .def_property_readonly("options", [](const VerlReward& r) { return r.reward.reward.options(); })
+      .def_property_readonly("options",
+                             [](const VerlReward& r) { return r.reward.reward.options(); })
       .def_property_readonly("tokenizer", [](const VerlReward& r) { return r.reward.tokenizer; })
       .def("__eq__",
            [](const VerlReward& a, py::handle b) {
-             return py::isinstance<VerlReward>(b) && a.state().equal(b.cast<const VerlReward&>().state());
+             return py::isinstance<VerlReward>(b) &&
+                    a.state().equal(b.cast<const VerlReward&>().state());
            })
       .def(py::pickle([](const VerlReward& r) { return r.state(); },
                       [](const py::tuple& t) {
-                        if (t.size() != 3) throw py::value_error("VerlReward: not a pickled VerlReward state");
+                        if (t.size() != 3)
+                          throw py::value_error("VerlReward: not a pickled VerlReward state");
                         const py::dict s = t[1];
-                        return VerlReward{PyProcessReward::from_state(t[0]),
-                                          adapter_settings(s["shape"], s["component"].cast<std::string>(),
-                                                           s["strict_text"].cast<bool>(),
-                                                           s["ctar_against"].cast<std::string>(),
-                                                           s["target_kind"].cast<std::string>(), s["threads"].cast<int>()),
-                                          t[2].cast<bool>(), {}};
+                        return VerlReward{
+                            PyProcessReward::from_state(t[0]),
+                            adapter_settings(s["shape"], s["component"].cast<std::string>(),
+                                             s["strict_text"].cast<bool>(),
+                                             s["ctar_against"].cast<std::string>(),
+                                             s["target_kind"].cast<std::string>(),
+                                             s["threads"].cast<int>()),
+                            t[2].cast<bool>(),
+                            {}};
                       }));
 }
 

@@ -22,7 +22,8 @@ struct FormatCheck {
   static FormatCheck from(const core::Result<void>& r);
 };
 
-/// DecodeOptions from the Python spelling of a mode ("strict", "reference", ...); ValueError otherwise.
+/// DecodeOptions from the Python spelling of a mode ("strict", "reference", ...); ValueError
+/// otherwise.
 tokenizer::DecodeOptions decode_options(const std::string& mode);
 
 /// An H x D chunk as a new float64 numpy array.

@@ -35,7 +35,8 @@ TEST(JsonObjectReader, ReadsTypedFieldsWithDefaults) {
 }
 
 TEST(JsonObjectReader, ErrorsNameFileAndField) {
-  const auto j = nlohmann::json::parse(R"({"a": "one", "b": 1.5, "n": {"x": [1, "y"]}, "big": 1e20})");
+  const auto j =
+      nlohmann::json::parse(R"({"a": "one", "b": 1.5, "n": {"x": [1, "y"]}, "big": 1e20})");
   JsonObjectReader r(j, "config.json");
   auto e = catch_file_error([&] { (void)r.required<int>("a"); });
   EXPECT_EQ(e.file(), "config.json");
@@ -45,7 +46,8 @@ TEST(JsonObjectReader, ErrorsNameFileAndField) {
   EXPECT_EQ(catch_file_error([&] { (void)r.required<int>("zzz"); }).field(), "zzz");
   EXPECT_EQ(catch_file_error([&] { (void)r.required<int>("big"); }).field(), "big");
   JsonObjectReader nested(j.at("n"), "config.json", "n");
-  EXPECT_EQ(catch_file_error([&] { (void)nested.required<std::vector<int>>("x"); }).field(), "n.x[1]");
+  EXPECT_EQ(catch_file_error([&] { (void)nested.required<std::vector<int>>("x"); }).field(),
+            "n.x[1]");
 }
 
 TEST(JsonObjectReader, IntegralFloatsAreIntegers) {

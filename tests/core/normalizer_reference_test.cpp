@@ -27,7 +27,8 @@ import numpy as np
 x = np.array(json.load(sys.stdin), dtype=np.float64)
 print(json.dumps({"q01": np.quantile(x, 0.01, axis=0).tolist(),
                   "q99": np.quantile(x, 0.99, axis=0).tolist()}))
-)", rows.dump());
+)",
+                                                        rows.dump());
     const auto expected = nlohmann::json::parse(out);
     const auto fitted = QuantileNormalizer::fit(samples);
     for (int d = 0; d < 3; ++d) {

@@ -11,7 +11,8 @@ namespace {
 
 TEST(NpyReference, ReadsWhatNumpyWritesAndViceVersa) {
   testing_support::TempDir dir;
-  const std::string out = testing_support::run_python(R"(
+  const std::string out = testing_support::run_python(
+      R"(
 import json, sys
 import numpy as np
 d = sys.stdin.read().strip()
@@ -20,11 +21,12 @@ for name, dtype in [("f8", np.float64), ("f4", np.float32), ("i8", np.int64), ("
     np.save(f"{d}/{name}.npy", (x > 1.5) if dtype == np.bool_ else x.astype(dtype))
 y = np.load(f"{d}/lrft.npy")
 print(json.dumps({"shape": list(y.shape), "values": y.ravel().tolist(), "dtype": y.dtype.str}))
-)", [&] {
-    const std::vector<std::size_t> shape = {3, 2};
-    write_npy(dir / "lrft.npy", shape, std::vector<double>{1.5, -2, 3, 4, 5, 6.25});
-    return dir.path().string();
-  }());
+)",
+      [&] {
+        const std::vector<std::size_t> shape = {3, 2};
+        write_npy(dir / "lrft.npy", shape, std::vector<double>{1.5, -2, 3, 4, 5, 6.25});
+        return dir.path().string();
+      }());
   const auto numpy_view = nlohmann::json::parse(out);
   EXPECT_EQ(numpy_view["shape"], nlohmann::json::array({3, 2}));
   EXPECT_EQ(numpy_view["values"][5].get<double>(), 6.25);

@@ -23,12 +23,12 @@ TEST(CliArgs, ReadsValuesFlagsAndInlineValues) {
 }
 
 TEST(CliArgs, RejectsWhatItWasNotAskedFor) {
-  EXPECT_THROW(parse({"--outt", "a"}), UsageError);            // unknown option
-  EXPECT_THROW(parse({"--npy", "chunks.npy"}), UsageError);    // a flag given a stray value
-  EXPECT_THROW(parse({"--npy=yes"}), UsageError);              // a flag with an inline value
-  EXPECT_THROW(parse({"--out"}), UsageError);                  // a missing value
-  EXPECT_THROW(parse({"stray"}), UsageError);                  // a positional argument
-  EXPECT_THROW((void)parse({}).required("out"), UsageError);   // a required option left out
+  EXPECT_THROW(parse({"--outt", "a"}), UsageError);           // unknown option
+  EXPECT_THROW(parse({"--npy", "chunks.npy"}), UsageError);   // a flag given a stray value
+  EXPECT_THROW(parse({"--npy=yes"}), UsageError);             // a flag with an inline value
+  EXPECT_THROW(parse({"--out"}), UsageError);                 // a missing value
+  EXPECT_THROW(parse({"stray"}), UsageError);                 // a positional argument
+  EXPECT_THROW((void)parse({}).required("out"), UsageError);  // a required option left out
 }
 
 TEST(CliArgs, NumbersAreCheckedAndNamed) {

@@ -18,10 +18,11 @@ struct Outcome {
 Outcome echo(const std::string& input) {
   std::istringstream in(input);
   std::ostringstream out, err;
-  const int status = for_each_json_line(Io{in, out, err}, [](const nlohmann::json& line, std::size_t) {
-    if (!line.is_object()) throw std::runtime_error("not an object");
-    return line;
-  });
+  const int status =
+      for_each_json_line(Io{in, out, err}, [](const nlohmann::json& line, std::size_t) {
+        if (!line.is_object()) throw std::runtime_error("not an object");
+        return line;
+      });
   return {status, out.str(), err.str()};
 }
 

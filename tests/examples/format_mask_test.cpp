@@ -44,7 +44,8 @@ const FastTokenizer& mask_tokenizer() {
       }
       chunks.push_back(c);
     }
-    return FastTokenizer::fit(chunks, lrft::tokenizer::FastFitOptions{.vocab_size = 64, .scale = {8.0}});
+    return FastTokenizer::fit(chunks,
+                              lrft::tokenizer::FastFitOptions{.vocab_size = 64, .scale = {8.0}});
   }();
   return tok;
 }
@@ -67,7 +68,8 @@ PolicyConfig mask_config() {
 FormatConstraintPtr mask_constraint() {
   return std::make_shared<const FormatConstraint>(
       mask_tokenizer(), kMaskShape,
-      lrft::tokenizer::FormatConstraintOptions{.eos_id = static_cast<TokenId>(mask_config().eos_id())});
+      lrft::tokenizer::FormatConstraintOptions{.eos_id =
+                                                   static_cast<TokenId>(mask_config().eos_id())});
 }
 
 // The ids before eos decode strictly to the chunk shape.
@@ -95,7 +97,8 @@ TEST(FormatMask, ConstrainedSamplingFromAnUntrainedPolicyAlwaysDecodes) {
     for (std::size_t i = 0; i < prompts.size(); ++i) {
       plain_valid += decodes_strictly(plain[i].ids, eos) ? 1 : 0;
       EXPECT_TRUE(constrained[i].ended);
-      EXPECT_TRUE(decodes_strictly(constrained[i].ids, eos)) << "completion " << i << " at " << temperature;
+      EXPECT_TRUE(decodes_strictly(constrained[i].ids, eos))
+          << "completion " << i << " at " << temperature;
       for (const float lp : constrained[i].logp) {
         EXPECT_TRUE(std::isfinite(lp));
         EXPECT_LE(lp, 1e-6f);
@@ -113,7 +116,8 @@ TEST(FormatMask, TeacherForcedLogProbsEqualTheSampledOnes) {
   options.shards = 2;
   GrpoPolicy<double> constrained(TransformerPolicy<double>(mask_config(), 3), options);
   GrpoPolicy<double> plain(TransformerPolicy<double>(mask_config(), 3));
-  const std::vector<GrpoPolicy<double>::Prompt> prompts = {{{0.3, -0.4}, {2, 3}}, {{-0.5, 0.9}, {1}}};
+  const std::vector<GrpoPolicy<double>::Prompt> prompts = {{{0.3, -0.4}, {2, 3}},
+                                                           {{-0.5, 0.9}, {1}}};
   const std::size_t group = 6;
   std::vector<Rng> rngs;
   for (std::size_t i = 0; i < prompts.size() * group; ++i) rngs.push_back(Rng(100 + i));
@@ -195,7 +199,8 @@ TEST(FormatMask, ConstrainedBackwardMatchesFiniteDifferences) {
     model.parameters()(p) = saved - h;
     const double down = objective();
     model.parameters()(p) = saved;
-    EXPECT_NEAR(gradient(p), (up - down) / (2 * h), 1e-6 * std::max(1.0, std::abs(gradient(p)))) << "parameter " << p;
+    EXPECT_NEAR(gradient(p), (up - down) / (2 * h), 1e-6 * std::max(1.0, std::abs(gradient(p))))
+        << "parameter " << p;
   }
   // The masked gradient differs from the unconstrained one (the mask is not all-allowing).
   TransformerPolicy<double>::Vector plain;
@@ -213,7 +218,8 @@ TEST(FormatMask, GreedyEvaluationProposalsDecodeStrictly) {
   std::vector<TokenIds> out;
   source(views, out);
   ASSERT_EQ(out.size(), 2u);
-  for (const auto& ids : out) EXPECT_TRUE(decodes_strictly(ids, static_cast<TokenId>(mask_config().eos_id())));
+  for (const auto& ids : out)
+    EXPECT_TRUE(decodes_strictly(ids, static_cast<TokenId>(mask_config().eos_id())));
 }
 
 TEST(FormatMask, MismatchedConstraintsAndIdsAreRefused) {
@@ -221,19 +227,23 @@ TEST(FormatMask, MismatchedConstraintsAndIdsAreRefused) {
   GrpoPolicy<float>::Options wrong_eos;
   wrong_eos.constraint = std::make_shared<const FormatConstraint>(
       mask_tokenizer(), kMaskShape,
-      lrft::tokenizer::FormatConstraintOptions{.eos_id = static_cast<TokenId>(mask_config().eos_id() + 1)});
-  EXPECT_THROW(GrpoPolicy<float>(TransformerPolicy<float>(mask_config(), 1), wrong_eos), InvalidArgument);
+      lrft::tokenizer::FormatConstraintOptions{
+          .eos_id = static_cast<TokenId>(mask_config().eos_id() + 1)});
+  EXPECT_THROW(GrpoPolicy<float>(TransformerPolicy<float>(mask_config(), 1), wrong_eos),
+               InvalidArgument);
   GrpoPolicy<float>::Options too_short;
   too_short.constraint = mask_constraint();
   too_short.max_tokens = 1;  // no room for a chunk and its eos
-  EXPECT_THROW(GrpoPolicy<float>(TransformerPolicy<float>(mask_config(), 1), too_short), InvalidArgument);
+  EXPECT_THROW(GrpoPolicy<float>(TransformerPolicy<float>(mask_config(), 1), too_short),
+               InvalidArgument);
   GrpoPolicy<float>::Options options;
   options.constraint = mask_constraint();
   const GrpoPolicy<float> policy(TransformerPolicy<float>(mask_config(), 1), options);
   const GrpoPolicy<float>::Prompt prompt{{0.1f, 0.2f}, {1}};
   const auto eos = static_cast<TokenId>(mask_config().eos_id());
   std::vector<double> logp(2);
-  EXPECT_THROW(policy.log_probs(prompt, TokenIds{0, eos}, 1.0, logp), InvalidArgument);  // eos too early
+  EXPECT_THROW(policy.log_probs(prompt, TokenIds{0, eos}, 1.0, logp),
+               InvalidArgument);  // eos too early
 }
 
 }  // namespace

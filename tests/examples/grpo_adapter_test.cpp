@@ -21,7 +21,8 @@ using namespace lrft::examples::policy;
 
 static_assert(lrft::rl::Policy<GrpoPolicy<float>>);
 static_assert(lrft::rl::Policy<GrpoPolicy<double>>);
-static_assert(!lrft::rl::Policy<TransformerPolicy<float>>, "the bare transformer has no optimizer step");
+static_assert(!lrft::rl::Policy<TransformerPolicy<float>>,
+              "the bare transformer has no optimizer step");
 
 PolicyConfig small_config() {
   PolicyConfig c;
@@ -52,7 +53,8 @@ struct MatchReward {
     for (std::size_t i = 0; i < completions.size(); ++i) {
       double hits = 0;
       for (TokenId id : completions[i]) hits += id == target ? 1.0 : 0.0;
-      out[i].total = completions[i].empty() ? 0.0 : hits / static_cast<double>(completions[i].size());
+      out[i].total =
+          completions[i].empty() ? 0.0 : hits / static_cast<double>(completions[i].size());
     }
   }
 };
@@ -80,7 +82,8 @@ TEST(GrpoPolicy, BatchedBackwardEqualsOneCompletionAtATime) {
   GrpoPolicy<double>::Options batched = one_by_one;
   batched.backward_batch = 64;
   GrpoPolicy<double> a(model, one_by_one), b(model, batched);
-  const std::vector<GrpoPolicy<double>::Prompt> prompts = {{{0.1, 0.2}, {2}}, {{-1.0, 0.5}, {}}, {{0.0, 0.0}, {3, 2}}};
+  const std::vector<GrpoPolicy<double>::Prompt> prompts = {
+      {{0.1, 0.2}, {2}}, {{-1.0, 0.5}, {}}, {{0.0, 0.0}, {3, 2}}};
   const std::vector<TokenIds> ids = {{1, 2, 3}, {4, 7}, {0, 0, 0, 5, 7}};
   Rng rng(4);
   for (std::size_t i = 0; i < prompts.size(); ++i) {

@@ -52,10 +52,12 @@ TransformerPolicy<Scalar> scrambled_policy(std::uint64_t seed) {
   for (const TensorInfo& t : policy.layout().tensors) {
     const bool gain = t.name.find("gain") != std::string::npos;
     for (Index i = 0; i < t.size(); ++i) {
-      policy.parameters()(t.offset + i) = static_cast<Scalar>((gain ? 1.0 : 0.0) + rng.normal(0.0, 0.5));
+      policy.parameters()(t.offset + i) =
+          static_cast<Scalar>((gain ? 1.0 : 0.0) + rng.normal(0.0, 0.5));
     }
   }
-  const TensorInfo& bias = policy.layout().tensors[static_cast<std::size_t>(policy.layout().b_head)];
+  const TensorInfo& bias =
+      policy.layout().tensors[static_cast<std::size_t>(policy.layout().b_head)];
   policy.parameters()(bias.offset + policy.config().eos_id()) += Scalar(2);  // eos often enough
   return policy;
 }
@@ -83,7 +85,8 @@ TEST(GrpoPolicyBatch, SampleBatchDrawsWhatSampleDrawsFromTheSameStreams) {
   {
     const GrpoPolicy<double> policy(scrambled_policy<double>(3), options);
     auto streams = streams_of(11, n);
-    for (std::size_t i = 0; i < n; ++i) policy.sample(prompts[i / group], 0.9, streams[i], single[i]);
+    for (std::size_t i = 0; i < n; ++i)
+      policy.sample(prompts[i / group], 0.9, streams[i], single[i]);
   }
   std::size_t shortest = 1000, longest = 0;
   for (const Completion& c : single) {
@@ -101,7 +104,8 @@ TEST(GrpoPolicyBatch, SampleBatchDrawsWhatSampleDrawsFromTheSameStreams) {
       ASSERT_EQ(batched[i].ids, single[i].ids) << "completion " << i << ", " << shards << " shards";
       ASSERT_EQ(batched[i].logp.size(), single[i].logp.size());
       for (std::size_t t = 0; t < single[i].logp.size(); ++t) {
-        EXPECT_NEAR(batched[i].logp[t], single[i].logp[t], 1e-10) << "completion " << i << ", token " << t;
+        EXPECT_NEAR(batched[i].logp[t], single[i].logp[t], 1e-10)
+            << "completion " << i << ", token " << t;
       }
     }
   }
@@ -138,7 +142,8 @@ TEST(GrpoPolicyBatch, LogProbsBatchEqualsLogProbsForEveryChunkAndShardCount) {
                              std::span<const std::span<double>>(out));
       for (std::size_t i = 0; i < n; ++i) {
         for (std::size_t t = 0; t < ids[i].size(); ++t) {
-          EXPECT_NEAR(got[i][t], want[i][t], 1e-10) << "chunk " << chunk << ", shards " << shards << ", " << i;
+          EXPECT_NEAR(got[i][t], want[i][t], 1e-10)
+              << "chunk " << chunk << ", shards " << shards << ", " << i;
           EXPECT_LT(got[i][t], 0.0);
         }
       }
@@ -148,8 +153,10 @@ TEST(GrpoPolicyBatch, LogProbsBatchEqualsLogProbsForEveryChunkAndShardCount) {
 
 // Runs log_probs_batch over `forward_ids` (unless empty), then backward over `ids` with fixed
 // gradients and one step; returns the parameters.
-Eigen::VectorXd step_after_forward(GrpoPolicy<double>& policy, const std::vector<TokenIds>& forward_ids,
-                                   const std::vector<TokenIds>& ids, bool nudge_parameters = false) {
+Eigen::VectorXd step_after_forward(GrpoPolicy<double>& policy,
+                                   const std::vector<TokenIds>& forward_ids,
+                                   const std::vector<TokenIds>& ids,
+                                   bool nudge_parameters = false) {
   const auto prompts = batch_test_prompts<double>();
   const std::size_t group = ids.size() / prompts.size();
   if (!forward_ids.empty()) {
@@ -201,12 +208,15 @@ TEST(GrpoPolicyBatch, RefusesSizesThatDisagree) {
   const GrpoPolicy<float> policy(scrambled_policy<float>(2));
   auto streams = streams_of(1, 6);
   std::vector<Completion> out(6);
-  EXPECT_THROW(policy.sample_batch(std::span(prompts), 0, 0.8, std::span(streams).first(0), std::span(out).first(0)),
+  EXPECT_THROW(policy.sample_batch(std::span(prompts), 0, 0.8, std::span(streams).first(0),
+                                   std::span(out).first(0)),
                InvalidArgument);
-  EXPECT_THROW(policy.sample_batch(std::span(prompts), 2, 0.8, std::span(streams).first(5), std::span(out)),
-               InvalidArgument);
-  EXPECT_THROW(policy.sample_batch(std::span(prompts), 2, 0.8, std::span(streams), std::span(out).first(5)),
-               InvalidArgument);
+  EXPECT_THROW(
+      policy.sample_batch(std::span(prompts), 2, 0.8, std::span(streams).first(5), std::span(out)),
+      InvalidArgument);
+  EXPECT_THROW(
+      policy.sample_batch(std::span(prompts), 2, 0.8, std::span(streams), std::span(out).first(5)),
+      InvalidArgument);
   const std::vector<TokenIds> ids(6, TokenIds{1, 2});
   std::vector<std::vector<double>> storage(6, std::vector<double>(2));
   std::vector<std::span<double>> logp(storage.begin(), storage.end());
@@ -214,7 +224,8 @@ TEST(GrpoPolicyBatch, RefusesSizesThatDisagree) {
                                       std::span<const std::span<double>>(logp)),
                InvalidArgument);
   logp[3] = logp[3].first(1);
-  EXPECT_THROW(policy.log_probs_batch(std::span(prompts), 2, std::span(ids), 0.8, std::span<const std::span<double>>(logp)),
+  EXPECT_THROW(policy.log_probs_batch(std::span(prompts), 2, std::span(ids), 0.8,
+                                      std::span<const std::span<double>>(logp)),
                InvalidArgument);
   logp[3] = storage[3];
   EXPECT_THROW(policy.log_probs_batch(std::span(prompts), 0, std::span(ids).first(0), 0.8,
@@ -232,8 +243,11 @@ class SingleCallView {
  public:
   using Prompt = GrpoPolicy<double>::Prompt;
   explicit SingleCallView(GrpoPolicy<double> inner) : inner_(std::move(inner)) {}
-  void sample(const Prompt& p, double t, Rng& rng, Completion& out) const { inner_.sample(p, t, rng, out); }
-  void log_probs(const Prompt& p, lrft::core::TokenSpan ids, double t, std::span<double> logp) const {
+  void sample(const Prompt& p, double t, Rng& rng, Completion& out) const {
+    inner_.sample(p, t, rng, out);
+  }
+  void log_probs(const Prompt& p, lrft::core::TokenSpan ids, double t,
+                 std::span<double> logp) const {
     inner_.log_probs(p, ids, t, logp);
   }
   void backward(const Prompt& p, lrft::core::TokenSpan ids, double t, std::span<const double> J) {
@@ -257,11 +271,13 @@ struct BelowReward {
     [[nodiscard]] std::vector<double> terms() const { return {total}; }
   };
   static std::vector<std::string_view> term_names() { return {"below"}; }
-  void score_group(const Target& target, std::span<const TokenIds> completions, std::span<Breakdown> out) const {
+  void score_group(const Target& target, std::span<const TokenIds> completions,
+                   std::span<Breakdown> out) const {
     for (std::size_t i = 0; i < completions.size(); ++i) {
       double hits = 0;
       for (TokenId id : completions[i]) hits += id < target ? 1.0 : 0.0;
-      out[i].total = completions[i].empty() ? 0.0 : hits / static_cast<double>(completions[i].size());
+      out[i].total =
+          completions[i].empty() ? 0.0 : hits / static_cast<double>(completions[i].size());
     }
   }
 };
@@ -283,8 +299,10 @@ TEST(GrpoPolicyBatch, GrpoStepTakesTheSameStepOnTheBatchedAndTheSinglePath) {
   step.grpo.kl_coef = 0.02;
   Rng rng_a(21), rng_b(21);
   for (int s = 0; s < 4; ++s) {
-    const auto a = lrft::rl::grpo_step(batched, batched_ref, BelowReward{}, std::span(prompts), std::span(targets), rng_a, step);
-    const auto b = lrft::rl::grpo_step(single, single_ref, BelowReward{}, std::span(prompts), std::span(targets), rng_b, step);
+    const auto a = lrft::rl::grpo_step(batched, batched_ref, BelowReward{}, std::span(prompts),
+                                       std::span(targets), rng_a, step);
+    const auto b = lrft::rl::grpo_step(single, single_ref, BelowReward{}, std::span(prompts),
+                                       std::span(targets), rng_b, step);
     ASSERT_TRUE(a) << a.error().message;
     ASSERT_TRUE(b) << b.error().message;
     // The same completions (hence rewards and lengths), the same losses to rounding.
@@ -293,7 +311,8 @@ TEST(GrpoPolicyBatch, GrpoStepTakesTheSameStepOnTheBatchedAndTheSinglePath) {
     EXPECT_NEAR(a->loss, b->loss, 1e-9);
     EXPECT_NEAR(a->kl, b->kl, 1e-9);
     EXPECT_NEAR(a->clip_fraction, b->clip_fraction, 1e-12);
-    EXPECT_TRUE(batched.model().parameters().isApprox(single.inner().model().parameters(), 1e-9)) << "step " << s;
+    EXPECT_TRUE(batched.model().parameters().isApprox(single.inner().model().parameters(), 1e-9))
+        << "step " << s;
   }
   EXPECT_FALSE(batched.model().parameters().isApprox(batched_ref.model().parameters(), 1e-6));
 }

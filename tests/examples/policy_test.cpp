@@ -54,7 +54,8 @@ void randomize(TransformerPolicy<Scalar>& policy, std::uint64_t seed, double std
   for (const TensorInfo& t : policy.layout().tensors) {
     const bool gain = t.name.find("gain") != std::string::npos;
     for (Index i = 0; i < t.size(); ++i) {
-      policy.parameters()(t.offset + i) = static_cast<Scalar>((gain ? 1.0 : 0.0) + rng.normal(0.0, stddev));
+      policy.parameters()(t.offset + i) =
+          static_cast<Scalar>((gain ? 1.0 : 0.0) + rng.normal(0.0, stddev));
     }
   }
 }
@@ -120,7 +121,8 @@ TEST(PolicyGradient, CrossEntropyMatchesFiniteDifferencesForEveryTensor) {
   const double loss = policy.cross_entropy(batch, &gradient, tape);
   EXPECT_TRUE(std::isfinite(loss));
   Tape<double> scratch;
-  expect_gradient_matches(policy, gradient, [&] { return policy.cross_entropy(batch, nullptr, scratch); });
+  expect_gradient_matches(policy, gradient,
+                          [&] { return policy.cross_entropy(batch, nullptr, scratch); });
 }
 
 TEST(PolicyGradient, LogProbBackwardMatchesFiniteDifferencesForEveryTensor) {
@@ -139,7 +141,9 @@ TEST(PolicyGradient, LogProbBackwardMatchesFiniteDifferencesForEveryTensor) {
   Rng rng(5);
   Eigen::MatrixXd J = Eigen::MatrixXd::NullaryExpr(3, 6, [&] { return rng.normal(); });
   for (Index b = 0; b < 3; ++b) {
-    for (Index j = static_cast<Index>(fx.completions[static_cast<std::size_t>(b)].size()); j < 6; ++j) J(b, j) = 0;
+    for (Index j = static_cast<Index>(fx.completions[static_cast<std::size_t>(b)].size()); j < 6;
+         ++j)
+      J(b, j) = 0;
   }
   Eigen::VectorXd gradient;
   policy.backward_log_probs(tape, J, gradient);
@@ -200,11 +204,13 @@ TEST(PolicyForward, IsCausalAndConditionedOnStateAndWords) {
   batch = fx.batch();
   std::vector<double> other_state = {0.5, -1.0, 0.3};
   batch[0].prompt.state = other_state;
-  EXPECT_GT(std::abs(policy.log_probs(std::span(batch.data(), 1), 1.0, tape)(0, 0) - base(0, 0)), 1e-9);
+  EXPECT_GT(std::abs(policy.log_probs(std::span(batch.data(), 1), 1.0, tape)(0, 0) - base(0, 0)),
+            1e-9);
   batch = fx.batch();
   std::vector<std::int32_t> other_words = {2, 4, 4};
   batch[0].prompt.words = other_words;
-  EXPECT_GT(std::abs(policy.log_probs(std::span(batch.data(), 1), 1.0, tape)(0, 0) - base(0, 0)), 1e-9);
+  EXPECT_GT(std::abs(policy.log_probs(std::span(batch.data(), 1), 1.0, tape)(0, 0) - base(0, 0)),
+            1e-9);
 }
 
 #if defined(LRFT_HAVE_OPENMP)
@@ -221,8 +227,10 @@ TEST(PolicyDataParallel, ResultsDependOnTheShardCountNotOnTheThreads) {
     ShardedTape<double> state;
     Eigen::VectorXd ce_gradient;
     Eigen::VectorXd logp_gradient;
-    const double loss = data_parallel_cross_entropy(policy, std::span(batch), &ce_gradient, state, 3);
-    const Eigen::MatrixXd logp = data_parallel_log_prob_backward(policy, std::span(batch), 0.7, J, logp_gradient, state, 3);
+    const double loss =
+        data_parallel_cross_entropy(policy, std::span(batch), &ce_gradient, state, 3);
+    const Eigen::MatrixXd logp =
+        data_parallel_log_prob_backward(policy, std::span(batch), 0.7, J, logp_gradient, state, 3);
     return std::tuple{loss, ce_gradient, logp, logp_gradient};
   };
   const auto one = pass(1);
@@ -270,9 +278,11 @@ TEST(PolicyDataParallel, ShardedPassesEqualTheSingleBatchPass) {
   ShardedTape<double> state;
   for (int shards : {1, 2, 3, 5}) {
     Eigen::VectorXd gradient;
-    EXPECT_NEAR(data_parallel_cross_entropy(policy, std::span(batch), &gradient, state, shards), loss, 1e-12);
+    EXPECT_NEAR(data_parallel_cross_entropy(policy, std::span(batch), &gradient, state, shards),
+                loss, 1e-12);
     EXPECT_TRUE(gradient.isApprox(expected, 1e-12)) << shards;
-    const Eigen::MatrixXd sharded = data_parallel_log_prob_backward(policy, std::span(batch), 0.7, J, gradient, state, shards);
+    const Eigen::MatrixXd sharded =
+        data_parallel_log_prob_backward(policy, std::span(batch), 0.7, J, gradient, state, shards);
     EXPECT_TRUE(sharded.isApprox(logp, 1e-12)) << shards;
     EXPECT_TRUE(gradient.isApprox(expected_logp_gradient, 1e-12)) << shards;
   }
@@ -282,11 +292,15 @@ TEST(PolicyDataParallel, ShardedPassesEqualTheSingleBatchPass) {
   zero_first[0].weights = zeros;
   Eigen::VectorXd single, sharded;
   const double l1 = policy.cross_entropy(zero_first, &single, tape);
-  EXPECT_NEAR(data_parallel_cross_entropy(policy, std::span<const Sequence<double>>(zero_first), &sharded, state, 3), l1, 1e-12);
+  EXPECT_NEAR(data_parallel_cross_entropy(policy, std::span<const Sequence<double>>(zero_first),
+                                          &sharded, state, 3),
+              l1, 1e-12);
   EXPECT_TRUE(sharded.isApprox(single, 1e-12));
   std::vector<double> bad_state = {1.0};
   zero_first[0].prompt.state = bad_state;
-  EXPECT_THROW((void)data_parallel_cross_entropy(policy, std::span<const Sequence<double>>(zero_first), &sharded, state, 3), InvalidArgument);
+  EXPECT_THROW((void)data_parallel_cross_entropy(
+                   policy, std::span<const Sequence<double>>(zero_first), &sharded, state, 3),
+               InvalidArgument);
 }
 
 TEST(PolicySampling, CachedSamplingEqualsRecomputationByTeacherForcing) {
@@ -321,7 +335,8 @@ TEST(PolicySampling, CachedSamplingEqualsRecomputationByTeacherForcing) {
     for (std::size_t j = 0; j < c.ids.size(); ++j) {
       EXPECT_NEAR(c.logp[j], logp(0, static_cast<Index>(j)), 1e-10) << b << "," << j;
       for (Index k = 0; k < config.output_vocab(); ++k) {
-        EXPECT_NEAR(seen[b][j][static_cast<std::size_t>(k)], logits(k, static_cast<Index>(j)), 1e-10);
+        EXPECT_NEAR(seen[b][j][static_cast<std::size_t>(k)], logits(k, static_cast<Index>(j)),
+                    1e-10);
       }
     }
   }
@@ -377,7 +392,8 @@ TEST(PolicySampling, IsDeterministicForASeedAndHonoursConstraints) {
       EXPECT_EQ(sharded[i].ids, first[i].ids) << shards;
       // Smaller batches change the products' summation order, so logp agree to rounding.
       ASSERT_EQ(sharded[i].logp.size(), first[i].logp.size());
-      for (std::size_t t = 0; t < first[i].logp.size(); ++t) EXPECT_NEAR(sharded[i].logp[t], first[i].logp[t], 1e-5f);
+      for (std::size_t t = 0; t < first[i].logp.size(); ++t)
+        EXPECT_NEAR(sharded[i].logp[t], first[i].logp[t], 1e-5f);
     }
   }
 
@@ -483,8 +499,9 @@ TEST(WordVocabulary, BuildsSortedLowercaseWordsWithPadAndUnknown) {
   const std::vector<std::string> instructions = {"Put the bowl on the plate.", "open the drawer"};
   const auto vocab = WordVocabulary::build(instructions);
   EXPECT_EQ(vocab.words(), (std::vector<std::string>{"<pad>", "<unk>", "bowl", "drawer", "on",
-                                                      "open", "plate", "put", "the"}));
-  EXPECT_EQ(vocab.encode("put THE spoon"), (std::vector<std::int32_t>{7, 8, WordVocabulary::kUnknown}));
+                                                     "open", "plate", "put", "the"}));
+  EXPECT_EQ(vocab.encode("put THE spoon"),
+            (std::vector<std::int32_t>{7, 8, WordVocabulary::kUnknown}));
   EXPECT_EQ(WordVocabulary::from_words(vocab.words()), vocab);
   EXPECT_THROW(WordVocabulary::from_words({"<pad>", "<unk>", "a", "a"}), InvalidArgument);
   EXPECT_THROW(WordVocabulary::from_words({"a"}), InvalidArgument);
@@ -498,7 +515,8 @@ struct CheckpointFixture {
     c.word_vocab = 9;
     return c;
   }();
-  WordVocabulary words = WordVocabulary::build(std::vector<std::string>{"Put the bowl on the plate.", "open the drawer"});
+  WordVocabulary words = WordVocabulary::build(
+      std::vector<std::string>{"Put the bowl on the plate.", "open the drawer"});
   TransformerPolicy<float> policy{config, 24};
   AdamW<float> adam{policy.parameter_count(), AdamWOptions{}, decay_mask<float>(policy.layout())};
   Fixture<float> fx;
@@ -588,7 +606,8 @@ TEST(Checkpoint, RefusesMissingTruncatedCorruptedAndMismatchedFiles) {
   EXPECT_THAT(error_of(other), HasSubstr("unsupported checkpoint version"));
 
   // A vocabulary that does not fit the config is refused at save time.
-  EXPECT_THROW(save_checkpoint<float>(path, a.policy, nullptr, "x", WordVocabulary()), InvalidArgument);
+  EXPECT_THROW(save_checkpoint<float>(path, a.policy, nullptr, "x", WordVocabulary()),
+               InvalidArgument);
   // The good file is still intact after the refused save.
   EXPECT_EQ(lrft::testing_support::read_file(path), good);
 }
@@ -647,7 +666,8 @@ TEST(PolicyBadInput, NamesTheSequenceAndTheProblem) {
   EXPECT_THROW((void)policy.log_probs(fx.batch(), 0.0, tape), InvalidArgument);
   (void)policy.log_probs(fx.batch(), 1.0, tape);
   Eigen::VectorXd gradient;
-  EXPECT_THROW(policy.backward_log_probs(tape, Eigen::MatrixXd::Zero(2, 2), gradient), InvalidArgument);
+  EXPECT_THROW(policy.backward_log_probs(tape, Eigen::MatrixXd::Zero(2, 2), gradient),
+               InvalidArgument);
   Eigen::MatrixXd J = Eigen::MatrixXd::Zero(3, 6);
   J(0, 0) = std::nan("");
   EXPECT_THROW(policy.backward_log_probs(tape, J, gradient), InvalidArgument);

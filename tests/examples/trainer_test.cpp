@@ -65,7 +65,8 @@ std::string read(const fs::path& p) {
   return s.str();
 }
 
-[[maybe_unused]] nlohmann::json run_tiny(const fs::path& out, long stop_after = -1, TrainerOptions o = tiny_options()) {
+[[maybe_unused]] nlohmann::json run_tiny(const fs::path& out, long stop_after = -1,
+                                         TrainerOptions o = tiny_options()) {
   RunFlags flags;
   flags.out = out.string();
   flags.quiet = true;
@@ -98,7 +99,8 @@ TEST(TrainerData, ChunksDecodeBackToTheDemoActionsWithinTheQuantizationError) {
   std::vector<Demo> demos;
   for (const char* name : {"widowx_carrot_on_plate", "libero_spatial_0"}) {
     const auto* task = *lrft::sim::find_task(name);
-    for (std::uint64_t i = 0; i < 2; ++i) demos.push_back(record_demo(*task, episode_seed(3, name, i, false), 0.05));
+    for (std::uint64_t i = 0; i < 2; ++i)
+      demos.push_back(record_demo(*task, episode_seed(3, name, i, false), 0.05));
   }
   for (const Demo& d : demos) {
     EXPECT_TRUE(d.success) << d.task;
@@ -114,7 +116,8 @@ TEST(TrainerData, ChunksDecodeBackToTheDemoActionsWithinTheQuantizationError) {
   fit.vocab_size = 200;
   fit.scale = {scale};
   const auto tok = lrft::tokenizer::FastTokenizer::fit(chunks, fit);
-  const auto words = lrft::examples::policy::WordVocabulary::build(std::vector<std::string>{demos[0].instruction, demos[2].instruction});
+  const auto words = lrft::examples::policy::WordVocabulary::build(
+      std::vector<std::string>{demos[0].instruction, demos[2].instruction});
   const auto eos = static_cast<lrft::core::TokenId>(tok.vocab_size());
   const auto examples = make_examples(ptrs, h, 1, normalizers, tok, words, eos, 200);
   ASSERT_EQ(examples.size(), chunks.size());
@@ -139,7 +142,9 @@ TEST(TrainerData, ChunksDecodeBackToTheDemoActionsWithinTheQuantizationError) {
   for (Index t = 0; t < h; ++t) {
     for (Index d = 0; d < static_cast<Index>(kActionDim); ++d) {
       if (std::abs(examples[0].chunk(t, d)) < 0.999) {
-        EXPECT_NEAR(raw(t, d), demos[0].actions[static_cast<std::size_t>(t)][static_cast<std::size_t>(d)], 1e-9);
+        EXPECT_NEAR(raw(t, d),
+                    demos[0].actions[static_cast<std::size_t>(t)][static_cast<std::size_t>(d)],
+                    1e-9);
       }
     }
   }
@@ -170,11 +175,13 @@ TEST(TrainerData, DemoFileRoundTripsAndRejectsCorruption) {
 }
 
 TEST(TrainerEvaluate, OracleSolvesTheTasksAndAnEmptyPolicyNever) {
-  std::vector<const lrft::sim::TaskSpec*> tasks = {*lrft::sim::find_task("widowx_carrot_on_plate"),
-                                                  *lrft::sim::find_task("google_robot_open_top_drawer")};
+  std::vector<const lrft::sim::TaskSpec*> tasks = {
+      *lrft::sim::find_task("widowx_carrot_on_plate"),
+      *lrft::sim::find_task("google_robot_open_top_drawer")};
   std::vector<Demo> demos;
   for (const auto* t : tasks) {
-    for (std::uint64_t i = 0; i < 3; ++i) demos.push_back(record_demo(*t, episode_seed(0, t->name, i, false), 0.1));
+    for (std::uint64_t i = 0; i < 3; ++i)
+      demos.push_back(record_demo(*t, episode_seed(0, t->name, i, false), 0.1));
   }
   const auto normalizers = Normalizers::fit(demos);
   std::vector<const Demo*> ptrs;
@@ -183,18 +190,21 @@ TEST(TrainerEvaluate, OracleSolvesTheTasksAndAnEmptyPolicyNever) {
   fit.vocab_size = 256;
   fit.scale = {10.0};
   const auto tok = lrft::tokenizer::FastTokenizer::fit(demo_chunks(ptrs, 10, 1, normalizers), fit);
-  const auto words = lrft::examples::policy::WordVocabulary::build(std::vector<std::string>{"put carrot on plate"});
+  const auto words = lrft::examples::policy::WordVocabulary::build(
+      std::vector<std::string>{"put carrot on plate"});
   EvalOptions eo;
   eo.episodes = 5;
   const auto eos = static_cast<lrft::core::TokenId>(tok.vocab_size());
-  const auto oracle = evaluate(tasks, oracle_source(normalizers, tok, 10), normalizers, tok, words, eos, eo);
+  const auto oracle =
+      evaluate(tasks, oracle_source(normalizers, tok, 10), normalizers, tok, words, eos, eo);
   ASSERT_EQ(oracle.size(), 2U);
   for (const auto& r : oracle) {
     EXPECT_EQ(r.episodes, 5);
     EXPECT_GE(r.rate(), 0.8) << r.task;
     EXPECT_GT(r.chunks, 0);
   }
-  const ChunkSource nothing = [](std::span<const EpisodeView> views, std::vector<lrft::core::TokenIds>& out) {
+  const ChunkSource nothing = [](std::span<const EpisodeView> views,
+                                 std::vector<lrft::core::TokenIds>& out) {
     out.assign(views.size(), {});
   };
   const auto idle = evaluate(tasks, nothing, normalizers, tok, words, eos, eo);
@@ -204,7 +214,8 @@ TEST(TrainerEvaluate, OracleSolvesTheTasksAndAnEmptyPolicyNever) {
     EXPECT_DOUBLE_EQ(r.mean_steps, static_cast<double>((*lrft::sim::find_task(r.task))->max_steps));
   }
   eo.execute = 11;
-  EXPECT_THROW((void)evaluate(tasks, nothing, normalizers, tok, words, eos, eo), lrft::core::InvalidArgument);
+  EXPECT_THROW((void)evaluate(tasks, nothing, normalizers, tok, words, eos, eo),
+               lrft::core::InvalidArgument);
 }
 
 TEST(TrainerStages, RftRaisesTheMeanProcessReward) {
@@ -216,7 +227,8 @@ TEST(TrainerStages, RftRaisesTheMeanProcessReward) {
   fit.vocab_size = 64;
   fit.scale = {3.0};
   const auto tok = lrft::tokenizer::FastTokenizer::fit(demo_chunks(ptrs, 4, 1, normalizers), fit);
-  const auto words = lrft::examples::policy::WordVocabulary::build(std::vector<std::string>{demos[0].instruction});
+  const auto words =
+      lrft::examples::policy::WordVocabulary::build(std::vector<std::string>{demos[0].instruction});
   lrft::examples::policy::PolicyConfig c;
   c.action_vocab = static_cast<Index>(tok.vocab_size());
   c.word_vocab = words.size();
@@ -227,7 +239,8 @@ TEST(TrainerStages, RftRaisesTheMeanProcessReward) {
   c.layers = 1;
   c.heads = 2;
   c.d_ff = 32;
-  auto examples = make_examples(ptrs, 4, 1, normalizers, tok, words, static_cast<lrft::core::TokenId>(c.eos_id()), 40);
+  auto examples = make_examples(ptrs, 4, 1, normalizers, tok, words,
+                                static_cast<lrft::core::TokenId>(c.eos_id()), 40);
   examples.resize(2);
   // From a random policy almost no completion is a valid chunk (reward 0, no signal), so a short
   // SFT first makes some valid; then RFT (no KL) must raise the mean process reward.
@@ -265,7 +278,8 @@ TEST_F(TrainerRun, ResultsHoldEveryMethodAndTheMetricsLayerReadsThem) {
   for (const char* m : {"pretrained", "sft", "rft", "rft_no_fcr"}) {
     ASSERT_TRUE(r["methods"].contains(m)) << m;
     const auto& entry = r["methods"][m];
-    const auto s = lrft::cli::success_matrix_from_json({{"success", entry["success"]}}, "results.json");
+    const auto s =
+        lrft::cli::success_matrix_from_json({{"success", entry["success"]}}, "results.json");
     ASSERT_EQ(s.size(), 2U);
     EXPECT_FALSE(s[0][1].has_value());
     ASSERT_TRUE(s[1][1].has_value());
@@ -274,22 +288,25 @@ TEST_F(TrainerRun, ResultsHoldEveryMethodAndTheMetricsLayerReadsThem) {
     EXPECT_DOUBLE_EQ(metrics.nbt, entry["nbt"].get<double>());
     EXPECT_DOUBLE_EQ(metrics.auc, entry["auc"].get<double>());
     // The per-method file is what `lrft metrics --success` reads.
-    const auto file = lrft::core::read_json_file(run_dir() / (std::string("success_") + m + ".json"));
+    const auto file =
+        lrft::core::read_json_file(run_dir() / (std::string("success_") + m + ".json"));
     EXPECT_EQ(lrft::cli::success_matrix_from_json(file, "f"), s);
   }
   ASSERT_EQ(r["multitask"]["success"]["sft"].size(), 2U);
   EXPECT_EQ(r["multitask"]["reward_curve"]["rft"].size(), 3U);
   EXPECT_EQ(r["continual"]["reward_curve"]["rft"].size(), 4U);  // 2 stages x 2 steps
-  for (const char* f : {"multitask_success.csv", "multitask_success.svg", "rewards_mt_rft.csv", "rewards_cl_rft.svg",
-                        "success_sft.csv", "success_rft.svg"}) {
+  for (const char* f : {"multitask_success.csv", "multitask_success.svg", "rewards_mt_rft.csv",
+                        "rewards_cl_rft.svg", "success_sft.csv", "success_rft.svg"}) {
     EXPECT_TRUE(fs::exists(run_dir() / f)) << f;
   }
   const std::string csv = read(run_dir() / "rewards_mt_rft.csv");
-  EXPECT_EQ(csv.rfind("step,total,qacr,ctar,fcr,validity,kl,clip_fraction,reward_std,zero_variance_groups,"
-                      "validity_explained,wrong_count,out_of_alphabet,invalid_utf8,other_errors,count_exact,"
-                      "count_off_1,count_off_2,count_off_3_plus,count_distance\n",
-                      0),
-            0U);
+  EXPECT_EQ(
+      csv.rfind(
+          "step,total,qacr,ctar,fcr,validity,kl,clip_fraction,reward_std,zero_variance_groups,"
+          "validity_explained,wrong_count,out_of_alphabet,invalid_utf8,other_errors,count_exact,"
+          "count_off_1,count_off_2,count_off_3_plus,count_distance\n",
+          0),
+      0U);
   // Each logged step's format figures partition its completions.
   for (const auto& row : r["multitask"]["reward_curve"]["rft"]) {
     const double failed = row["wrong_count"].get<double>() + row["out_of_alphabet"].get<double>() +
@@ -345,9 +362,11 @@ TEST(Trainer, ConstrainedSamplingGivesOnlyStrictlyValidChunksToEveryMethod) {
   o.experiments = "multitask";
   o.constrained = true;
   const auto r = run_tiny(dir.path() / "run", -1, o);
-  for (const auto& row : r["multitask"]["reward_curve"]["rft"]) EXPECT_EQ(row["validity"].get<double>(), 1.0);
+  for (const auto& row : r["multitask"]["reward_curve"]["rft"])
+    EXPECT_EQ(row["validity"].get<double>(), 1.0);
   for (const char* unit : {"eval_pretrained", "mt_sft", "mt_rft"}) {
-    const auto record = nlohmann::json::parse(read(dir.path() / "run" / "units" / (std::string(unit) + ".json")));
+    const auto record =
+        nlohmann::json::parse(read(dir.path() / "run" / "units" / (std::string(unit) + ".json")));
     for (const auto& task : record["eval"]) {
       EXPECT_GT(task["chunks"].get<int>(), 0) << unit;
       EXPECT_EQ(task["strict_invalid_chunks"].get<int>(), 0) << unit;
@@ -395,7 +414,8 @@ TEST(Trainer, SftThenRftStartsFromTheSftModelOfEachStage) {
   EXPECT_EQ(r["methods"]["sft_rft"], r["methods"]["sft"]);
   EXPECT_EQ(r["multitask"]["success"]["sft_rft"], r["multitask"]["success"]["sft"]);
   EXPECT_TRUE(fs::exists(dir.path() / "run" / "checkpoints" / "cl_sft_rft_1_sft.ckpt"));
-  EXPECT_FALSE(fs::exists(dir.path() / "run" / "checkpoints" / "cl_sft_rft_0_sft.ckpt"));  // stage 0 is cl_sft_0
+  EXPECT_FALSE(fs::exists(dir.path() / "run" / "checkpoints" /
+                          "cl_sft_rft_0_sft.ckpt"));  // stage 0 is cl_sft_0
   RunFlags flags;
   const std::vector<std::string> args = {"--sft-then-rft"};
   EXPECT_TRUE(parse_options(args, flags).sft_then_rft);
@@ -459,27 +479,35 @@ TEST_F(TrainerRun, CorruptedOrMismatchedFilesAreNamed) {
       (void)run_tiny(out);
       ADD_FAILURE() << mutate << ": no error";
     } catch (const lrft::core::FileError& e) {
-      EXPECT_NE(std::string(e.what()).find(needle), std::string::npos) << mutate << ": " << e.what();
+      EXPECT_NE(std::string(e.what()).find(needle), std::string::npos)
+          << mutate << ": " << e.what();
     }
     EXPECT_EQ(read(out / "units" / "eval_pretrained.json"), kept) << mutate;
   };
-  expect_error("corrupted checkpoint", [](const fs::path& out) {
-    std::string bytes = read(out / "checkpoints" / "mt_sft.ckpt");
-    bytes[bytes.size() / 2] ^= 0x10;
-    std::ofstream(out / "checkpoints" / "mt_sft.ckpt", std::ios::binary) << bytes;
-  }, "mt_sft.ckpt");
-  expect_error("truncated demonstrations", [](const fs::path& out) {
-    std::string bytes = read(out / "demos.bin");
-    std::ofstream(out / "demos.bin", std::ios::binary) << bytes.substr(0, bytes.size() / 2);
-  }, "demos.bin");
-  expect_error("a foreign tokenizer",
-               [](const fs::path& out) {
-                 // Another tokenizer in the run directory: the checkpoints were trained with the old one.
-                 auto json = lrft::core::read_json_file(out / "tokenizer" / "tokenizer.json");
-                 json["added_tokens"] = nlohmann::json::array();
-                 lrft::core::write_json_file(out / "tokenizer" / "tokenizer.json", json, 1);
-               },
-               "tokenizer_fingerprint");
+  expect_error(
+      "corrupted checkpoint",
+      [](const fs::path& out) {
+        std::string bytes = read(out / "checkpoints" / "mt_sft.ckpt");
+        bytes[bytes.size() / 2] ^= 0x10;
+        std::ofstream(out / "checkpoints" / "mt_sft.ckpt", std::ios::binary) << bytes;
+      },
+      "mt_sft.ckpt");
+  expect_error(
+      "truncated demonstrations",
+      [](const fs::path& out) {
+        std::string bytes = read(out / "demos.bin");
+        std::ofstream(out / "demos.bin", std::ios::binary) << bytes.substr(0, bytes.size() / 2);
+      },
+      "demos.bin");
+  expect_error(
+      "a foreign tokenizer",
+      [](const fs::path& out) {
+        // Another tokenizer in the run directory: the checkpoints were trained with the old one.
+        auto json = lrft::core::read_json_file(out / "tokenizer" / "tokenizer.json");
+        json["added_tokens"] = nlohmann::json::array();
+        lrft::core::write_json_file(out / "tokenizer" / "tokenizer.json", json, 1);
+      },
+      "tokenizer_fingerprint");
 }
 
 TEST(TrainerInput, UnknownSuitesTasksAndBadFlagsAreNamed) {

@@ -17,7 +17,8 @@ TEST(ContinualMetrics, ThreeStagesThreeTasksByHand) {
                            {0.4, 0.7, 1.0}};
   const auto m = continual_metrics(s);
   ASSERT_EQ(m.tasks.size(), 3U);
-  // Task 0: l = 0, FWT 0.8; drops 0.8-0.6 = 0.2 and 0.8-0.4 = 0.4 -> NBT 0.3; AUC (0.8+0.6+0.4)/3 = 0.6.
+  // Task 0: l = 0, FWT 0.8; drops 0.8-0.6 = 0.2 and 0.8-0.4 = 0.4 -> NBT 0.3; AUC (0.8+0.6+0.4)/3 =
+  // 0.6.
   EXPECT_EQ(m.tasks[0].learned_stage, 0U);
   EXPECT_DOUBLE_EQ(m.tasks[0].fwt, 0.8);
   EXPECT_NEAR(m.tasks[0].nbt, 0.3, 1e-12);
@@ -52,9 +53,12 @@ TEST(ContinualMetrics, BadInput) {
   EXPECT_THROW((void)continual_metrics({}), core::InvalidArgument);
   EXPECT_THROW((void)continual_metrics({{}}), core::InvalidArgument);
   EXPECT_THROW((void)continual_metrics({{0.1, 0.2}, {0.3}}), core::InvalidArgument);  // ragged
-  EXPECT_THROW((void)continual_metrics({{0.1, null}, {0.3, null}}), core::InvalidArgument);  // never learned
-  EXPECT_THROW((void)continual_metrics({{0.1}, {null}}), core::InvalidArgument);  // forgotten to null
-  EXPECT_THROW((void)continual_metrics({{std::numeric_limits<double>::quiet_NaN()}}), core::InvalidArgument);
+  EXPECT_THROW((void)continual_metrics({{0.1, null}, {0.3, null}}),
+               core::InvalidArgument);  // never learned
+  EXPECT_THROW((void)continual_metrics({{0.1}, {null}}),
+               core::InvalidArgument);  // forgotten to null
+  EXPECT_THROW((void)continual_metrics({{std::numeric_limits<double>::quiet_NaN()}}),
+               core::InvalidArgument);
   try {
     (void)continual_metrics({{0.1, null}, {0.3, null}});
   } catch (const core::InvalidArgument& e) {

@@ -3,4 +3,6 @@
 int odr_first();
 int odr_second();
 
-int main() { return odr_first() >= 0 && odr_second() >= 0 ? 0 : 1; }
+int main() {
+  return odr_first() >= 0 && odr_second() >= 0 ? 0 : 1;
+}

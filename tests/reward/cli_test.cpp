@@ -63,8 +63,10 @@ TEST(GrpoCommand, BadInput) {
        "mask[1]"},
       {R"({"rewards": [1, 2], "group": [0, 0], "logp": [[0], [0]]})", "ref_logp"},
       {R"({"rewards": [], "group": [], "logp": []})", "empty"},
-      {R"({"rewards": [1, 2], "group": [0, 0], "logp": [[0], ["x"]], "ref_logp": [[0], [0]]})", "logp[1][0]"},
-      {R"({"rewards": [1, 2], "group": [0, 0], "logp": [[0], [0]], "ref_logp": [[0], [0]], "extra": 1})", "extra"},
+      {R"({"rewards": [1, 2], "group": [0, 0], "logp": [[0], ["x"]], "ref_logp": [[0], [0]]})",
+       "logp[1][0]"},
+      {R"({"rewards": [1, 2], "group": [0, 0], "logp": [[0], [0]], "ref_logp": [[0], [0]], "extra": 1})",
+       "extra"},
       {R"({"rewards": [1, 2], "group": [0, 0], "logp": [[0], [0]], "ref_logp": [[0], [0]], "mask": [[1], [2]]})",
        "neither 0 nor 1"},
       {"not json", "malformed"}};
@@ -111,10 +113,13 @@ std::vector<core::ActionChunk> smooth_chunks(std::uint64_t seed, int count) {
   for (int n = 0; n < count; ++n) {
     core::ActionChunk c(10, 7);
     for (core::Index d = 0; d < 7; ++d) {
-      const double a = rng.uniform(-0.8, 0.8), b = rng.uniform(-0.5, 0.5), w = rng.uniform(0.5, 3.0);
-      for (core::Index t = 0; t < 10; ++t) c(t, d) = std::clamp(a + b * std::sin(w * static_cast<double>(t) / 10.0), -1.0, 1.0);
+      const double a = rng.uniform(-0.8, 0.8), b = rng.uniform(-0.5, 0.5),
+                   w = rng.uniform(0.5, 3.0);
+      for (core::Index t = 0; t < 10; ++t)
+        c(t, d) = std::clamp(a + b * std::sin(w * static_cast<double>(t) / 10.0), -1.0, 1.0);
     }
-    c.col(6) = (c.col(6).array() > 0.0).select(core::ActionChunk::Ones(10, 1), -core::ActionChunk::Ones(10, 1));
+    c.col(6) = (c.col(6).array() > 0.0)
+                   .select(core::ActionChunk::Ones(10, 1), -core::ActionChunk::Ones(10, 1));
     chunks.push_back(c);
   }
   return chunks;
@@ -128,10 +133,13 @@ TEST(ScoreCommand, ScoresAgainstIdsAndActions) {
   TempDir dir;
   tok.save(dir / "tok");
   const auto target_ids = *tok.encode(chunks[3]);
-  const nlohmann::json same = {{"pred", target_ids}, {"target", target_ids}, {"horizon", 10}, {"dim", 7}};
-  const nlohmann::json from_actions = {{"pred", target_ids}, {"target_actions", chunk_to_json(chunks[3])}};
+  const nlohmann::json same = {
+      {"pred", target_ids}, {"target", target_ids}, {"horizon", 10}, {"dim", 7}};
+  const nlohmann::json from_actions = {{"pred", target_ids},
+                                       {"target_actions", chunk_to_json(chunks[3])}};
   core::TokenIds cut(target_ids.begin(), target_ids.end() - 1);
-  const nlohmann::json invalid = {{"pred", cut}, {"target", target_ids}, {"horizon", 10}, {"dim", 7}};
+  const nlohmann::json invalid = {
+      {"pred", cut}, {"target", target_ids}, {"horizon", 10}, {"dim", 7}};
   const auto r = run(run_score, {"--tokenizer", (dir / "tok").string()},
                      same.dump() + "\n" + from_actions.dump() + "\n" + invalid.dump() + "\n");
   ASSERT_EQ(r.status, 0) << r.err;
@@ -154,15 +162,19 @@ TEST(ScoreCommand, ScoresAgainstIdsAndActions) {
   // A config with the NORA map: the same ids are no longer action tokens.
   write_file(dir / "reward.json", R"({"lm_map": {"offset": 151665}})");
   const auto mapped =
-      run(run_score, {"--tokenizer", (dir / "tok").string(), "--config", (dir / "reward.json").string()}, same.dump());
+      run(run_score,
+          {"--tokenizer", (dir / "tok").string(), "--config", (dir / "reward.json").string()},
+          same.dump());
   ASSERT_EQ(mapped.status, 0) << mapped.err;
   EXPECT_EQ(nlohmann::json::parse(mapped.out)["error"], "id_out_of_range");
 
-  const auto bad = run(run_score, {"--tokenizer", (dir / "tok").string()}, R"({"pred": [1], "target": [1]})");
+  const auto bad =
+      run(run_score, {"--tokenizer", (dir / "tok").string()}, R"({"pred": [1], "target": [1]})");
   EXPECT_EQ(bad.status, 1);
   EXPECT_NE(bad.err.find("line 1"), std::string::npos) << bad.err;
   EXPECT_NE(bad.err.find("horizon"), std::string::npos) << bad.err;
-  const auto unknown = run(run_score, {"--tokenizer", (dir / "tok").string()}, R"({"pred": [1], "tgt": [1]})");
+  const auto unknown =
+      run(run_score, {"--tokenizer", (dir / "tok").string()}, R"({"pred": [1], "tgt": [1]})");
   EXPECT_EQ(unknown.status, 1);
   EXPECT_NE(unknown.err.find("tgt"), std::string::npos) << unknown.err;
   EXPECT_EQ(run(run_score, {"--tokenizer", (dir / "missing").string()}, "").status, 1);

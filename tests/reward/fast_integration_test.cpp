@@ -55,7 +55,8 @@ TEST_F(FastRewardTest, IdenticalIsMaximalAndNoiseLowersTheReward) {
     double previous = same.total;
     for (const double sigma : {0.05, 0.2, 0.6}) {
       ActionChunk noisy = chunk;
-      for (core::Index i = 0; i < noisy.size(); ++i) noisy(i) = std::clamp(noisy(i) + rng.normal(0.0, sigma), -1.0, 1.0);
+      for (core::Index i = 0; i < noisy.size(); ++i)
+        noisy(i) = std::clamp(noisy(i) + rng.normal(0.0, sigma), -1.0, 1.0);
       const auto b = reward.score(*tokenizer_->encode(noisy), *target, ws);
       ASSERT_TRUE(b.valid);
       EXPECT_GE(b.total, 0.0);
@@ -99,7 +100,8 @@ TEST_F(FastRewardTest, BatchOnAllCoresEqualsOneByOne) {
   std::vector<TokenIds> completions;
   for (int b = 0; b < 6; ++b) {
     target_ids.push_back(*tokenizer_->encode((*chunks_)[static_cast<std::size_t>(b)]));
-    for (int g = 0; g < 4; ++g) completions.push_back(*tokenizer_->encode((*chunks_)[static_cast<std::size_t>(b + g)]));
+    for (int g = 0; g < 4; ++g)
+      completions.push_back(*tokenizer_->encode((*chunks_)[static_cast<std::size_t>(b + g)]));
   }
   const auto targets = reward.decode_targets(target_ids, {10, 7});
   std::vector<RewardBreakdown<float>> out(completions.size());

@@ -18,7 +18,8 @@ using core::TokenIds;
 struct ConstantDecoder {
   struct Scratch {};
   std::vector<double> table;
-  core::Result<void> decode_into(core::TokenSpan ids, ChunkShape s, ActionChunk& out, Scratch&) const {
+  core::Result<void> decode_into(core::TokenSpan ids, ChunkShape s, ActionChunk& out,
+                                 Scratch&) const {
     out.setConstant(s.horizon, s.dim, table[static_cast<std::size_t>(ids[0])]);
     out(s.horizon - 1, s.dim - 1) = table[static_cast<std::size_t>(ids.back())];
     return core::ok();
@@ -29,7 +30,8 @@ static_assert(ChunkDecoder<ConstantDecoder>);
 
 TEST(ProcessRewardNonFinite, NanOrInfinityInTheDecodedChunkIsInvalid) {
   const double inf = std::numeric_limits<double>::infinity();
-  const ConstantDecoder decoder{{0.25, std::numeric_limits<double>::quiet_NaN(), inf, -inf, 1e308, -1e308}};
+  const ConstantDecoder decoder{
+      {0.25, std::numeric_limits<double>::quiet_NaN(), inf, -inf, 1e308, -1e308}};
   const ProcessReward<ConstantDecoder> reward(decoder);
   const auto target = reward.make_target(TokenIds{0, 0}, ActionChunk::Constant(3, 4, 0.25));
   ProcessReward<ConstantDecoder>::Workspace ws;
@@ -37,7 +39,8 @@ TEST(ProcessRewardNonFinite, NanOrInfinityInTheDecodedChunkIsInvalid) {
   EXPECT_TRUE(good.valid);
   EXPECT_DOUBLE_EQ(good.fcr, 1.0);
   for (const core::TokenId bad : {1, 2, 3}) {
-    for (const TokenIds& ids : {TokenIds{bad, bad}, TokenIds{0, bad}}) {  // everywhere, or the last value only
+    for (const TokenIds& ids :
+         {TokenIds{bad, bad}, TokenIds{0, bad}}) {  // everywhere, or the last value only
       const auto r = reward.score(ids, target, ws);
       EXPECT_FALSE(r.valid);
       ASSERT_TRUE(r.error.has_value());

@@ -1,9 +1,9 @@
-#include "support/tiny_decoder.hpp"
+#include "lrft/reward/process_reward.hpp"
 #include "lrft/reward/concepts/chunk_decoder.hpp"
 #include "lrft/reward/ctar.hpp"
 #include "lrft/reward/format_check.hpp"
-#include "lrft/reward/process_reward.hpp"
 #include "lrft/reward/qacr.hpp"
+#include "support/tiny_decoder.hpp"
 
 #include <gtest/gtest.h>
 
@@ -43,8 +43,8 @@ TEST(Ctar, HandComputed) {
   EXPECT_NEAR(ctar(pred, target, CtarDims{}, CtarParams{}), expected, 1e-12);
   EXPECT_NEAR(ctar<float>(pred, target, CtarDims{}, CtarParams{}), expected, 1e-6);
   // A threshold of 0.5 with gripper values 1 and -1: still different states; with -2 both "open".
-  EXPECT_NEAR(ctar(pred, target, CtarDims{}, CtarParams{5.0, 0.8, -2.0}), (1.0 + 0.8 * std::exp(-1.5) + 0.2) / 2.0,
-              1e-12);
+  EXPECT_NEAR(ctar(pred, target, CtarDims{}, CtarParams{5.0, 0.8, -2.0}),
+              (1.0 + 0.8 * std::exp(-1.5) + 0.2) / 2.0, 1e-12);
   // Explicit dims: pose {1} only, no gripper dims (vacuous agreement).
   const std::vector<core::Index> pose = {1};
   CtarDims dims;
@@ -52,8 +52,10 @@ TEST(Ctar, HandComputed) {
   dims.pose = pose;
   dims.default_gripper = false;
   // t = 1: d = 0.4 -> 0.8 exp(-2) + 0.2.
-  EXPECT_NEAR(ctar(pred, target, dims, CtarParams{}), (1.0 + 0.8 * std::exp(-2.0) + 0.2) / 2.0, 1e-12);
-  EXPECT_THROW((void)ctar(pred, ActionChunk(3, 3), CtarDims{}, CtarParams{}), core::InvalidArgument);
+  EXPECT_NEAR(ctar(pred, target, dims, CtarParams{}), (1.0 + 0.8 * std::exp(-2.0) + 0.2) / 2.0,
+              1e-12);
+  EXPECT_THROW((void)ctar(pred, ActionChunk(3, 3), CtarDims{}, CtarParams{}),
+               core::InvalidArgument);
 }
 
 TEST(Ctar, SeveralGripperDimsMustAllAgree) {
@@ -98,7 +100,8 @@ TEST(LmMap, PlacementsAndBounds) {
   const auto bad = to_action_ids(completion, nora, std::nullopt, 2048, out);
   ASSERT_FALSE(bad);
   EXPECT_EQ(bad.error().code, Errc::id_out_of_range);
-  EXPECT_NE(bad.error().message.find("completion[2] = 99"), std::string::npos) << bad.error().message;
+  EXPECT_NE(bad.error().message.find("completion[2] = 99"), std::string::npos)
+      << bad.error().message;
   const TokenIds only_eos = {99, 151665};
   const auto empty = to_action_ids(only_eos, nora, 99, 2048, out);
   ASSERT_FALSE(empty);
@@ -175,7 +178,8 @@ TEST_F(ProcessRewardTest, LanguageModelIds) {
   TokenIds lm;
   for (const auto k : target_ids) lm.push_back(151665 + k);
   EXPECT_DOUBLE_EQ(reward.score(lm, *target, ws).total, 1.1);
-  EXPECT_EQ(*reward.score(target_ids, *target, ws).error, Errc::id_out_of_range);  // raw ids are not LM ids
+  EXPECT_EQ(*reward.score(target_ids, *target, ws).error,
+            Errc::id_out_of_range);  // raw ids are not LM ids
 }
 
 TEST_F(ProcessRewardTest, FloatScalar) {
@@ -184,13 +188,15 @@ TEST_F(ProcessRewardTest, FloatScalar) {
   const auto target = reward.decode_target(target_ids, shape, ws);
   ASSERT_TRUE(target);
   const TokenIds completion = {10, 10, 20, 12, 14, 0};
-  const float expected = 0.7F * 0.5F + 0.3F * static_cast<float>((1.0 + 0.8 * std::exp(-1.5)) / 2.0) + 0.1F;
+  const float expected =
+      0.7F * 0.5F + 0.3F * static_cast<float>((1.0 + 0.8 * std::exp(-1.5)) / 2.0) + 0.1F;
   EXPECT_NEAR(reward.score(completion, *target, ws).total, expected, 1e-6F);
 }
 
 TEST_F(ProcessRewardTest, BatchEqualsOneByOne) {
   const ProcessReward<TinyDecoder> reward(decoder);
-  const std::vector<TokenIds> targets_ids = {target_ids, {0, 5, 10, 15, 20, 10}, {20, 20, 0, 0, 10, 3}};
+  const std::vector<TokenIds> targets_ids = {
+      target_ids, {0, 5, 10, 15, 20, 10}, {20, 20, 0, 0, 10, 3}};
   const auto targets = reward.decode_targets(targets_ids, shape, 2);
   ASSERT_EQ(targets.size(), 3U);
   std::vector<TokenIds> completions;
@@ -218,7 +224,8 @@ TEST_F(ProcessRewardTest, BatchEqualsOneByOne) {
 
   // Bad input: groups of mismatched sizes, wrong output sizes, empty batches, bad targets.
   std::vector<RewardBreakdown<double>> eleven(11);
-  EXPECT_THROW(reward.score_batch(targets, std::span(completions).first(11), eleven), core::InvalidArgument);
+  EXPECT_THROW(reward.score_batch(targets, std::span(completions).first(11), eleven),
+               core::InvalidArgument);
   EXPECT_THROW(reward.score_batch(targets, completions, eleven), core::InvalidArgument);
   EXPECT_THROW(reward.score_batch({}, completions, out), core::InvalidArgument);
   EXPECT_THROW(reward.score_group(targets[0], completions, eleven), core::InvalidArgument);
@@ -262,10 +269,11 @@ TEST(ProcessRewardOptions, ValidationAndJson) {
   EXPECT_EQ(defaults.beta, 0.8);
   EXPECT_EQ(defaults.omega, 0.7);
   EXPECT_EQ(defaults.lambda, 0.1);
-  for (const char* text :
-       {R"({"alpha": 2, "beta": 0.5, "omega": 0.6, "lambda": 0.2, "pose_dims": [0, 1, 2], "gripper_dims": [6],
+  for (
+      const char* text :
+      {R"({"alpha": 2, "beta": 0.5, "omega": 0.6, "lambda": 0.2, "pose_dims": [0, 1, 2], "gripper_dims": [6],
             "gripper_threshold": 0.5, "lm_map": {"offset": 151665}, "eos_id": 151643, "strict_utf8": false})",
-        R"({"lm_map": {"from_end": 257152, "skip": 128}})", R"({"lm_map": {"table": [5, 9, 7]}})"}) {
+       R"({"lm_map": {"from_end": 257152, "skip": 128}})", R"({"lm_map": {"table": [5, 9, 7]}})"}) {
     const auto j = nlohmann::json::parse(text);
     const auto o = process_reward_options_from_json(j, "reward.json");
     const auto again = process_reward_options_from_json(to_json(o), "reward.json");

@@ -64,7 +64,8 @@ TokenIds one_token_per_coefficient(const FastTokenizer& tokenizer, const TokenId
     const auto lead = static_cast<unsigned char>(text[i]);
     const std::size_t length = lead < 0x80 ? 1 : lead < 0xE0 ? 2 : lead < 0xF0 ? 3 : 4;
     char32_t cp = length == 1 ? lead : lead & (0x3F >> (length - 1));
-    for (std::size_t k = 1; k < length; ++k) cp = (cp << 6) | (static_cast<unsigned char>(text[i + k]) & 0x3F);
+    for (std::size_t k = 1; k < length; ++k)
+      cp = (cp << 6) | (static_cast<unsigned char>(text[i + k]) & 0x3F);
     const auto token = tokenizer.bpe().character_token(cp);
     EXPECT_TRUE(token.has_value());
     out.push_back(token.value_or(0));
@@ -98,11 +99,14 @@ TEST_F(RewardDecodeTest, OneCoefficientShortScoresZeroStrictlyAndCtarRelaxed) {
     EXPECT_EQ(r.error, core::Errc::wrong_count);
     EXPECT_EQ(r.coefficients, kShape.size() - 1);
     EXPECT_EQ(r.fcr, 0.0);
-    EXPECT_GT(r.ctar, 0.5) << "chunk " << k;  // 69 of 70 coefficients right: the decoded chunk is close
+    EXPECT_GT(r.ctar, 0.5) << "chunk "
+                           << k;  // 69 of 70 coefficients right: the decoded chunk is close
     // The repaired chunk is the padded decode, as the policy would execute it.
-    const auto padded = tokenizer_->decode(cut, kShape, {.mode = tokenizer::DecodeMode::pad_or_truncate});
+    const auto padded =
+        tokenizer_->decode(cut, kShape, {.mode = tokenizer::DecodeMode::pad_or_truncate});
     ASSERT_TRUE(padded);
-    const double expected_ctar = ctar<double>(*padded, chunk, CtarDims{}, CtarParams{5.0, 0.8, 0.0});
+    const double expected_ctar =
+        ctar<double>(*padded, chunk, CtarDims{}, CtarParams{5.0, 0.8, 0.0});
     EXPECT_DOUBLE_EQ(r.ctar, expected_ctar);
     EXPECT_DOUBLE_EQ(r.qacr, qacr<double>(cut, ids));
     EXPECT_DOUBLE_EQ(r.total, 0.7 * r.qacr + 0.3 * r.ctar);
@@ -123,7 +127,7 @@ TEST_F(RewardDecodeTest, ExtraCoefficientsAreCutUnderPadOrTruncate) {
   EXPECT_GT(r.coefficients, kShape.size());
   // The first 70 coefficients are the valid completion's own: the same CTAR.
   EXPECT_DOUBLE_EQ(r.ctar, relaxed.score(ids, target, ws).ctar);
-  EXPECT_LT(r.qacr, 1.0);         // QACR divides by the longer length
+  EXPECT_LT(r.qacr, 1.0);  // QACR divides by the longer length
 }
 
 TEST_F(RewardDecodeTest, StrictlyValidCompletionsScoreTheSameInBothModes) {
@@ -137,7 +141,8 @@ TEST_F(RewardDecodeTest, StrictlyValidCompletionsScoreTheSameInBothModes) {
     const auto target = strict.make_target(*tokenizer_->encode(chunk), chunk);
     for (const double sigma : {0.0, 0.05, 0.3}) {
       ActionChunk noisy = chunk;
-      for (core::Index i = 0; i < noisy.size(); ++i) noisy(i) = std::clamp(noisy(i) + rng.normal(0.0, sigma), -1.0, 1.0);
+      for (core::Index i = 0; i < noisy.size(); ++i)
+        noisy(i) = std::clamp(noisy(i) + rng.normal(0.0, sigma), -1.0, 1.0);
       const auto ids = tokenizer_->encode(noisy);
       if (!ids) continue;
       const auto a = strict.score(*ids, target, ws);
@@ -191,15 +196,20 @@ TEST_F(RewardDecodeTest, LenientUtf8ReachesTheDecoderWithoutTheFastDecoderHeader
   for (const auto& chunk : *chunks_) {
     const TokenIds ids = *wide.encode(chunk);
     const auto target = strict.make_target(ids, chunk);
-    for (core::TokenId other = 0; other < static_cast<core::TokenId>(wide.vocab_size()) && found < 3; ++other) {
+    for (core::TokenId other = 0;
+         other < static_cast<core::TokenId>(wide.vocab_size()) && found < 3; ++other) {
       TokenIds candidate = ids;
       candidate.back() = other;
-      const auto as_strict = wide.decode_into(candidate, kShape, out, scratch, {.mode = tokenizer::DecodeMode::strict});
-      const auto as_reference = wide.decode_into(candidate, kShape, out, scratch, {.mode = tokenizer::DecodeMode::reference});
-      if (as_strict || as_strict.error().code != core::Errc::invalid_utf8 || !as_reference) continue;
+      const auto as_strict = wide.decode_into(candidate, kShape, out, scratch,
+                                              {.mode = tokenizer::DecodeMode::strict});
+      const auto as_reference = wide.decode_into(candidate, kShape, out, scratch,
+                                                 {.mode = tokenizer::DecodeMode::reference});
+      if (as_strict || as_strict.error().code != core::Errc::invalid_utf8 || !as_reference)
+        continue;
       ++found;
       EXPECT_FALSE(strict.score(candidate, target, ws).valid);
-      EXPECT_TRUE(reference.score(candidate, target, ws).valid) << "strict_utf8 = false did not reach the decoder";
+      EXPECT_TRUE(reference.score(candidate, target, ws).valid)
+          << "strict_utf8 = false did not reach the decoder";
     }
     if (found >= 3) break;
   }
@@ -230,10 +240,12 @@ TEST(RewardDecode, ADecoderWithoutRequestsRefusesRelaxedModes) {
   const testing_support::TinyDecoder decoder;
   ProcessRewardOptions relaxed;
   relaxed.decode = RewardDecode::pad_or_truncate;
-  EXPECT_THROW((ProcessReward<testing_support::TinyDecoder>(decoder, relaxed)), core::InvalidArgument);
+  EXPECT_THROW((ProcessReward<testing_support::TinyDecoder>(decoder, relaxed)),
+               core::InvalidArgument);
   ProcessRewardOptions lenient;
   lenient.strict_utf8 = false;
-  EXPECT_THROW((ProcessReward<testing_support::TinyDecoder>(decoder, lenient)), core::InvalidArgument);
+  EXPECT_THROW((ProcessReward<testing_support::TinyDecoder>(decoder, lenient)),
+               core::InvalidArgument);
   const ProcessReward<testing_support::TinyDecoder> strict(decoder);
   ProcessReward<testing_support::TinyDecoder>::Workspace ws;
   const auto target = strict.decode_target(TokenIds{10, 12, 14, 16}, {2, 2}, ws);
@@ -250,9 +262,10 @@ TEST_F(RewardDecodeTest, FormatStatisticsCountErrorsAndDistances) {
   const TokenIds ids = *tokenizer_->encode(chunk);
   const auto target = relaxed.make_target(ids, chunk);
   std::vector<Reward::Breakdown> scores;
-  scores.push_back(relaxed.score(ids, target, ws));                                         // valid
-  scores.push_back(relaxed.score(TokenIds(ids.begin(), ids.end() - 1), target, ws));        // short
-  scores.push_back(relaxed.score(TokenIds{static_cast<core::TokenId>(9999)}, target, ws));  // foreign
+  scores.push_back(relaxed.score(ids, target, ws));                                   // valid
+  scores.push_back(relaxed.score(TokenIds(ids.begin(), ids.end() - 1), target, ws));  // short
+  scores.push_back(
+      relaxed.score(TokenIds{static_cast<core::TokenId>(9999)}, target, ws));  // foreign
   const auto f = format_statistics(std::span<const Reward::Breakdown>(scores), kShape);
   EXPECT_EQ(f.completions, 3U);
   EXPECT_EQ(f.valid, 1U);
@@ -265,8 +278,9 @@ TEST_F(RewardDecodeTest, FormatStatisticsCountErrorsAndDistances) {
   EXPECT_EQ(f.count_distance[short_by], 1U);
   EXPECT_EQ(f.distance_at_least(1), 1U);
   EXPECT_DOUBLE_EQ(f.mean_distance(), static_cast<double>(short_by) / 2.0);
-  EXPECT_THROW((void)format_statistics(std::span<const Reward::Breakdown>(scores), core::ChunkShape{0, 7}),
-               core::InvalidArgument);
+  EXPECT_THROW(
+      (void)format_statistics(std::span<const Reward::Breakdown>(scores), core::ChunkShape{0, 7}),
+      core::InvalidArgument);
 }
 
 }  // namespace

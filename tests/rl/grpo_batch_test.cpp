@@ -1,10 +1,10 @@
 // grpo_step over a BatchPolicy: the batched calls are used, and they give bit for bit the same
 // step as the per-completion calls of the same policy; a batch policy that breaks the contract
 // (sizes, non-finite log-probs) gets the same errors as a plain one.
-#include "support/tiny_decoder.hpp"
 #include "lrft/rl/concepts/policy.hpp"
 #include "lrft/rl/concepts/reward.hpp"
 #include "lrft/rl/grpo_step.hpp"
+#include "support/tiny_decoder.hpp"
 
 #include <lrft/reward/process_reward.hpp>
 
@@ -35,9 +35,13 @@ class LoopBatchPolicy {
   };
 
   LoopBatchPolicy(std::size_t positions, std::size_t vocab, double learning_rate)
-      : positions_(positions), vocab_(vocab), lr_(learning_rate), logits_(positions * vocab, 0.0),
+      : positions_(positions),
+        vocab_(vocab),
+        lr_(learning_rate),
+        logits_(positions * vocab, 0.0),
         grad_(positions * vocab, 0.0) {
-    for (std::size_t i = 0; i < logits_.size(); ++i) logits_[i] = 0.1 * std::sin(static_cast<double>(i));
+    for (std::size_t i = 0; i < logits_.size(); ++i)
+      logits_[i] = 0.1 * std::sin(static_cast<double>(i));
   }
 
   void sample(const Prompt& prompt, double temperature, core::Rng& rng, Completion& out) const {
@@ -54,7 +58,8 @@ class LoopBatchPolicy {
     }
   }
 
-  void log_probs(const Prompt& prompt, core::TokenSpan ids, double temperature, std::span<double> logp) const {
+  void log_probs(const Prompt& prompt, core::TokenSpan ids, double temperature,
+                 std::span<double> logp) const {
     ++single_calls;
     std::vector<double> p(vocab_);
     for (std::size_t l = 0; l < ids.size(); ++l) {
@@ -69,13 +74,15 @@ class LoopBatchPolicy {
     EXPECT_EQ(rngs.size(), prompts.size() * group);
     EXPECT_EQ(out.size(), prompts.size() * group);
     const long before = single_calls;
-    for (std::size_t i = 0; i < out.size(); ++i) sample(prompts[i / group], temperature, rngs[i], out[i]);
+    for (std::size_t i = 0; i < out.size(); ++i)
+      sample(prompts[i / group], temperature, rngs[i], out[i]);
     single_calls = before;
     if (corrupt_sizes) out.back().logp.push_back(0.0);
   }
 
-  void log_probs_batch(std::span<const Prompt> prompts, std::size_t group, std::span<const TokenIds> ids,
-                       double temperature, std::span<const std::span<double>> logp) const {
+  void log_probs_batch(std::span<const Prompt> prompts, std::size_t group,
+                       std::span<const TokenIds> ids, double temperature,
+                       std::span<const std::span<double>> logp) const {
     ++batch_calls;
     EXPECT_EQ(ids.size(), prompts.size() * group);
     EXPECT_EQ(logp.size(), prompts.size() * group);
@@ -88,13 +95,15 @@ class LoopBatchPolicy {
     if (nan_logp && !logp.back().empty()) logp.back()[0] = std::numeric_limits<double>::quiet_NaN();
   }
 
-  void backward(const Prompt& prompt, core::TokenSpan ids, double temperature, std::span<const double> J_loss_logp) {
+  void backward(const Prompt& prompt, core::TokenSpan ids, double temperature,
+                std::span<const double> J_loss_logp) {
     std::vector<double> p(vocab_);
     for (std::size_t l = 0; l < ids.size(); ++l) {
       probs(prompt, l, temperature, p);
       for (std::size_t v = 0; v < vocab_; ++v) {
         const double indicator = static_cast<std::size_t>(ids[l]) == v ? 1.0 : 0.0;
-        grad_[l * vocab_ + (v + prompt.shift) % vocab_] += J_loss_logp[l] * (indicator - p[v]) / temperature;
+        grad_[l * vocab_ + (v + prompt.shift) % vocab_] +=
+            J_loss_logp[l] * (indicator - p[v]) / temperature;
       }
     }
   }
@@ -116,7 +125,8 @@ class LoopBatchPolicy {
 
  private:
   // p_v = softmax(logits[l][(v + shift) % V] / temperature).
-  void probs(const Prompt& prompt, std::size_t l, double temperature, std::vector<double>& p) const {
+  void probs(const Prompt& prompt, std::size_t l, double temperature,
+             std::vector<double>& p) const {
     double top = -std::numeric_limits<double>::infinity();
     for (std::size_t v = 0; v < vocab_; ++v) top = std::max(top, logit(prompt, l, v));
     double sum = 0;
@@ -142,11 +152,15 @@ class PlainView {
  public:
   using Prompt = LoopBatchPolicy::Prompt;
   explicit PlainView(LoopBatchPolicy inner) : inner_(std::move(inner)) {}
-  void sample(const Prompt& p, double t, core::Rng& rng, Completion& out) const { inner_.sample(p, t, rng, out); }
+  void sample(const Prompt& p, double t, core::Rng& rng, Completion& out) const {
+    inner_.sample(p, t, rng, out);
+  }
   void log_probs(const Prompt& p, core::TokenSpan ids, double t, std::span<double> logp) const {
     inner_.log_probs(p, ids, t, logp);
   }
-  void backward(const Prompt& p, core::TokenSpan ids, double t, std::span<const double> J) { inner_.backward(p, ids, t, J); }
+  void backward(const Prompt& p, core::TokenSpan ids, double t, std::span<const double> J) {
+    inner_.backward(p, ids, t, J);
+  }
   void step() { inner_.step(); }
   [[nodiscard]] PlainView snapshot() const { return PlainView(inner_.snapshot()); }
   [[nodiscard]] const LoopBatchPolicy& inner() const { return inner_; }
@@ -168,7 +182,8 @@ struct BatchFixture {
   std::vector<BatchTestReward::Target> targets;
   BatchFixture() {
     BatchTestReward::Workspace ws;
-    for (const TokenIds& ids : {TokenIds{3, 17, 12, 8}, TokenIds{10, 10, 1, 20}, TokenIds{5, 6, 7, 8}}) {
+    for (const TokenIds& ids :
+         {TokenIds{3, 17, 12, 8}, TokenIds{10, 10, 1, 20}, TokenIds{5, 6, 7, 8}}) {
       targets.push_back(*reward.decode_target(ids, ChunkShape{2, 2}, ws));
     }
   }
@@ -203,8 +218,10 @@ TEST(GrpoBatch, BatchedAndSinglePathsGiveTheSameSteps) {
   options.grpo.kl_coef = 0.05;
   double first_reward = 0, last_reward = 0, length_sum = 0;
   for (int step = 0; step < 12; ++step) {
-    const auto a = grpo_step(batched, batched_ref, fx.reward, std::span(fx.prompts), std::span(fx.targets), rng_a, options);
-    const auto b = grpo_step(single, single_ref, fx.reward, std::span(fx.prompts), std::span(fx.targets), rng_b, options);
+    const auto a = grpo_step(batched, batched_ref, fx.reward, std::span(fx.prompts),
+                             std::span(fx.targets), rng_a, options);
+    const auto b = grpo_step(single, single_ref, fx.reward, std::span(fx.prompts),
+                             std::span(fx.targets), rng_b, options);
     ASSERT_TRUE(a) << a.error().message;
     ASSERT_TRUE(b) << b.error().message;
     expect_same_stats(*a, *b);
@@ -237,7 +254,8 @@ TEST(GrpoBatch, EachCompletionDrawsFromItsOwnStreamOfOneSeedDraw) {
   options.grpo.kl_coef = 0.0;
   core::Rng rng(7);
   core::Rng copy = rng;
-  const auto stats = grpo_step(policy, reference, fx.reward, std::span(fx.prompts), std::span(fx.targets), rng, options);
+  const auto stats = grpo_step(policy, reference, fx.reward, std::span(fx.prompts),
+                               std::span(fx.targets), rng, options);
   ASSERT_TRUE(stats);
   // grpo_step took exactly one draw from rng.
   (void)copy();
@@ -265,7 +283,8 @@ TEST(GrpoBatch, ContractBreachesGetTheSameErrors) {
     const LoopBatchPolicy reference = policy.snapshot();
     policy.corrupt_sizes = true;
     core::Rng rng(1);
-    EXPECT_THROW((void)grpo_step(policy, reference, fx.reward, std::span(fx.prompts), std::span(fx.targets), rng, options),
+    EXPECT_THROW((void)grpo_step(policy, reference, fx.reward, std::span(fx.prompts),
+                                 std::span(fx.targets), rng, options),
                  core::InvalidArgument);
   }
   {
@@ -273,7 +292,8 @@ TEST(GrpoBatch, ContractBreachesGetTheSameErrors) {
     LoopBatchPolicy reference = policy.snapshot();
     reference.nan_logp = true;  // the reference's log-probs (the KL term) hold a NaN
     core::Rng rng(1);
-    const auto stats = grpo_step(policy, reference, fx.reward, std::span(fx.prompts), std::span(fx.targets), rng, options);
+    const auto stats = grpo_step(policy, reference, fx.reward, std::span(fx.prompts),
+                                 std::span(fx.targets), rng, options);
     ASSERT_FALSE(stats);
     EXPECT_EQ(stats.error().code, core::Errc::non_finite);
     EXPECT_EQ(policy.logits(), reference.logits()) << "no step was taken";

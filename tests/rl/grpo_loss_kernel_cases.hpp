@@ -1,5 +1,6 @@
 #pragma once
-// Included by grpo_loss_kernel_test.cpp (the build's own flags) and grpo_loss_kernel_native_test.cpp
+// Included by grpo_loss_kernel_test.cpp (the build's own flags) and
+// grpo_loss_kernel_native_test.cpp
 // (-march=native, so that the widest packet paths the build machine has are tested too).
 //
 // The GRPO loss's vectorized token kernel against a plain scalar transcription of the formulas
@@ -52,9 +53,11 @@ std::vector<double> exp_through(const std::vector<double>& xs) {
   for (std::size_t i = 0; i < xs.size(); i += kLanes) {
     alignas(64) double in[kLanes] = {};
     alignas(64) double res[kLanes] = {};
-    for (int k = 0; k < kLanes && i + static_cast<std::size_t>(k) < xs.size(); ++k) in[k] = xs[i + static_cast<std::size_t>(k)];
+    for (int k = 0; k < kLanes && i + static_cast<std::size_t>(k) < xs.size(); ++k)
+      in[k] = xs[i + static_cast<std::size_t>(k)];
     ei::pstoreu(res, detail::packet_exp(ei::ploadu<Packet>(in)));
-    for (int k = 0; k < kLanes && i + static_cast<std::size_t>(k) < xs.size(); ++k) out[i + static_cast<std::size_t>(k)] = res[k];
+    for (int k = 0; k < kLanes && i + static_cast<std::size_t>(k) < xs.size(); ++k)
+      out[i + static_cast<std::size_t>(k)] = res[k];
   }
   return out;
 }
@@ -62,8 +65,22 @@ std::vector<double> exp_through(const std::vector<double>& xs) {
 template <typename Packet>
 void expect_exp_within_one_ulp(const char* name) {
   core::Rng rng(11);
-  std::vector<double> xs = {0.0, -0.0, 1.0, -1.0, 0.5 * std::log(2.0), -0.5 * std::log(2.0), 1e-300, -1e-300,
-                            std::log(2.0) * 1023.5, 709.78, -708.39, -708.4, -720.0, -740.0, -745.0, -745.13};
+  std::vector<double> xs = {0.0,
+                            -0.0,
+                            1.0,
+                            -1.0,
+                            0.5 * std::log(2.0),
+                            -0.5 * std::log(2.0),
+                            1e-300,
+                            -1e-300,
+                            std::log(2.0) * 1023.5,
+                            709.78,
+                            -708.39,
+                            -708.4,
+                            -720.0,
+                            -740.0,
+                            -745.0,
+                            -745.13};
   for (int i = 0; i < 20000; ++i) xs.push_back(rng.uniform(-1.0, 1.0));
   for (int i = 0; i < 20000; ++i) xs.push_back(rng.uniform(-40.0, 40.0));
   for (int i = 0; i < 20000; ++i) xs.push_back(rng.uniform(-745.0, 709.7));
@@ -73,12 +90,14 @@ void expect_exp_within_one_ulp(const char* name) {
   for (std::size_t i = 0; i < xs.size(); ++i) {
     const std::int64_t d = ulp_distance(got[i], std::exp(xs[i]));
     worst = std::max(worst, d);
-    ASSERT_LE(d, 1) << name << ": exp(" << xs[i] << ") = " << got[i] << ", std::exp " << std::exp(xs[i]);
+    ASSERT_LE(d, 1) << name << ": exp(" << xs[i] << ") = " << got[i] << ", std::exp "
+                    << std::exp(xs[i]);
   }
   // Overflow, underflow and specials exactly.
   const double inf = std::numeric_limits<double>::infinity();
-  const std::vector<double> special = {709.79, 710.0, 1e300, inf, -745.2, -800.0, -1e300, -inf,
-                                       std::numeric_limits<double>::quiet_NaN()};
+  const std::vector<double> special = {709.79, 710.0,  1e300,
+                                       inf,    -745.2, -800.0,
+                                       -1e300, -inf,   std::numeric_limits<double>::quiet_NaN()};
   const std::vector<double> s = exp_through<Packet>(special);
   for (std::size_t i = 0; i < 4; ++i) EXPECT_EQ(s[i], inf) << name << " exp(" << special[i] << ")";
   for (std::size_t i = 4; i < 8; ++i) {
@@ -132,10 +151,18 @@ Expected transcription(const Batch<Scalar>& b, const GrpoOptions& o) {
     const double len = static_cast<double>(b.mask.row(i).sum());
     double w = 0;
     switch (o.loss_type) {
-      case LossType::grpo: w = 1.0 / (static_cast<double>(n) * std::max(1.0, len)); break;
-      case LossType::bnpo: w = 1.0 / std::max(1.0, total); break;
-      case LossType::dr_grpo: w = 1.0 / (static_cast<double>(n) * static_cast<double>(o.max_len.value_or(t))); break;
-      case LossType::dapo: w = 1.0 / std::max(1.0, total); break;
+      case LossType::grpo:
+        w = 1.0 / (static_cast<double>(n) * std::max(1.0, len));
+        break;
+      case LossType::bnpo:
+        w = 1.0 / std::max(1.0, total);
+        break;
+      case LossType::dr_grpo:
+        w = 1.0 / (static_cast<double>(n) * static_cast<double>(o.max_len.value_or(t)));
+        break;
+      case LossType::dapo:
+        w = 1.0 / std::max(1.0, total);
+        break;
     }
     const double a = static_cast<double>(b.adv[static_cast<std::size_t>(i)]);
     for (Index k = 0; k < t; ++k) {
@@ -148,7 +175,8 @@ Expected transcription(const Batch<Scalar>& b, const GrpoOptions& o) {
       const double clip = std::clamp(ratio, lo, hi);
       double pg = -std::min(ratio * a, clip * a);
       // Rows with A = 0 have no surrogate, so nothing of theirs counts as clipped.
-      bool stopped = (a > 0 && ratio > hi) || (a < 0 && ratio < lo) || (a != 0 && std::abs(x) > bound);
+      bool stopped =
+          (a > 0 && ratio > hi) || (a < 0 && ratio < lo) || (a != 0 && std::abs(x) > bound);
       if (o.clip_ratio_c && a < 0 && pg > -a * *o.clip_ratio_c) {  // verl's dual clip
         pg = -a * *o.clip_ratio_c;
         stopped = true;
@@ -157,9 +185,18 @@ Expected transcription(const Batch<Scalar>& b, const GrpoOptions& o) {
       const double diff = ref - lp;
       double kl = 0, dkl = 0;
       switch (o.kl) {
-        case KlEstimator::k1: kl = -diff; dkl = 1; break;
-        case KlEstimator::k2: kl = 0.5 * diff * diff; dkl = -diff; break;
-        case KlEstimator::k3: kl = std::exp(diff) - diff - 1; dkl = 1 - std::exp(diff); break;
+        case KlEstimator::k1:
+          kl = -diff;
+          dkl = 1;
+          break;
+        case KlEstimator::k2:
+          kl = 0.5 * diff * diff;
+          dkl = -diff;
+          break;
+        case KlEstimator::k3:
+          kl = std::exp(diff) - diff - 1;
+          dkl = 1 - std::exp(diff);
+          break;
         case KlEstimator::low_var_kl: {
           const double c = std::clamp(diff, -20.0, 20.0);
           const double raw = std::exp(c) - c - 1;
@@ -167,7 +204,10 @@ Expected transcription(const Batch<Scalar>& b, const GrpoOptions& o) {
           dkl = (std::abs(diff) <= 20 && std::abs(raw) <= 10) ? 1 - std::exp(c) : 0.0;
           break;
         }
-        case KlEstimator::abs: kl = std::abs(diff); dkl = diff < 0 ? 1.0 : diff > 0 ? -1.0 : 0.0; break;
+        case KlEstimator::abs:
+          kl = std::abs(diff);
+          dkl = diff < 0 ? 1.0 : diff > 0 ? -1.0 : 0.0;
+          break;
       }
       e.policy += w * pg;
       e.loss += w * (pg + o.kl_coef * kl);
@@ -189,10 +229,13 @@ template <typename Scalar>
 Batch<Scalar> random_batch(std::uint64_t seed, Index n, Index t, Masks masks) {
   core::Rng rng(seed);
   const auto nan = std::numeric_limits<Scalar>::quiet_NaN();
-  Batch<Scalar> b{M<Scalar>::Constant(n, t, nan), M<Scalar>::Constant(n, t, nan), M<Scalar>::Constant(n, t, nan),
-                  M<Scalar>::Zero(n, t), std::vector<Scalar>(static_cast<std::size_t>(n))};
+  Batch<Scalar> b{M<Scalar>::Constant(n, t, nan), M<Scalar>::Constant(n, t, nan),
+                  M<Scalar>::Constant(n, t, nan), M<Scalar>::Zero(n, t),
+                  std::vector<Scalar>(static_cast<std::size_t>(n))};
   for (Index i = 0; i < n; ++i) {
-    const Index len = i == 0 ? 0 : i == 1 ? t : static_cast<Index>(rng.below(static_cast<std::uint64_t>(t + 1)));
+    const Index len = i == 0   ? 0
+                      : i == 1 ? t
+                               : static_cast<Index>(rng.below(static_cast<std::uint64_t>(t + 1)));
     const bool holes = masks == Masks::holes || (masks == Masks::mixed && i % 3 == 2);
     for (Index k = 0; k < t; ++k) {
       const bool on = holes ? rng.uniform(0.0, 1.0) < 0.6 : k < len;
@@ -200,7 +243,8 @@ Batch<Scalar> random_batch(std::uint64_t seed, Index n, Index t, Masks masks) {
       b.mask(i, k) = Scalar(1);
       const double old = -rng.uniform(0.05, 3.0);
       b.old(i, k) = static_cast<Scalar>(old);
-      b.lp(i, k) = static_cast<Scalar>(old + rng.normal(0.0, 0.3));  // ratios on both sides of the clip
+      b.lp(i, k) =
+          static_cast<Scalar>(old + rng.normal(0.0, 0.3));  // ratios on both sides of the clip
       b.ref(i, k) = static_cast<Scalar>(old + rng.normal(0.0, 0.4));
     }
     b.adv[static_cast<std::size_t>(i)] = i % 5 == 4 ? Scalar(0) : static_cast<Scalar>(rng.normal());
@@ -209,16 +253,22 @@ Batch<Scalar> random_batch(std::uint64_t seed, Index n, Index t, Masks masks) {
 }
 
 template <typename Scalar>
-void expect_matches_transcription(const Batch<Scalar>& b, const GrpoOptions& o, double tol, const std::string& what) {
+void expect_matches_transcription(const Batch<Scalar>& b, const GrpoOptions& o, double tol,
+                                  const std::string& what) {
   const Expected e = transcription(b, o);
-  M<Scalar> g = M<Scalar>::Constant(b.lp.rows(), b.lp.cols(), Scalar(7));  // every entry must be written
+  M<Scalar> g =
+      M<Scalar>::Constant(b.lp.rows(), b.lp.cols(), Scalar(7));  // every entry must be written
   const auto r = grpo_loss(GrpoBatch<Scalar>{b.lp, b.old, b.ref, b.mask, b.adv}, o, g);
   ASSERT_TRUE(r) << what << ": " << r.error().message;
-  const auto near = [&](double got, double want) { return std::abs(got - want) <= tol * (1.0 + std::abs(want)); };
+  const auto near = [&](double got, double want) {
+    return std::abs(got - want) <= tol * (1.0 + std::abs(want));
+  };
   EXPECT_TRUE(near(r->loss, e.loss)) << what << " loss " << r->loss << " vs " << e.loss;
-  EXPECT_TRUE(near(r->policy_loss, e.policy)) << what << " policy " << r->policy_loss << " vs " << e.policy;
+  EXPECT_TRUE(near(r->policy_loss, e.policy))
+      << what << " policy " << r->policy_loss << " vs " << e.policy;
   EXPECT_TRUE(near(r->kl, e.kl)) << what << " kl " << r->kl << " vs " << e.kl;
-  EXPECT_TRUE(near(r->clip_fraction, e.clip_fraction)) << what << " clip " << r->clip_fraction << " vs " << e.clip_fraction;
+  EXPECT_TRUE(near(r->clip_fraction, e.clip_fraction))
+      << what << " clip " << r->clip_fraction << " vs " << e.clip_fraction;
   EXPECT_EQ(r->tokens, e.tokens) << what;
   EXPECT_GT(e.clip_fraction, 0.0) << what;  // both sides of the clip are exercised
   double scale = 0;
@@ -250,13 +300,16 @@ TEST_P(GrpoLossKernel, MatchesTheScalarTranscription) {
   o.kl_coef = 0.05;
   o.clip_low = 0.2;
   o.clip_high = 0.28;
-  const std::string what = std::string(to_string(loss_type)) + "/" + std::string(to_string(kl)) + "/T" +
-                           std::to_string(t) + "/masks" + std::to_string(static_cast<int>(masks));
+  const std::string what = std::string(to_string(loss_type)) + "/" + std::string(to_string(kl)) +
+                           "/T" + std::to_string(t) + "/masks" +
+                           std::to_string(static_cast<int>(masks));
   for (std::uint64_t seed = 1; seed <= 2; ++seed) {
-    expect_matches_transcription(random_batch<double>(seed * 31 + static_cast<std::uint64_t>(t), 37, t, masks), o,
-                                 1e-13, what + " double");
-    expect_matches_transcription(random_batch<float>(seed * 37 + static_cast<std::uint64_t>(t), 37, t, masks), o,
-                                 2e-5, what + " float");
+    expect_matches_transcription(
+        random_batch<double>(seed * 31 + static_cast<std::uint64_t>(t), 37, t, masks), o, 1e-13,
+        what + " double");
+    expect_matches_transcription(
+        random_batch<float>(seed * 37 + static_cast<std::uint64_t>(t), 37, t, masks), o, 2e-5,
+        what + " float");
   }
 }
 
@@ -271,12 +324,14 @@ TEST_P(GrpoLossKernel, DualClipAndLogRatioClampMatchTheScalarTranscription) {
   o.clip_high = 0.28;
   o.clip_ratio_c = 1.2;
   o.log_ratio_clamp = 0.35;
-  const std::string what = std::string(to_string(loss_type)) + "/" + std::string(to_string(kl)) + "/T" +
-                           std::to_string(t) + "/masks" + std::to_string(static_cast<int>(masks)) + "/dual";
+  const std::string what = std::string(to_string(loss_type)) + "/" + std::string(to_string(kl)) +
+                           "/T" + std::to_string(t) + "/masks" +
+                           std::to_string(static_cast<int>(masks)) + "/dual";
   const auto b = random_batch<double>(91 + static_cast<std::uint64_t>(t), 37, t, masks);
   expect_matches_transcription(b, o, 1e-13, what + " double");
-  expect_matches_transcription(random_batch<float>(97 + static_cast<std::uint64_t>(t), 37, t, masks), o, 2e-5,
-                               what + " float");
+  expect_matches_transcription(
+      random_batch<float>(97 + static_cast<std::uint64_t>(t), 37, t, masks), o, 2e-5,
+      what + " float");
   int capped = 0, clamped = 0;
   for (Index i = 0; i < b.lp.rows(); ++i) {
     for (Index k = 0; k < t; ++k) {
@@ -294,9 +349,10 @@ TEST_P(GrpoLossKernel, DualClipAndLogRatioClampMatchTheScalarTranscription) {
 
 INSTANTIATE_TEST_SUITE_P(
     EveryOption, GrpoLossKernel,
-    ::testing::Combine(::testing::Values(LossType::grpo, LossType::bnpo, LossType::dr_grpo, LossType::dapo),
-                       ::testing::Values(KlEstimator::k1, KlEstimator::k2, KlEstimator::k3, KlEstimator::low_var_kl,
-                                         KlEstimator::abs),
+    ::testing::Combine(::testing::Values(LossType::grpo, LossType::bnpo, LossType::dr_grpo,
+                                         LossType::dapo),
+                       ::testing::Values(KlEstimator::k1, KlEstimator::k2, KlEstimator::k3,
+                                         KlEstimator::low_var_kl, KlEstimator::abs),
                        ::testing::Values(Index{64}, Index{37}, Index{5}),
                        ::testing::Values(Masks::prefix, Masks::holes, Masks::mixed)));
 
@@ -319,7 +375,8 @@ TEST(GrpoLossKernel, WithoutReferenceAndWithZeroCoefficient) {
 TEST(GrpoLossKernel, LongFloatRowsTakeTheGeneralKernel) {
   GrpoOptions o;
   o.kl_coef = 0.05;
-  expect_matches_transcription(random_batch<float>(5, 4, 4100, Masks::mixed), o, 2e-5, "T 4100 float");
+  expect_matches_transcription(random_batch<float>(5, 4, 4100, Masks::mixed), o, 2e-5,
+                               "T 4100 float");
 }
 
 // Masks with the count of a prefix but not its shape (ones after a zero) are not taken as one.
@@ -328,8 +385,9 @@ TEST(GrpoLossKernel, RowsThatOnlyLookLikePrefixes) {
   for (Index i = 0; i < 6; ++i) {
     b.mask.row(i).setZero();
     for (Index k = 0; k < 4 + i; ++k) b.mask(i, k) = 1.0;
-    b.mask(i, 2) = 0.0;   // a hole ...
-    b.mask(i, 8 + i) = 1.0;  // ... and a one after the padding starts: same count as a prefix of 4 + i
+    b.mask(i, 2) = 0.0;  // a hole ...
+    b.mask(i, 8 + i) =
+        1.0;  // ... and a one after the padding starts: same count as a prefix of 4 + i
     for (Index k = 0; k < 16; ++k) {
       if (b.mask(i, k) == 1.0 && std::isnan(b.lp(i, k))) {
         b.old(i, k) = -1.0;
@@ -345,13 +403,15 @@ TEST(GrpoLossKernel, RowsThatOnlyLookLikePrefixes) {
 
 // ---------------------------------------------------------------- non-finite inputs
 
-using BadCase = std::tuple<KlEstimator, int, int>;  // estimator, array (0 logp, 1 old, 2 ref), value
+using BadCase =
+    std::tuple<KlEstimator, int, int>;  // estimator, array (0 logp, 1 old, 2 ref), value
 
 class GrpoLossNonFinite : public ::testing::TestWithParam<BadCase> {};
 
 TEST_P(GrpoLossNonFinite, IsNamedWhereverItIs) {
   const auto [kl, array, value] = GetParam();
-  const double values[] = {std::numeric_limits<double>::quiet_NaN(), std::numeric_limits<double>::infinity(),
+  const double values[] = {std::numeric_limits<double>::quiet_NaN(),
+                           std::numeric_limits<double>::infinity(),
                            -std::numeric_limits<double>::infinity()};
   const char* names[] = {"logp", "old_logp", "ref_logp"};
   for (const LossType loss_type : {LossType::grpo, LossType::bnpo}) {
@@ -385,10 +445,11 @@ TEST_P(GrpoLossNonFinite, IsNamedWhereverItIs) {
   }
 }
 
-INSTANTIATE_TEST_SUITE_P(EveryEstimator, GrpoLossNonFinite,
-                         ::testing::Combine(::testing::Values(KlEstimator::k1, KlEstimator::k2, KlEstimator::k3,
-                                                              KlEstimator::low_var_kl, KlEstimator::abs),
-                                            ::testing::Range(0, 3), ::testing::Range(0, 3)));
+INSTANTIATE_TEST_SUITE_P(
+    EveryEstimator, GrpoLossNonFinite,
+    ::testing::Combine(::testing::Values(KlEstimator::k1, KlEstimator::k2, KlEstimator::k3,
+                                         KlEstimator::low_var_kl, KlEstimator::abs),
+                       ::testing::Range(0, 3), ::testing::Range(0, 3)));
 
 }  // namespace
 }  // namespace lrft::rl::grpo_loss_kernel_test

@@ -30,10 +30,13 @@ struct Batch {
 
 Batch prefix_batch(std::uint64_t seed, Index n, Index t) {
   core::Rng rng(seed);
-  Batch b{Matrix(n, t), Matrix(n, t), Matrix(n, t), Matrix::Zero(n, t), std::vector<double>(static_cast<std::size_t>(n))};
+  Batch b{Matrix(n, t), Matrix(n, t), Matrix(n, t), Matrix::Zero(n, t),
+          std::vector<double>(static_cast<std::size_t>(n))};
   for (Index i = 0; i < n; ++i) {
     // Lengths 0, T, and everything between (packet boundaries and not).
-    const Index len = i == 0 ? 0 : i == 1 ? t : static_cast<Index>(rng.below(static_cast<std::uint64_t>(t + 1)));
+    const Index len = i == 0   ? 0
+                      : i == 1 ? t
+                               : static_cast<Index>(rng.below(static_cast<std::uint64_t>(t + 1)));
     for (Index k = 0; k < t; ++k) {
       b.old(i, k) = -rng.uniform(0.05, 3.0);
       b.lp(i, k) = b.old(i, k) + rng.normal(0.0, 0.3);  // ratios on both sides of the clip
@@ -50,8 +53,8 @@ Batch padded_in_front(const Batch& b) {
   const Index n = b.lp.rows();
   const Index t = b.lp.cols();
   const double nan = std::numeric_limits<double>::quiet_NaN();
-  Batch p{Matrix::Constant(n, t + kPad, nan), Matrix::Constant(n, t + kPad, nan), Matrix::Constant(n, t + kPad, nan),
-          Matrix::Zero(n, t + kPad), b.adv};
+  Batch p{Matrix::Constant(n, t + kPad, nan), Matrix::Constant(n, t + kPad, nan),
+          Matrix::Constant(n, t + kPad, nan), Matrix::Zero(n, t + kPad), b.adv};
   p.lp.rightCols(t) = b.lp;
   p.old.rightCols(t) = b.old;
   p.ref.rightCols(t) = b.ref;
@@ -85,7 +88,8 @@ TEST_P(GrpoMaskPaths, PrefixMasksGiveTheGeneralKernelsBits) {
   EXPECT_GT(ra->clip_fraction, 0.0);
   for (Index i = 0; i < a.lp.rows(); ++i) {
     for (Index k = 0; k < kPad; ++k) EXPECT_EQ(gb(i, k), 0.0);
-    for (Index k = 0; k < t; ++k) ASSERT_EQ(ga(i, k), gb(i, kPad + k)) << "row " << i << " token " << k;
+    for (Index k = 0; k < t; ++k)
+      ASSERT_EQ(ga(i, k), gb(i, kPad + k)) << "row " << i << " token " << k;
   }
   // The loss without the gradient is the same loss.
   const auto la = grpo_loss(GrpoBatch<double>{a.lp, a.old, a.ref, a.mask, a.adv}, o);
@@ -95,9 +99,10 @@ TEST_P(GrpoMaskPaths, PrefixMasksGiveTheGeneralKernelsBits) {
 
 INSTANTIATE_TEST_SUITE_P(
     LossTypesAndEstimators, GrpoMaskPaths,
-    ::testing::Combine(::testing::Values(LossType::grpo, LossType::bnpo, LossType::dr_grpo, LossType::dapo),
-                       ::testing::Values(KlEstimator::k1, KlEstimator::k2, KlEstimator::k3, KlEstimator::low_var_kl,
-                                         KlEstimator::abs),
+    ::testing::Combine(::testing::Values(LossType::grpo, LossType::bnpo, LossType::dr_grpo,
+                                         LossType::dapo),
+                       ::testing::Values(KlEstimator::k1, KlEstimator::k2, KlEstimator::k3,
+                                         KlEstimator::low_var_kl, KlEstimator::abs),
                        ::testing::Values(Index{64}, Index{37})));
 
 TEST(GrpoMaskPaths, ABadMaskIsReportedBeforeAnEarlierRowsFailure) {

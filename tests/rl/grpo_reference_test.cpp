@@ -99,50 +99,56 @@ TEST(GrpoReference, EveryOptionCombinationMatchesNumpyTranscriptionOfTrl) {
   std::vector<Case> mine;
   for (const auto std_kind : {StdKind::sample, StdKind::population}) {
     for (const auto scale : {AdvantageScale::group, AdvantageScale::batch, AdvantageScale::none}) {
-      for (const auto kl : {KlEstimator::k1, KlEstimator::k2, KlEstimator::k3, KlEstimator::low_var_kl,
-                            KlEstimator::abs}) {
-        for (const auto loss : {LossType::grpo, LossType::bnpo, LossType::dr_grpo, LossType::dapo}) {
-          for (const auto imp : {ImportanceLevel::token, ImportanceLevel::sequence_sum, ImportanceLevel::sequence_mean}) {
-           for (const bool verl_bounds : {false, true}) {
-            Case c{GrpoOptions{}, Matrix(n, t), Matrix(n, t), Matrix(n, t), Matrix::Zero(n, t), std::vector<double>(n)};
-            c.options.std = std_kind;
-            c.options.scale = scale;
-            c.options.kl = kl;
-            c.options.loss_type = loss;
-            c.options.importance = imp;
-            c.options.kl_coef = 0.05;
-            c.options.clip_high = 0.28;
-            c.options.adv_eps = 1e-6;
-            c.options.max_len = 9;
-            if (verl_bounds) {  // tight enough to matter for some tokens
-              c.options.clip_ratio_c = 1.25;
-              c.options.log_ratio_clamp = imp == ImportanceLevel::token ? 0.4 : 0.12;
-            }
-            for (Index i = 0; i < n; ++i) {
-              const Index len = 1 + static_cast<Index>(rng.below(t));
-              for (Index k = 0; k < t; ++k) {
-                c.old(i, k) = -rng.uniform(0.05, 3.0);
-                c.lp(i, k) = c.old(i, k) + rng.normal(0.0, imp == ImportanceLevel::token ? 0.3 : 0.08);
-                c.ref(i, k) = c.old(i, k) + rng.normal(0.0, kl == KlEstimator::low_var_kl ? 8.0 : 0.5);
-                c.mask(i, k) = k < len ? 1.0 : 0.0;
+      for (const auto kl : {KlEstimator::k1, KlEstimator::k2, KlEstimator::k3,
+                            KlEstimator::low_var_kl, KlEstimator::abs}) {
+        for (const auto loss :
+             {LossType::grpo, LossType::bnpo, LossType::dr_grpo, LossType::dapo}) {
+          for (const auto imp : {ImportanceLevel::token, ImportanceLevel::sequence_sum,
+                                 ImportanceLevel::sequence_mean}) {
+            for (const bool verl_bounds : {false, true}) {
+              Case c{GrpoOptions{}, Matrix(n, t),       Matrix(n, t),
+                     Matrix(n, t),  Matrix::Zero(n, t), std::vector<double>(n)};
+              c.options.std = std_kind;
+              c.options.scale = scale;
+              c.options.kl = kl;
+              c.options.loss_type = loss;
+              c.options.importance = imp;
+              c.options.kl_coef = 0.05;
+              c.options.clip_high = 0.28;
+              c.options.adv_eps = 1e-6;
+              c.options.max_len = 9;
+              if (verl_bounds) {  // tight enough to matter for some tokens
+                c.options.clip_ratio_c = 1.25;
+                c.options.log_ratio_clamp = imp == ImportanceLevel::token ? 0.4 : 0.12;
               }
-              c.rewards[static_cast<std::size_t>(i)] = rng.uniform(0.0, 1.1);
+              for (Index i = 0; i < n; ++i) {
+                const Index len = 1 + static_cast<Index>(rng.below(t));
+                for (Index k = 0; k < t; ++k) {
+                  c.old(i, k) = -rng.uniform(0.05, 3.0);
+                  c.lp(i, k) =
+                      c.old(i, k) + rng.normal(0.0, imp == ImportanceLevel::token ? 0.3 : 0.08);
+                  c.ref(i, k) =
+                      c.old(i, k) + rng.normal(0.0, kl == KlEstimator::low_var_kl ? 8.0 : 0.5);
+                  c.mask(i, k) = k < len ? 1.0 : 0.0;
+                }
+                c.rewards[static_cast<std::size_t>(i)] = rng.uniform(0.0, 1.1);
+              }
+              auto rows = [](const Matrix& m) {
+                nlohmann::json j = nlohmann::json::array();
+                for (Index i = 0; i < m.rows(); ++i)
+                  j.push_back(std::vector<double>(m.row(i).begin(), m.row(i).end()));
+                return j;
+              };
+              nlohmann::json options = to_json(c.options);
+              cases.push_back({{"options", options},
+                               {"rewards", c.rewards},
+                               {"group_size", g},
+                               {"logp", rows(c.lp)},
+                               {"old_logp", rows(c.old)},
+                               {"ref_logp", rows(c.ref)},
+                               {"mask", rows(c.mask)}});
+              mine.push_back(std::move(c));
             }
-            auto rows = [](const Matrix& m) {
-              nlohmann::json j = nlohmann::json::array();
-              for (Index i = 0; i < m.rows(); ++i) j.push_back(std::vector<double>(m.row(i).begin(), m.row(i).end()));
-              return j;
-            };
-            nlohmann::json options = to_json(c.options);
-            cases.push_back({{"options", options},
-                             {"rewards", c.rewards},
-                             {"group_size", g},
-                             {"logp", rows(c.lp)},
-                             {"old_logp", rows(c.old)},
-                             {"ref_logp", rows(c.ref)},
-                             {"mask", rows(c.mask)}});
-            mine.push_back(std::move(c));
-           }
           }
         }
       }
@@ -157,7 +163,8 @@ TEST(GrpoReference, EveryOptionCombinationMatchesNumpyTranscriptionOfTrl) {
     std::vector<double> adv(static_cast<std::size_t>(n));
     ASSERT_TRUE(group_advantages<double>(c.rewards, g, adv, c.options));
     for (std::size_t i = 0; i < adv.size(); ++i) {
-      EXPECT_NEAR(adv[i], expected[k]["advantages"][i].get<double>(), 1e-9) << cases[k]["options"].dump();
+      EXPECT_NEAR(adv[i], expected[k]["advantages"][i].get<double>(), 1e-9)
+          << cases[k]["options"].dump();
     }
     const auto r = grpo_loss(GrpoBatch<double>{c.lp, c.old, c.ref, c.mask, adv}, c.options);
     ASSERT_TRUE(r);

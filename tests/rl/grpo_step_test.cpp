@@ -1,7 +1,7 @@
-#include "support/tiny_decoder.hpp"
+#include "lrft/rl/grpo_step.hpp"
 #include "lrft/rl/concepts/policy.hpp"
 #include "lrft/rl/concepts/reward.hpp"
-#include "lrft/rl/grpo_step.hpp"
+#include "support/tiny_decoder.hpp"
 
 #include <lrft/reward/process_reward.hpp>
 
@@ -28,7 +28,10 @@ class TablePolicy {
   struct Prompt {};
 
   TablePolicy(std::size_t positions, std::size_t vocab, double learning_rate)
-      : positions_(positions), vocab_(vocab), lr_(learning_rate), logits_(positions * vocab, 0.0),
+      : positions_(positions),
+        vocab_(vocab),
+        lr_(learning_rate),
+        logits_(positions * vocab, 0.0),
         grad_(positions * vocab, 0.0) {}
 
   void sample(const Prompt&, double temperature, core::Rng& rng, Completion& out) const {
@@ -43,7 +46,8 @@ class TablePolicy {
     }
   }
 
-  void log_probs(const Prompt&, core::TokenSpan ids, double temperature, std::span<double> logp) const {
+  void log_probs(const Prompt&, core::TokenSpan ids, double temperature,
+                 std::span<double> logp) const {
     std::vector<double> p(vocab_);
     for (std::size_t l = 0; l < ids.size(); ++l) {
       probs(l, temperature, p);
@@ -52,7 +56,8 @@ class TablePolicy {
   }
 
   // d logp(a) / d logit_v = ([v == a] - p_v) / temperature.
-  void backward(const Prompt&, core::TokenSpan ids, double temperature, std::span<const double> J_loss_logp) {
+  void backward(const Prompt&, core::TokenSpan ids, double temperature,
+                std::span<const double> J_loss_logp) {
     std::vector<double> p(vocab_);
     for (std::size_t l = 0; l < ids.size(); ++l) {
       probs(l, temperature, p);
@@ -123,14 +128,17 @@ TEST(GrpoStep, RewardRisesOnATablePolicy) {
   // steps a neighbouring token, nearly as good for CTAR, still led at one position for 2 of 40
   // seeds).
   for (int step = 0; step < 160; ++step) {
-    const auto stats = grpo_step(policy, reference, reward, std::span(prompts), std::span(targets), rng, options);
+    const auto stats =
+        grpo_step(policy, reference, reward, std::span(prompts), std::span(targets), rng, options);
     ASSERT_TRUE(stats) << stats.error().message;
     EXPECT_EQ(stats->valid_rate, 1.0);  // six ids in range always decode
     ASSERT_EQ(stats->terms.size(), 3U);
     EXPECT_EQ(stats->terms[0].first, "fcr");
     EXPECT_DOUBLE_EQ(stats->terms[0].second, 1.0);
-    EXPECT_NEAR(stats->mean_reward,
-                0.7 * stats->terms[1].second + 0.3 * stats->terms[2].second + 0.1 * stats->terms[0].second, 1e-12);
+    EXPECT_NEAR(
+        stats->mean_reward,
+        0.7 * stats->terms[1].second + 0.3 * stats->terms[2].second + 0.1 * stats->terms[0].second,
+        1e-12);
     EXPECT_GE(stats->kl, 0.0);  // k3 is non-negative
     means.push_back(stats->mean_reward);
   }
@@ -138,7 +146,8 @@ TEST(GrpoStep, RewardRisesOnATablePolicy) {
   const double first = std::accumulate(means.begin(), means.begin() + 10, 0.0) / 10.0;
   const double last = std::accumulate(means.end() - 10, means.end(), 0.0) / 10.0;
   EXPECT_GT(last, first + 0.3) << "first 10 steps " << first << ", last 10 " << last;
-  RecordProperty("mean_reward_first_10_steps", std::to_string(first));  // the figures docs/grpo.md quotes
+  RecordProperty("mean_reward_first_10_steps",
+                 std::to_string(first));  // the figures docs/grpo.md quotes
   RecordProperty("mean_reward_last_10_steps", std::to_string(last));
   // The policy now prefers the target's token at every position.
   for (std::size_t l = 0; l < 6; ++l) {
@@ -166,7 +175,8 @@ TEST(GrpoStep, FirstIterationHasUnitRatios) {
   core::Rng rng(5);
   GrpoStepOptions options;
   options.grpo.kl_coef = 0.0;
-  const auto stats = grpo_step(policy, reference, reward, std::span(prompts), std::span(targets), rng, options);
+  const auto stats =
+      grpo_step(policy, reference, reward, std::span(prompts), std::span(targets), rng, options);
   ASSERT_TRUE(stats);
   // ratio 1 everywhere: no clipping, and the loss of -A summed per group is 0 for grpo.
   EXPECT_EQ(stats->clip_fraction, 0.0);
@@ -187,17 +197,20 @@ TEST(GrpoStep, BadInput) {
   const std::vector<TinyReward::Target> one = {*target}, no_targets;
   EXPECT_THROW((void)grpo_step(policy, reference, reward, std::span(prompts), std::span(one), rng),
                core::InvalidArgument);
-  EXPECT_THROW((void)grpo_step(policy, reference, reward, std::span(none), std::span(no_targets), rng),
-               core::InvalidArgument);
+  EXPECT_THROW(
+      (void)grpo_step(policy, reference, reward, std::span(none), std::span(no_targets), rng),
+      core::InvalidArgument);
   GrpoStepOptions bad;
   bad.group_size = 0;
   const std::vector<TablePolicy::Prompt> one_prompt(1);
-  EXPECT_THROW((void)grpo_step(policy, reference, reward, std::span(one_prompt), std::span(one), rng, bad),
-               core::InvalidArgument);
+  EXPECT_THROW(
+      (void)grpo_step(policy, reference, reward, std::span(one_prompt), std::span(one), rng, bad),
+      core::InvalidArgument);
   bad = {};
   bad.temperature = 0.0;
-  EXPECT_THROW((void)grpo_step(policy, reference, reward, std::span(one_prompt), std::span(one), rng, bad),
-               core::InvalidArgument);
+  EXPECT_THROW(
+      (void)grpo_step(policy, reference, reward, std::span(one_prompt), std::span(one), rng, bad),
+      core::InvalidArgument);
   EXPECT_EQ(policy.steps(), 0);
 }
 
@@ -213,7 +226,8 @@ struct TableReward {
   static constexpr std::array<std::string_view, 0> term_names() { return {}; }
   std::vector<double> scores;
   std::vector<bool> valid;
-  void score_group(const Target&, std::span<const TokenIds> completions, std::span<Breakdown> out) const {
+  void score_group(const Target&, std::span<const TokenIds> completions,
+                   std::span<Breakdown> out) const {
     for (std::size_t i = 0; i < completions.size(); ++i) {
       const auto k = static_cast<std::size_t>(completions[i].at(0));
       out[i] = {scores.at(k), valid.at(k)};
@@ -223,14 +237,15 @@ struct TableReward {
 static_assert(Reward<TableReward>);
 
 // The statistics recomputed from the scores grpo_step hands back: groups of G, ANOVA by validity.
-void expect_step_statistics(const GrpoStepStats& stats, const std::vector<TableReward::Breakdown>& scores,
-                            std::size_t group) {
+void expect_step_statistics(const GrpoStepStats& stats,
+                            const std::vector<TableReward::Breakdown>& scores, std::size_t group) {
   ASSERT_EQ(scores.size() % group, 0U);
   double constant = 0, within = 0, between = 0;
   const std::size_t groups = scores.size() / group;
   for (std::size_t b = 0; b < groups; ++b) {
     double mean = 0;
-    for (std::size_t k = 0; k < group; ++k) mean += scores[b * group + k].total / static_cast<double>(group);
+    for (std::size_t k = 0; k < group; ++k)
+      mean += scores[b * group + k].total / static_cast<double>(group);
     bool all_equal = true;
     for (int side = 0; side < 2; ++side) {
       double sum = 0, count = 0;
@@ -265,7 +280,8 @@ TEST(GrpoStep, StatisticsSayWhetherValidityCarriesTheSignal) {
 
   // Reward = validity: validity explains all of the variance.
   const TableReward binary{{0.0, 1.0, 1.0, 1.0}, {false, true, true, true}};
-  auto stats = grpo_step(policy, reference, binary, std::span(prompts), std::span(targets), rng, options, &scores);
+  auto stats = grpo_step(policy, reference, binary, std::span(prompts), std::span(targets), rng,
+                         options, &scores);
   ASSERT_TRUE(stats);
   ASSERT_EQ(scores.size(), 128U);
   EXPECT_DOUBLE_EQ(stats->validity_explained, 1.0);
@@ -273,7 +289,8 @@ TEST(GrpoStep, StatisticsSayWhetherValidityCarriesTheSignal) {
 
   // Valid completions differ among themselves: validity explains part of it.
   const TableReward graded{{0.0, 0.2, 0.6, 1.0}, {false, true, true, true}};
-  stats = grpo_step(policy, reference, graded, std::span(prompts), std::span(targets), rng, options, &scores);
+  stats = grpo_step(policy, reference, graded, std::span(prompts), std::span(targets), rng, options,
+                    &scores);
   ASSERT_TRUE(stats);
   EXPECT_GT(stats->validity_explained, 0.05);
   EXPECT_LT(stats->validity_explained, 0.95);
@@ -281,7 +298,8 @@ TEST(GrpoStep, StatisticsSayWhetherValidityCarriesTheSignal) {
 
   // Every completion equally good: every group constant, nothing explained.
   const TableReward flat{{0.5, 0.5, 0.5, 0.5}, {false, true, true, true}};
-  stats = grpo_step(policy, reference, flat, std::span(prompts), std::span(targets), rng, options, &scores);
+  stats = grpo_step(policy, reference, flat, std::span(prompts), std::span(targets), rng, options,
+                    &scores);
   ASSERT_TRUE(stats);
   EXPECT_DOUBLE_EQ(stats->zero_variance_groups, 1.0);
   EXPECT_DOUBLE_EQ(stats->validity_explained, 0.0);

@@ -21,7 +21,8 @@ using Matrix = TokenMatrix<double>;
 
 TEST(GroupAdvantages, HandComputedGroupStd) {
   // Groups {1, 2} and {3, 4}: means 1.5 and 3.5, deviations -0.5 / +0.5.
-  // Sample std of {1, 2}: sqrt(((0.5)^2 + (0.5)^2) / 1) = sqrt(0.5); population: sqrt(0.5 / 2) = 0.5.
+  // Sample std of {1, 2}: sqrt(((0.5)^2 + (0.5)^2) / 1) = sqrt(0.5); population: sqrt(0.5 / 2) =
+  // 0.5.
   const std::vector<double> r = {1, 2, 3, 4};
   std::vector<double> a(4);
   ASSERT_TRUE(group_advantages<double>(r, 2, a));
@@ -158,9 +159,9 @@ TEST(GrpoLoss, KlEstimatorsByHand) {
   const std::vector<double> adv = {0.0};
   const double l2 = std::log(2.0);
   const std::vector<std::pair<KlEstimator, double>> cases = {
-      {KlEstimator::k1, -l2},                // logp - ref
-      {KlEstimator::k2, 0.5 * l2 * l2},      // 0.5 (logp - ref)^2
-      {KlEstimator::k3, 2.0 - l2 - 1.0},     // exp(log 2) - log 2 - 1
+      {KlEstimator::k1, -l2},             // logp - ref
+      {KlEstimator::k2, 0.5 * l2 * l2},   // 0.5 (logp - ref)^2
+      {KlEstimator::k3, 2.0 - l2 - 1.0},  // exp(log 2) - log 2 - 1
       {KlEstimator::low_var_kl, 2.0 - l2 - 1.0},
       {KlEstimator::abs, l2}};
   for (const auto& [kind, expected] : cases) {
@@ -212,7 +213,8 @@ TEST(GrpoLoss, AggregationsByHand) {
 }
 
 TEST(GrpoLoss, SequenceRatioByHand) {
-  // Two tokens with log-ratios 0.1 and 0.2: "sequence_sum" uses exp(0.3), "sequence_mean" exp(0.15).
+  // Two tokens with log-ratios 0.1 and 0.2: "sequence_sum" uses exp(0.3), "sequence_mean"
+  // exp(0.15).
   Matrix lp(1, 2), old = Matrix::Zero(1, 2), mask = Matrix::Ones(1, 2);
   lp << 0.1, 0.2;
   const Matrix none(0, 0);
@@ -310,12 +312,13 @@ struct RandomBatch {
 
 RandomBatch random_batch(std::uint64_t seed, Index n, Index t) {
   core::Rng rng(seed);
-  RandomBatch b{Matrix(n, t), Matrix(n, t), Matrix(n, t), Matrix::Zero(n, t), std::vector<double>(n)};
+  RandomBatch b{Matrix(n, t), Matrix(n, t), Matrix(n, t), Matrix::Zero(n, t),
+                std::vector<double>(n)};
   for (Index i = 0; i < n; ++i) {
     const Index len = i == 0 ? 0 : 1 + static_cast<Index>(rng.below(static_cast<std::uint64_t>(t)));
     for (Index k = 0; k < t; ++k) {
       b.old(i, k) = -rng.uniform(0.1, 3.0);
-      b.lp(i, k) = b.old(i, k) + rng.normal(0.0, 0.25);   // ratios on both sides of the clip
+      b.lp(i, k) = b.old(i, k) + rng.normal(0.0, 0.25);  // ratios on both sides of the clip
       b.ref(i, k) = b.old(i, k) + rng.normal(0.0, 0.5);
       b.mask(i, k) = k < len ? 1.0 : 0.0;
     }
@@ -330,8 +333,8 @@ class GrpoGradient : public ::testing::TestWithParam<Combo> {};
 
 TEST_P(GrpoGradient, MatchesCentralFiniteDifferences) {
   const auto [loss_type, kl_index, importance] = GetParam();
-  const KlEstimator kls[] = {KlEstimator::k1, KlEstimator::k2, KlEstimator::k3, KlEstimator::low_var_kl,
-                             KlEstimator::abs};
+  const KlEstimator kls[] = {KlEstimator::k1, KlEstimator::k2, KlEstimator::k3,
+                             KlEstimator::low_var_kl, KlEstimator::abs};
   GrpoOptions o;
   o.loss_type = loss_type;
   o.importance = importance;
@@ -342,7 +345,8 @@ TEST_P(GrpoGradient, MatchesCentralFiniteDifferences) {
   if (with_ref) o.kl = kls[kl_index];
   for (std::uint64_t seed = 1; seed <= 3; ++seed) {
     auto b = random_batch(seed, 6, 7);
-    if (importance != ImportanceLevel::token) b.lp = b.old + (b.lp - b.old) * 0.2;  // sums stay near the clip
+    if (importance != ImportanceLevel::token)
+      b.lp = b.old + (b.lp - b.old) * 0.2;  // sums stay near the clip
     const Matrix none(0, 0);
     const Matrix& ref = with_ref ? b.ref : none;
     Matrix g(6, 7);
@@ -359,7 +363,8 @@ TEST_P(GrpoGradient, MatchesCentralFiniteDifferences) {
         const auto lp_minus = grpo_loss(GrpoBatch<double>{minus, b.old, ref, b.mask, b.adv}, o);
         ASSERT_TRUE(lp_plus && lp_minus);
         const double fd = (lp_plus->loss - lp_minus->loss) / (2 * h);
-        EXPECT_NEAR(g(i, k), fd, 1e-6 + 1e-5 * std::abs(fd)) << "seed " << seed << " token " << i << "," << k;
+        EXPECT_NEAR(g(i, k), fd, 1e-6 + 1e-5 * std::abs(fd))
+            << "seed " << seed << " token " << i << "," << k;
         if (b.mask(i, k) == 0.0) {
           EXPECT_EQ(g(i, k), 0.0);
         }
@@ -371,14 +376,16 @@ TEST_P(GrpoGradient, MatchesCentralFiniteDifferences) {
 }
 
 INSTANTIATE_TEST_SUITE_P(AllOptions, GrpoGradient,
-                         ::testing::Combine(::testing::Values(LossType::grpo, LossType::bnpo, LossType::dr_grpo,
-                                                              LossType::dapo),
+                         ::testing::Combine(::testing::Values(LossType::grpo, LossType::bnpo,
+                                                              LossType::dr_grpo, LossType::dapo),
                                             ::testing::Range(0, 6),
-                                            ::testing::Values(ImportanceLevel::token, ImportanceLevel::sequence_sum,
+                                            ::testing::Values(ImportanceLevel::token,
+                                                              ImportanceLevel::sequence_sum,
                                                               ImportanceLevel::sequence_mean)));
 
 TEST(GrpoGradient, DualClipAndClampMatchFiniteDifferences) {
-  for (const auto importance : {ImportanceLevel::token, ImportanceLevel::sequence_sum, ImportanceLevel::sequence_mean}) {
+  for (const auto importance :
+       {ImportanceLevel::token, ImportanceLevel::sequence_sum, ImportanceLevel::sequence_mean}) {
     GrpoOptions o;
     o.importance = importance;
     o.kl_coef = 0.3;
@@ -411,8 +418,8 @@ TEST(GrpoLoss, FloatMatchesDouble) {
   GrpoOptions o;
   Matrix g(5, 8);
   const auto d = grpo_loss(GrpoBatch<double>{b.lp, b.old, b.ref, b.mask, b.adv}, o, g);
-  const TokenMatrix<float> lp = b.lp.cast<float>(), old = b.old.cast<float>(), ref = b.ref.cast<float>(),
-                           mask = b.mask.cast<float>();
+  const TokenMatrix<float> lp = b.lp.cast<float>(), old = b.old.cast<float>(),
+                           ref = b.ref.cast<float>(), mask = b.mask.cast<float>();
   const std::vector<float> adv(b.adv.begin(), b.adv.end());
   TokenMatrix<float> gf(5, 8);
   const auto f = grpo_loss(GrpoBatch<float>{lp, old, ref, mask, adv}, o, gf);
@@ -435,7 +442,8 @@ TEST(GrpoLoss, TileBoundariesDoNotMatter) {
   GrpoOptions o;
   o.loss_type = LossType::bnpo;
   const auto whole = grpo_loss(GrpoBatch<double>{lp, old, ref, mask, adv}, o);
-  const Matrix lp3 = lp.reshaped<Eigen::RowMajor>(3, 100), old3 = old.reshaped<Eigen::RowMajor>(3, 100),
+  const Matrix lp3 = lp.reshaped<Eigen::RowMajor>(3, 100),
+               old3 = old.reshaped<Eigen::RowMajor>(3, 100),
                ref3 = ref.reshaped<Eigen::RowMajor>(3, 100);
   const std::vector<double> adv3 = {0.7, 0.7, 0.7};
   const auto split = grpo_loss(GrpoBatch<double>{lp3, old3, ref3, Matrix::Ones(3, 100), adv3}, o);
@@ -449,9 +457,11 @@ TEST(GrpoLoss, BadInput) {
   GrpoOptions o;
   using B = GrpoBatch<double>;
   EXPECT_THROW((void)grpo_loss(B{lp, lp, ref, Matrix::Ones(2, 2), adv}, o), core::InvalidArgument);
-  EXPECT_THROW((void)grpo_loss(B{lp, Matrix::Zero(3, 3), ref, mask, adv}, o), core::InvalidArgument);
+  EXPECT_THROW((void)grpo_loss(B{lp, Matrix::Zero(3, 3), ref, mask, adv}, o),
+               core::InvalidArgument);
   EXPECT_THROW((void)grpo_loss(B{lp, lp, Matrix::Zero(2, 4), mask, adv}, o), core::InvalidArgument);
-  EXPECT_THROW((void)grpo_loss(B{lp, lp, Matrix(0, 0), mask, adv}, o), core::InvalidArgument);  // kl_coef > 0
+  EXPECT_THROW((void)grpo_loss(B{lp, lp, Matrix(0, 0), mask, adv}, o),
+               core::InvalidArgument);  // kl_coef > 0
   const std::vector<double> one_adv = {0.5};
   EXPECT_THROW((void)grpo_loss(B{lp, lp, ref, mask, one_adv}, o), core::InvalidArgument);
   const Matrix empty(0, 0);
@@ -515,7 +525,8 @@ TEST(GrpoOptions, JsonRoundTripAndErrors) {
   EXPECT_FALSE(defaults.clip_ratio_c);  // off unless asked for: TRL has no dual clip
   EXPECT_FALSE(defaults.log_ratio_clamp);
   // "sequence" is TRL's importance_sampling_level="sequence": the mean log-ratio (GSPO).
-  const auto trl = grpo_options_from_json(nlohmann::json::parse(R"({"importance": "sequence"})"), "grpo.json");
+  const auto trl =
+      grpo_options_from_json(nlohmann::json::parse(R"({"importance": "sequence"})"), "grpo.json");
   EXPECT_EQ(trl.importance, ImportanceLevel::sequence_mean);
   EXPECT_EQ(to_json(trl)["importance"], "sequence_mean");
   auto expect_error = [](const char* text, const char* field) {

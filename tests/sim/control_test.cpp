@@ -1,4 +1,5 @@
-// Action conventions of the three robots (docs/sim.md, "Action conventions") executed kinematically.
+// Action conventions of the three robots (docs/sim.md, "Action conventions") executed
+// kinematically.
 #include "lrft/sim/control.hpp"
 
 #include <gtest/gtest.h>
@@ -18,7 +19,8 @@ Eigen::Vector3d displacement(const Robot& robot, std::array<double, 7> action, i
   const auto spec = control_spec(robot);
   ArmState state = home_state(robot);
   const auto before = tool_of(robot, state);
-  for (int i = 0; i < steps; ++i) EXPECT_TRUE(apply_ee_action(robot, spec, state, action).has_value());
+  for (int i = 0; i < steps; ++i)
+    EXPECT_TRUE(apply_ee_action(robot, spec, state, action).has_value());
   return tool_of(robot, state).translation - before.translation;
 }
 
@@ -43,7 +45,9 @@ TEST(Control, FrankaActionsAreScaledTo5cmAnd05Rad) {
   const auto spec = control_spec(franka_panda());
   ArmState state = home_state(franka_panda());
   const auto before = tool_of(franka_panda(), state);
-  ASSERT_TRUE(apply_ee_action(franka_panda(), spec, state, std::array<double, 7>{0, 0, 0, 0, 0, 0.2, -1}).has_value());
+  ASSERT_TRUE(
+      apply_ee_action(franka_panda(), spec, state, std::array<double, 7>{0, 0, 0, 0, 0, 0.2, -1})
+          .has_value());
   const auto after = tool_of(franka_panda(), state);
   // R_goal = exp(0.5 a) R: a rotation of 0.1 rad about the base z axis.
   const Eigen::Vector3d w = rotation_log(after.rotation * before.rotation.transpose());
@@ -56,7 +60,9 @@ TEST(Control, WidowXRotationIsRollPitchYawAboutTheToolPoint) {
   const auto spec = control_spec(widowx250());
   ArmState state = home_state(widowx250());
   const auto before = tool_of(widowx250(), state);
-  ASSERT_TRUE(apply_ee_action(widowx250(), spec, state, std::array<double, 7>{0, 0, 0, 0, 0, 0.6, 1}).has_value());
+  ASSERT_TRUE(
+      apply_ee_action(widowx250(), spec, state, std::array<double, 7>{0, 0, 0, 0, 0, 0.6, 1})
+          .has_value());
   const auto after = tool_of(widowx250(), state);
   // yaw 0.6 is clipped to 0.25 rad.
   const Eigen::Vector3d w = rotation_log(after.rotation * before.rotation.transpose());
@@ -81,7 +87,9 @@ TEST(Control, JointMotionIsClippedToVelocityLimits) {
     // A large end-effector jump is also limited per joint.
     ArmState ee = home_state(*robot);
     const JointVector start = ee.q;
-    ASSERT_TRUE(apply_ee_action(*robot, spec, ee, std::array<double, 7>{0.05, 0.05, -0.05, 0.2, 0.2, 0.2, 0}).has_value());
+    ASSERT_TRUE(apply_ee_action(*robot, spec, ee,
+                                std::array<double, 7>{0.05, 0.05, -0.05, 0.2, 0.2, 0.2, 0})
+                    .has_value());
     for (int j = 0; j < robot->dof(); ++j) {
       EXPECT_LE(std::abs(ee.q[j] - start[j]), robot->velocity_limit()[j] / spec.rate_hz + 1e-12);
     }
@@ -94,21 +102,29 @@ TEST(Control, GripperConventions) {
     const auto spec = control_spec(widowx250());
     ArmState s = home_state(widowx250());
     EXPECT_DOUBLE_EQ(s.width, widowx250().gripper().max_width);
-    ASSERT_TRUE(apply_ee_action(widowx250(), spec, s, std::array<double, 7>{0, 0, 0, 0, 0, 0, 0.0}).has_value());
+    ASSERT_TRUE(apply_ee_action(widowx250(), spec, s, std::array<double, 7>{0, 0, 0, 0, 0, 0, 0.0})
+                    .has_value());
     EXPECT_DOUBLE_EQ(s.width, widowx250().gripper().min_width);
-    ASSERT_TRUE(apply_ee_action(widowx250(), spec, s, std::array<double, 7>{0, 0, 0, 0, 0, 0, 0.5}).has_value());
+    ASSERT_TRUE(apply_ee_action(widowx250(), spec, s, std::array<double, 7>{0, 0, 0, 0, 0, 0, 0.5})
+                    .has_value());
     EXPECT_NEAR(s.width, 0.5 * widowx250().gripper().max_width, 1e-12);
   }
   // Google Robot: relative closedness, +1 = close, 0 keeps it, -1 opens.
   {
     const auto spec = control_spec(google_robot());
     ArmState s = home_state(google_robot());
-    ASSERT_TRUE(apply_ee_action(google_robot(), spec, s, std::array<double, 7>{0, 0, 0, 0, 0, 0, 0.5}).has_value());
+    ASSERT_TRUE(
+        apply_ee_action(google_robot(), spec, s, std::array<double, 7>{0, 0, 0, 0, 0, 0, 0.5})
+            .has_value());
     const double half = s.gripper_command;
     EXPECT_NEAR(half, 0.5 * 1.31 / 1.3, 1e-12);
-    ASSERT_TRUE(apply_ee_action(google_robot(), spec, s, std::array<double, 7>{0, 0, 0, 0, 0, 0, 0.0}).has_value());
+    ASSERT_TRUE(
+        apply_ee_action(google_robot(), spec, s, std::array<double, 7>{0, 0, 0, 0, 0, 0, 0.0})
+            .has_value());
     EXPECT_DOUBLE_EQ(s.gripper_command, half);
-    ASSERT_TRUE(apply_ee_action(google_robot(), spec, s, std::array<double, 7>{0, 0, 0, 0, 0, 0, -1.0}).has_value());
+    ASSERT_TRUE(
+        apply_ee_action(google_robot(), spec, s, std::array<double, 7>{0, 0, 0, 0, 0, 0, -1.0})
+            .has_value());
     EXPECT_DOUBLE_EQ(s.gripper_command, 0.0);
   }
   // Panda: -1 = open, +1 = close, the command moving 0.25 per 20 Hz step.
@@ -117,7 +133,9 @@ TEST(Control, GripperConventions) {
     ArmState s = home_state(franka_panda());
     const double open = s.width;
     for (int i = 0; i < 8; ++i) {
-      ASSERT_TRUE(apply_ee_action(franka_panda(), spec, s, std::array<double, 7>{0, 0, 0, 0, 0, 0, 1.0}).has_value());
+      ASSERT_TRUE(
+          apply_ee_action(franka_panda(), spec, s, std::array<double, 7>{0, 0, 0, 0, 0, 0, 1.0})
+              .has_value());
     }
     EXPECT_DOUBLE_EQ(s.gripper_command, 1.0);
     EXPECT_LT(s.width, open);
@@ -138,7 +156,8 @@ TEST(Control, BadActionsAreErrorsAndLeaveTheArmAlone) {
     r = apply_ee_action(*robot, spec, state, nan_action);
     ASSERT_FALSE(r.has_value());
     EXPECT_EQ(r.error().code, core::Errc::non_finite);
-    std::vector<double> joints(static_cast<std::size_t>(robot->dof()), 0.0);  // gripper entry missing
+    std::vector<double> joints(static_cast<std::size_t>(robot->dof()),
+                               0.0);  // gripper entry missing
     auto j = apply_joint_action(*robot, spec, state, joints);
     EXPECT_EQ(j.error().code, core::Errc::shape_mismatch);
     joints.push_back(std::numeric_limits<double>::infinity());
@@ -149,14 +168,16 @@ TEST(Control, BadActionsAreErrorsAndLeaveTheArmAlone) {
 }
 
 TEST(Control, NormalizeActionMapsBoundsToOne) {
-  const auto wx = normalize_action(control_spec(widowx250()), std::array<double, 7>{0.05, -0.025, 0.1, 0.25, 0, -0.5, 1});
+  const auto wx = normalize_action(control_spec(widowx250()),
+                                   std::array<double, 7>{0.05, -0.025, 0.1, 0.25, 0, -0.5, 1});
   EXPECT_DOUBLE_EQ(wx[0], 1.0);
   EXPECT_DOUBLE_EQ(wx[1], -0.5);
   EXPECT_DOUBLE_EQ(wx[2], 1.0);
   EXPECT_DOUBLE_EQ(wx[3], 1.0);
   EXPECT_DOUBLE_EQ(wx[5], -1.0);
   EXPECT_DOUBLE_EQ(wx[6], 1.0);
-  const auto fp = normalize_action(control_spec(franka_panda()), std::array<double, 7>{0.3, 0, 0, 0, -0.7, 0, 1});
+  const auto fp = normalize_action(control_spec(franka_panda()),
+                                   std::array<double, 7>{0.3, 0, 0, 0, -0.7, 0, 1});
   EXPECT_DOUBLE_EQ(fp[0], 0.3);
   EXPECT_DOUBLE_EQ(fp[4], -0.7);
 }

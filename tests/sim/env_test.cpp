@@ -126,10 +126,12 @@ TEST(Env, ObservationHasTheDocumentedLayout) {
   Env env(*find_task("widowx_carrot_on_plate").value());
   env.reset(3);
   const auto obs = env.observation();
-  for (int j = 0; j < 6; ++j) EXPECT_DOUBLE_EQ(obs[static_cast<std::size_t>(j)], widowx250().home()[j]);
+  for (int j = 0; j < 6; ++j)
+    EXPECT_DOUBLE_EQ(obs[static_cast<std::size_t>(j)], widowx250().home()[j]);
   EXPECT_DOUBLE_EQ(obs[6], 0.0);  // padding of the 6-DoF arm
   EXPECT_NEAR(obs[7], 0.292, 1e-3);
-  EXPECT_NEAR(obs[10] * obs[10] + obs[11] * obs[11] + obs[12] * obs[12] + obs[13] * obs[13], 1.0, 1e-12);
+  EXPECT_NEAR(obs[10] * obs[10] + obs[11] * obs[11] + obs[12] * obs[12] + obs[13] * obs[13], 1.0,
+              1e-12);
   EXPECT_DOUBLE_EQ(obs[14], widowx250().gripper().max_width);
   // The goal's source (the carrot, second in task order) is observed first, then the plate.
   ASSERT_EQ(env.observed_objects().size(), 2u);
@@ -137,7 +139,8 @@ TEST(Env, ObservationHasTheDocumentedLayout) {
   const Eigen::Vector3d carrot = env.scene().objects[1].position - env.tool().translation;
   EXPECT_DOUBLE_EQ(obs[15 + 0], carrot.x());
   EXPECT_DOUBLE_EQ(obs[15 + 2], carrot.z());
-  EXPECT_DOUBLE_EQ(obs[15 + 4 + 0], env.scene().objects[0].position.x() - env.tool().translation.x());
+  EXPECT_DOUBLE_EQ(obs[15 + 4 + 0],
+                   env.scene().objects[0].position.x() - env.tool().translation.x());
   EXPECT_DOUBLE_EQ(obs[15 + 8], 0.0);  // padding: only two objects
   EXPECT_DOUBLE_EQ(obs[41], 0.0);
   EXPECT_DOUBLE_EQ(obs[45], 0.0);

@@ -29,14 +29,16 @@ TEST_P(IkTest, ReachablePosesRoundTrip) {
       const double lo = std::max(robot().lower()[j], robot().home()[j] - span);
       const double hi = std::min(robot().upper()[j], robot().home()[j] + span);
       q[static_cast<std::size_t>(j)] = rng.uniform(lo, hi);
-      seed[static_cast<std::size_t>(j)] = std::clamp(q[static_cast<std::size_t>(j)] + rng.uniform(-0.15, 0.15),
-                                                     robot().lower()[j], robot().upper()[j]);
+      seed[static_cast<std::size_t>(j)] =
+          std::clamp(q[static_cast<std::size_t>(j)] + rng.uniform(-0.15, 0.15), robot().lower()[j],
+                     robot().upper()[j]);
     }
     const auto target = tool_pose<double>(robot(), q);
     const auto solution = solve_ik(robot(), target, seed);
     if (!solution) continue;
     ++solved;
-    const auto reached = tool_pose<double>(robot(), {solution->data(), static_cast<std::size_t>(solution->size())});
+    const auto reached =
+        tool_pose<double>(robot(), {solution->data(), static_cast<std::size_t>(solution->size())});
     EXPECT_LT((reached.translation - target.translation).norm(), 1e-6);
     EXPECT_LT(rotation_log(reached.rotation * target.rotation.transpose()).norm(), 1e-5);
     for (int j = 0; j < robot().dof(); ++j) {
@@ -82,7 +84,8 @@ TEST_P(IkTest, PositionOnlyTargetsIgnoreRotation) {
   options.orientation = false;
   const auto solution = solve_ik(robot(), target, seed, options);
   ASSERT_TRUE(solution.has_value()) << solution.error().message;
-  const auto reached = tool_pose<double>(robot(), {solution->data(), static_cast<std::size_t>(solution->size())});
+  const auto reached =
+      tool_pose<double>(robot(), {solution->data(), static_cast<std::size_t>(solution->size())});
   EXPECT_LT((reached.translation - target.translation).norm(), 1e-6);
 }
 
@@ -90,20 +93,23 @@ TEST_P(IkTest, DampedLeastSquaresFallbackConvergesFromANearbySeed) {
   core::Rng rng(9);
   for (int trial = 0; trial < 10; ++trial) {
     JointVector q = robot().home();
-    for (int j = 0; j < robot().dof(); ++j) q[j] = std::clamp(q[j] + rng.uniform(-0.2, 0.2), robot().lower()[j], robot().upper()[j]);
+    for (int j = 0; j < robot().dof(); ++j)
+      q[j] = std::clamp(q[j] + rng.uniform(-0.2, 0.2), robot().lower()[j], robot().upper()[j]);
     const auto target = tool_pose<double>(robot(), {q.data(), static_cast<std::size_t>(q.size())});
     JointVector start = robot().home();
     DlsOptions options;
     options.max_iterations = 200;
     options.damping = 1e-2;
     solve_dls(robot(), target, start, options);
-    const auto reached = tool_pose<double>(robot(), {start.data(), static_cast<std::size_t>(start.size())});
+    const auto reached =
+        tool_pose<double>(robot(), {start.data(), static_cast<std::size_t>(start.size())});
     EXPECT_LT((reached.translation - target.translation).norm(), 1e-5);
     EXPECT_LT(rotation_log(reached.rotation * target.rotation.transpose()).norm(), 1e-4);
   }
 }
 
-INSTANTIATE_TEST_SUITE_P(Robots, IkTest, ::testing::Values("widowx250", "google_robot", "franka_panda"));
+INSTANTIATE_TEST_SUITE_P(Robots, IkTest,
+                         ::testing::Values("widowx250", "google_robot", "franka_panda"));
 
 }  // namespace
 }  // namespace lrft::sim

@@ -2,8 +2,8 @@
 // URDF / MJCF descriptions by data/robots/make_kinematics.py, with numpy's forward kinematics,
 // independently of lrft::sim), the Jacobian against finite differences and against Ceres'
 // automatic derivatives of the templated forward kinematics.
-#include "lrft/sim/kinematics.hpp"
 #include "lrft/sim/robot.hpp"
+#include "lrft/sim/kinematics.hpp"
 
 #include <ceres/jet.h>
 #include <gtest/gtest.h>
@@ -23,7 +23,10 @@ const nlohmann::json& reference(const Robot& robot) {
   static std::map<std::string, nlohmann::json> cache;
   auto it = cache.find(robot.name());
   if (it == cache.end()) {
-    it = cache.emplace(robot.name(), core::read_json_file(std::string(LRFT_DATA_DIR) + "/robots/" + robot.name() + ".json")).first;
+    it = cache
+             .emplace(robot.name(), core::read_json_file(std::string(LRFT_DATA_DIR) + "/robots/" +
+                                                         robot.name() + ".json"))
+             .first;
   }
   return it->second;
 }
@@ -40,7 +43,8 @@ Eigen::Vector3d vector3(const nlohmann::json& values) {
 
 std::vector<double> random_q(const Robot& robot, core::Rng& rng) {
   std::vector<double> q(static_cast<std::size_t>(robot.dof()));
-  for (int j = 0; j < robot.dof(); ++j) q[static_cast<std::size_t>(j)] = rng.uniform(robot.lower()[j], robot.upper()[j]);
+  for (int j = 0; j < robot.dof(); ++j)
+    q[static_cast<std::size_t>(j)] = rng.uniform(robot.lower()[j], robot.upper()[j]);
   return q;
 }
 
@@ -61,21 +65,29 @@ TEST_P(RobotTest, ChainMatchesTheDescriptionFile) {
     EXPECT_EQ(file.at("child").get<std::string>(), mine.child) << i;
     EXPECT_EQ(file.at("parent").get<std::string>(), mine.parent) << i;
     EXPECT_EQ(type == "fixed", mine.type == JointType::fixed) << mine.name;
-    EXPECT_LT((vector3(file.at("translation")) - Eigen::Vector3d(mine.xyz[0], mine.xyz[1], mine.xyz[2])).norm(), 1e-12)
+    EXPECT_LT(
+        (vector3(file.at("translation")) - Eigen::Vector3d(mine.xyz[0], mine.xyz[1], mine.xyz[2]))
+            .norm(),
+        1e-12)
         << mine.name;
-    EXPECT_LT((matrix3(file.at("rotation")) - rpy_matrix(mine.rpy[0], mine.rpy[1], mine.rpy[2])).cwiseAbs().maxCoeff(),
+    EXPECT_LT((matrix3(file.at("rotation")) - rpy_matrix(mine.rpy[0], mine.rpy[1], mine.rpy[2]))
+                  .cwiseAbs()
+                  .maxCoeff(),
               1e-9)
         << mine.name;
     if (mine.type == JointType::fixed) continue;
     EXPECT_EQ(type, mine.type == JointType::revolute ? "revolute" : "prismatic") << mine.name;
     EXPECT_EQ(file.at("name").get<std::string>(), mine.name);
-    EXPECT_LT((vector3(file.at("axis")) - Eigen::Vector3d(mine.axis[0], mine.axis[1], mine.axis[2])).norm(), 1e-12)
+    EXPECT_LT((vector3(file.at("axis")) - Eigen::Vector3d(mine.axis[0], mine.axis[1], mine.axis[2]))
+                  .norm(),
+              1e-12)
         << mine.name;
     ASSERT_FALSE(file.at("lower").is_null()) << mine.name;
     EXPECT_DOUBLE_EQ(file.at("lower").get<double>(), robot().lower()[actuated]) << mine.name;
     EXPECT_DOUBLE_EQ(file.at("upper").get<double>(), robot().upper()[actuated]) << mine.name;
     if (!file.at("velocity").is_null()) {  // the Panda's MJCF has no velocity limits
-      EXPECT_DOUBLE_EQ(file.at("velocity").get<double>(), robot().velocity_limit()[actuated]) << mine.name;
+      EXPECT_DOUBLE_EQ(file.at("velocity").get<double>(), robot().velocity_limit()[actuated])
+          << mine.name;
     }
     ++actuated;
   }
@@ -93,8 +105,11 @@ TEST_P(RobotTest, ForwardKinematicsOfEveryLinkMatchesTheFileAtRandomConfiguratio
     ASSERT_EQ(frames.size() + 1, poses.size());
     link_poses<double>(robot(), q, poses);
     for (std::size_t i = 0; i < frames.size(); ++i) {
-      worst = std::max(worst, (poses[i + 1].translation - vector3(frames[i].at("translation"))).cwiseAbs().maxCoeff());
-      worst = std::max(worst, (poses[i + 1].rotation - matrix3(frames[i].at("rotation"))).cwiseAbs().maxCoeff());
+      worst = std::max(
+          worst,
+          (poses[i + 1].translation - vector3(frames[i].at("translation"))).cwiseAbs().maxCoeff());
+      worst = std::max(
+          worst, (poses[i + 1].rotation - matrix3(frames[i].at("rotation"))).cwiseAbs().maxCoeff());
     }
     const auto tool = tool_pose<double>(robot(), q);
     EXPECT_LT((tool.translation - vector3(frames.back().at("translation"))).norm(), 1e-9);
@@ -179,19 +194,24 @@ TEST(Robots, HomeToolPositionsMatchTheReference) {
   // sample of data/robots/<robot>.json is the home pose, to full precision.
   for (const Robot* robot : {&widowx250(), &google_robot(), &franka_panda()}) {
     const auto& home = reference(*robot).at("samples").at(0);
-    EXPECT_EQ(home.at("q").get<std::vector<double>>(), std::vector<double>(robot->home().begin(), robot->home().end()));
+    EXPECT_EQ(home.at("q").get<std::vector<double>>(),
+              std::vector<double>(robot->home().begin(), robot->home().end()));
     const auto tool = tool_pose<double>(*robot, home.at("q").get<std::vector<double>>());
-    EXPECT_LT((tool.translation - vector3(home.at("frames").back().at("translation"))).norm(), 1e-9) << robot->name();
+    EXPECT_LT((tool.translation - vector3(home.at("frames").back().at("translation"))).norm(), 1e-9)
+        << robot->name();
   }
-  const auto wx = tool_pose<double>(widowx250(), std::span<const double>(widowx250().home().data(), 6));
+  const auto wx =
+      tool_pose<double>(widowx250(), std::span<const double>(widowx250().home().data(), 6));
   EXPECT_NEAR(wx.translation.x(), 0.292, 1e-3);
   EXPECT_NEAR(wx.translation.y(), -0.006, 1e-3);
   EXPECT_NEAR(wx.translation.z(), 0.135, 1e-3);
-  const auto gr = tool_pose<double>(google_robot(), std::span<const double>(google_robot().home().data(), 7));
+  const auto gr =
+      tool_pose<double>(google_robot(), std::span<const double>(google_robot().home().data(), 7));
   EXPECT_NEAR(gr.translation.x(), 0.439, 1e-3);
   EXPECT_NEAR(gr.translation.y(), -0.218, 1e-3);
   EXPECT_NEAR(gr.translation.z(), 0.962, 1e-3);
-  const auto fp = tool_pose<double>(franka_panda(), std::span<const double>(franka_panda().home().data(), 7));
+  const auto fp =
+      tool_pose<double>(franka_panda(), std::span<const double>(franka_panda().home().data(), 7));
   EXPECT_NEAR(fp.translation.x(), 0.452, 1e-3);
   EXPECT_NEAR(fp.translation.y(), 0.0, 1e-3);
   EXPECT_NEAR(fp.translation.z(), 0.261, 1e-3);

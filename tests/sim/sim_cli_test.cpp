@@ -28,16 +28,19 @@ Run sim(std::vector<std::string> args) {
 
 TEST(SimCli, FkPrintsTheToolPoseOfTheLibrary) {
   const auto& robot = sim::franka_panda();
-  const auto run = sim({"fk", "--robot", "franka_panda", "--joints", "0.1,-0.2,0.3,-2.0,0.1,2.0,0.7"});
+  const auto run =
+      sim({"fk", "--robot", "franka_panda", "--joints", "0.1,-0.2,0.3,-2.0,0.1,2.0,0.7"});
   ASSERT_EQ(run.status, 0) << run.err;
   const auto json = nlohmann::json::parse(run.out);
   const std::vector<double> q = {0.1, -0.2, 0.3, -2.0, 0.1, 2.0, 0.7};
   const auto pose = sim::tool_pose<double>(robot, q);
   for (int i = 0; i < 3; ++i) {
-    EXPECT_NEAR(json["position"][static_cast<std::size_t>(i)].get<double>(), pose.translation[i], 1e-12);
+    EXPECT_NEAR(json["position"][static_cast<std::size_t>(i)].get<double>(), pose.translation[i],
+                1e-12);
     for (int j = 0; j < 3; ++j) {
-      EXPECT_NEAR(json["rotation"][static_cast<std::size_t>(i)][static_cast<std::size_t>(j)].get<double>(),
-                  pose.rotation(i, j), 1e-12);
+      EXPECT_NEAR(
+          json["rotation"][static_cast<std::size_t>(i)][static_cast<std::size_t>(j)].get<double>(),
+          pose.rotation(i, j), 1e-12);
     }
   }
 }
@@ -68,7 +71,8 @@ TEST(SimCli, TasksListsEveryTask) {
 TEST(SimCli, DemosWritesEpisodesAndChunks) {
   const lrft::testing_support::TempDir dir;
   const auto path = (dir / "demos.jsonl").string();
-  const auto run = sim({"demos", "--task", "widowx_stack_cube", "--episodes", "3", "--seed", "10", "--out", path, "--npy"});
+  const auto run = sim({"demos", "--task", "widowx_stack_cube", "--episodes", "3", "--seed", "10",
+                        "--out", path, "--npy"});
   ASSERT_EQ(run.status, 0) << run.err;
   std::istringstream lines(lrft::testing_support::read_file(path));
   std::string line;
@@ -100,7 +104,8 @@ TEST(SimCli, DemosWritesEpisodesAndChunks) {
 
 TEST(SimCli, DemosAndRenderRejectUnknownTasks) {
   const lrft::testing_support::TempDir dir;
-  auto run = sim({"demos", "--task", "widowx_juggle", "--episodes", "1", "--out", (dir / "x.jsonl").string()});
+  auto run = sim(
+      {"demos", "--task", "widowx_juggle", "--episodes", "1", "--out", (dir / "x.jsonl").string()});
   EXPECT_EQ(run.status, 2);
   EXPECT_NE(run.err.find("unknown task 'widowx_juggle'"), std::string::npos);
   run = sim({"render", "--task", "nope", "--out", (dir / "x.svg").string()});
@@ -110,7 +115,8 @@ TEST(SimCli, DemosAndRenderRejectUnknownTasks) {
 TEST(SimCli, RenderWritesAnSvgOfTheEpisode) {
   const lrft::testing_support::TempDir dir;
   const auto path = (dir / "episode.svg").string();
-  const auto run = sim({"render", "--task", "google_robot_open_top_drawer", "--seed", "2", "--out", path});
+  const auto run =
+      sim({"render", "--task", "google_robot_open_top_drawer", "--seed", "2", "--out", path});
   ASSERT_EQ(run.status, 0) << run.err;
   const auto svg = lrft::testing_support::read_file(path);
   EXPECT_EQ(svg.rfind("<svg", 0), 0u);

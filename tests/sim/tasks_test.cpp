@@ -1,7 +1,7 @@
 // The task catalogue: suites and counts, LIBERO instructions equal to data/libero/task_suites.json,
 // SimplerEnv's episode limits (docs/sim.md), consistent specs.
-#include "lrft/sim/env.hpp"
 #include "lrft/sim/tasks.hpp"
+#include "lrft/sim/env.hpp"
 
 #include <gtest/gtest.h>
 
@@ -39,12 +39,14 @@ TEST(Tasks, LiberoInstructionsMatchTheSuiteFile) {
       const std::string name = suite + "_" + std::to_string(entry.at("index").get<int>());
       const auto task = find_task(name);
       ASSERT_TRUE(task.has_value()) << name;
-      EXPECT_EQ((*task)->variants.at(0).instruction, entry.at("instruction").get<std::string>()) << name;
+      EXPECT_EQ((*task)->variants.at(0).instruction, entry.at("instruction").get<std::string>())
+          << name;
       // At least one kinematic goal per BDDL predicate ("open the top drawer and put the bowl
       // inside" also requires the drawer open, which its BDDL leaves implicit).
       const std::string goal = entry.at("goal").get<std::string>();
       std::size_t predicates = 0;
-      for (std::size_t at = goal.find("(", 1); at != std::string::npos; at = goal.find("(", at + 1)) ++predicates;
+      for (std::size_t at = goal.find("(", 1); at != std::string::npos; at = goal.find("(", at + 1))
+        ++predicates;
       EXPECT_GE((*task)->variants[0].goals.size(), predicates) << name << ": " << goal;
       EXPECT_LE((*task)->variants[0].goals.size(), predicates + 1) << name << ": " << goal;
       ++checked;
@@ -74,7 +76,8 @@ TEST(Tasks, MoveNearDrawsItsInstructionPerEpisode) {
 
 TEST(Tasks, CloseDrawerTasksStartOpenAt20cm) {
   Env env(*find_task("google_robot_close_middle_drawer").value());
-  for (const auto& d : env.scene().drawers) EXPECT_DOUBLE_EQ(d.opening, d.name == "middle" ? 0.2 : 0.0);
+  for (const auto& d : env.scene().drawers)
+    EXPECT_DOUBLE_EQ(d.opening, d.name == "middle" ? 0.2 : 0.0);
 }
 
 }  // namespace

@@ -23,7 +23,8 @@ struct PolicyMembers {
 };
 
 struct GoodBatchPolicy : PolicyMembers<GoodBatchPolicy> {
-  void sample_batch(std::span<const Prompt>, std::size_t, double, std::span<Rng>, std::span<Completion>) const {}
+  void sample_batch(std::span<const Prompt>, std::size_t, double, std::span<Rng>,
+                    std::span<Completion>) const {}
   void log_probs_batch(std::span<const Prompt>, std::size_t, std::span<const TokenIds>, double,
                        std::span<const std::span<double>>) const {}
 };
@@ -32,19 +33,22 @@ struct GoodBatchPolicy : PolicyMembers<GoodBatchPolicy> {
 struct PlainPolicy : PolicyMembers<PlainPolicy> {};
 
 struct OnlyBatchSampling : PolicyMembers<OnlyBatchSampling> {
-  void sample_batch(std::span<const Prompt>, std::size_t, double, std::span<Rng>, std::span<Completion>) const {}
+  void sample_batch(std::span<const Prompt>, std::size_t, double, std::span<Rng>,
+                    std::span<Completion>) const {}
 };
 
 // log_probs_batch must be callable on a const policy.
 struct MutatingBatchLogProbs : PolicyMembers<MutatingBatchLogProbs> {
-  void sample_batch(std::span<const Prompt>, std::size_t, double, std::span<Rng>, std::span<Completion>) const {}
+  void sample_batch(std::span<const Prompt>, std::size_t, double, std::span<Rng>,
+                    std::span<Completion>) const {}
   void log_probs_batch(std::span<const Prompt>, std::size_t, std::span<const TokenIds>, double,
                        std::span<const std::span<double>>) {}
 };
 
 // One generator for the whole batch cannot give each completion its own stream.
 struct OneSharedRng : PolicyMembers<OneSharedRng> {
-  void sample_batch(std::span<const Prompt>, std::size_t, double, Rng&, std::span<Completion>) const {}
+  void sample_batch(std::span<const Prompt>, std::size_t, double, Rng&,
+                    std::span<Completion>) const {}
   void log_probs_batch(std::span<const Prompt>, std::size_t, std::span<const TokenIds>, double,
                        std::span<const std::span<double>>) const {}
 };
@@ -56,7 +60,8 @@ struct BatchWithoutStep {
   void log_probs(const Prompt&, TokenSpan, double, std::span<double>) const {}
   void backward(const Prompt&, TokenSpan, double, std::span<const double>) {}
   [[nodiscard]] BatchWithoutStep snapshot() const { return *this; }
-  void sample_batch(std::span<const Prompt>, std::size_t, double, std::span<Rng>, std::span<Completion>) const {}
+  void sample_batch(std::span<const Prompt>, std::size_t, double, std::span<Rng>,
+                    std::span<Completion>) const {}
   void log_probs_batch(std::span<const Prompt>, std::size_t, std::span<const TokenIds>, double,
                        std::span<const std::span<double>>) const {}
 };

@@ -14,12 +14,16 @@ using lrft::core::TokenSpan;
 
 struct Good {
   struct Scratch {};
-  Result<void> decode_into(TokenSpan, ChunkShape, ActionChunk&, Scratch&) const { return lrft::core::ok(); }
+  Result<void> decode_into(TokenSpan, ChunkShape, ActionChunk&, Scratch&) const {
+    return lrft::core::ok();
+  }
   [[nodiscard]] std::size_t vocab_size() const { return 1; }
 };
 
 struct NoScratch {
-  Result<void> decode_into(TokenSpan, ChunkShape, ActionChunk&, int&) const { return lrft::core::ok(); }
+  Result<void> decode_into(TokenSpan, ChunkShape, ActionChunk&, int&) const {
+    return lrft::core::ok();
+  }
   [[nodiscard]] std::size_t vocab_size() const { return 1; }
 };
 
@@ -31,18 +35,23 @@ struct ReturnsBool {
 
 struct NonConstDecode {
   struct Scratch {};
-  Result<void> decode_into(TokenSpan, ChunkShape, ActionChunk&, Scratch&) { return lrft::core::ok(); }
+  Result<void> decode_into(TokenSpan, ChunkShape, ActionChunk&, Scratch&) {
+    return lrft::core::ok();
+  }
   [[nodiscard]] std::size_t vocab_size() const { return 1; }
 };
 
 struct NoVocabSize {
   struct Scratch {};
-  Result<void> decode_into(TokenSpan, ChunkShape, ActionChunk&, Scratch&) const { return lrft::core::ok(); }
+  Result<void> decode_into(TokenSpan, ChunkShape, ActionChunk&, Scratch&) const {
+    return lrft::core::ok();
+  }
 };
 
 static_assert(lrft::reward::ChunkDecoder<Good>);
 static_assert(lrft::reward::ChunkDecoder<lrft::tokenizer::FastTokenizer>);
-static_assert(!lrft::reward::ChunkDecoder<lrft::tokenizer::BpeTokenizer>);  // decodes bytes, not chunks
+static_assert(
+    !lrft::reward::ChunkDecoder<lrft::tokenizer::BpeTokenizer>);  // decodes bytes, not chunks
 static_assert(!lrft::reward::ChunkDecoder<NoScratch>);
 static_assert(!lrft::reward::ChunkDecoder<ReturnsBool>);
 static_assert(!lrft::reward::ChunkDecoder<NonConstDecode>);

@@ -12,8 +12,8 @@ using lrft::core::TokenIds;
 
 struct Decoder {
   struct Scratch {};
-  lrft::core::Result<void> decode_into(lrft::core::TokenSpan, lrft::core::ChunkShape, lrft::core::ActionChunk&,
-                                       Scratch&) const {
+  lrft::core::Result<void> decode_into(lrft::core::TokenSpan, lrft::core::ChunkShape,
+                                       lrft::core::ActionChunk&, Scratch&) const {
     return lrft::core::ok();
   }
   [[nodiscard]] std::size_t vocab_size() const { return 1; }

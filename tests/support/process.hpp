@@ -38,7 +38,9 @@ class TempDir {
   TempDir& operator=(const TempDir&) = delete;
 
   [[nodiscard]] const std::filesystem::path& path() const { return path_; }
-  [[nodiscard]] std::filesystem::path operator/(const std::string& name) const { return path_ / name; }
+  [[nodiscard]] std::filesystem::path operator/(const std::string& name) const {
+    return path_ / name;
+  }
 
  private:
   std::filesystem::path path_;
@@ -82,8 +84,8 @@ inline ProcessOutput run_command(const std::string& command, const std::string& 
 inline std::string run_python(const std::string& script, const std::string& input) {
   TempDir dir;
   write_file(dir / "script.py", script);
-  auto output = run_command(std::string("'") + LRFT_PYTHON + "' '" + (dir / "script.py").string() + "'",
-                            input);
+  auto output = run_command(
+      std::string("'") + LRFT_PYTHON + "' '" + (dir / "script.py").string() + "'", input);
   EXPECT_EQ(output.exit_code, 0) << "python reference failed:\n" << output.err;
   return output.out;
 }
@@ -92,8 +94,8 @@ inline std::string run_python(const std::string& script, const std::string& inpu
 inline std::string run_node(const std::string& script, const std::string& input) {
   TempDir dir;
   write_file(dir / "script.js", script);
-  auto output = run_command(std::string("NODE_PATH='") + LRFT_NODE_MODULES + "' '" + LRFT_NODE + "' '" +
-                                (dir / "script.js").string() + "'",
+  auto output = run_command(std::string("NODE_PATH='") + LRFT_NODE_MODULES + "' '" + LRFT_NODE +
+                                "' '" + (dir / "script.js").string() + "'",
                             input);
   EXPECT_EQ(output.exit_code, 0) << "node reference failed:\n" << output.err;
   return output.out;

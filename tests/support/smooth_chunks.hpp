@@ -18,7 +18,8 @@ inline std::vector<core::ActionChunk> smooth_sine_chunks(core::Rng& rng, int cou
   for (int n = 0; n < count; ++n) {
     core::ActionChunk c(10, 7);
     for (core::Index d = 0; d < 7; ++d) {
-      const double a = rng.uniform(-0.8, 0.8), b = rng.uniform(-0.5, 0.5), w = rng.uniform(0.5, 3.0);
+      const double a = rng.uniform(-0.8, 0.8), b = rng.uniform(-0.5, 0.5),
+                   w = rng.uniform(0.5, 3.0);
       for (core::Index t = 0; t < 10; ++t) {
         c(t, d) = std::clamp(a + b * std::sin(w * static_cast<double>(t) / 10.0), -1.0, 1.0);
       }

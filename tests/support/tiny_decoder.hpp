@@ -15,13 +15,16 @@ struct TinyDecoder {
   struct Scratch {
     int calls = 0;  ///< decode_into calls made with this scratch.
   };
-  core::Result<void> decode_into(core::TokenSpan ids, core::ChunkShape s, core::ActionChunk& out, Scratch& scratch) const {
+  core::Result<void> decode_into(core::TokenSpan ids, core::ChunkShape s, core::ActionChunk& out,
+                                 Scratch& scratch) const {
     ++scratch.calls;
-    if (static_cast<core::Index>(ids.size()) != s.size()) return core::fail(core::Errc::wrong_count, "wrong count");
+    if (static_cast<core::Index>(ids.size()) != s.size())
+      return core::fail(core::Errc::wrong_count, "wrong count");
     out.resize(s.horizon, s.dim);
     for (std::size_t i = 0; i < ids.size(); ++i) {
       if (ids[i] < 0 || ids[i] >= 21) return core::fail(core::Errc::id_out_of_range, "id");
-      out(static_cast<core::Index>(i) / s.dim, static_cast<core::Index>(i) % s.dim) = (ids[i] - 10) / 10.0;
+      out(static_cast<core::Index>(i) / s.dim, static_cast<core::Index>(i) % s.dim) =
+          (ids[i] - 10) / 10.0;
     }
     return core::ok();
   }

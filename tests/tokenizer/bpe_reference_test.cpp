@@ -85,7 +85,8 @@ std::vector<std::vector<std::string>> hf_pre_tokenize(const std::vector<std::str
   return json::parse(out).at(0).get<std::vector<std::vector<std::string>>>();
 }
 
-void expect_same_pre_tokens(const std::vector<std::string>& texts, const ByteLevelOptions& options) {
+void expect_same_pre_tokens(const std::vector<std::string>& texts,
+                            const ByteLevelOptions& options) {
   const auto expected = hf_pre_tokenize(texts, options);
   ASSERT_EQ(expected.size(), texts.size());
   int failures = 0;
@@ -93,17 +94,31 @@ void expect_same_pre_tokens(const std::vector<std::string>& texts, const ByteLev
     const auto got = lrft::tokenizer::pre_tokenize(texts[i], options);
     if (got != expected[i]) {
       ++failures;
-      ADD_FAILURE() << "text " << json(texts[i]).dump() << ": lrft " << json(got).dump() << ", Hugging Face "
-                    << json(expected[i]).dump();
+      ADD_FAILURE() << "text " << json(texts[i]).dump() << ": lrft " << json(got).dump()
+                    << ", Hugging Face " << json(expected[i]).dump();
     }
   }
 }
 
 std::vector<std::string> contexts(char32_t cp) {
   const std::string c = utf8(cp);
-  return {c,          "a" + c,     c + "a",      " " + c,           c + " ",   "1" + c,
-          c + "1",    c + c,       "'" + c,      c + "'s",          " " + c + c + " ", "\n" + c,
-          c + "\n\n", "x " + c + "  y", "!" + c + "!", c + "\u00e9\u00e9", "  " + c + "  "};
+  return {c,
+          "a" + c,
+          c + "a",
+          " " + c,
+          c + " ",
+          "1" + c,
+          c + "1",
+          c + c,
+          "'" + c,
+          c + "'s",
+          " " + c + c + " ",
+          "\n" + c,
+          c + "\n\n",
+          "x " + c + "  y",
+          "!" + c + "!",
+          c + "\u00e9\u00e9",
+          "  " + c + "  "};
 }
 
 TEST(ByteLevelReference, EveryCodePointBelow3000InManyContextsMatches) {
@@ -128,7 +143,8 @@ TEST(ByteLevelReference, SampledHigherCodePointsMatch) {
 
 TEST(ByteLevelReference, RandomTextsMatchWithEveryOption) {
   std::mt19937 rng(11);
-  std::vector<std::string> texts = {"", " ", "  ", "Hello world", " Hello", "you're I'M we'll 'll ''s"};
+  std::vector<std::string> texts = {
+      "", " ", "  ", "Hello world", " Hello", "you're I'M we'll 'll ''s"};
   for (int i = 0; i < 1500; ++i) texts.push_back(mixed_text(rng, 1 + i % 40, 0x10FFFF));
   for (const bool prefix : {false, true}) {
     for (const bool regex : {true, false}) {
@@ -140,7 +156,8 @@ TEST(ByteLevelReference, RandomTextsMatchWithEveryOption) {
 }
 
 // Encodes `texts` with HF from each file and compares ids and decoded text with lrft.
-void expect_same_encoding(const std::vector<std::filesystem::path>& files, const std::vector<std::string>& texts) {
+void expect_same_encoding(const std::vector<std::filesystem::path>& files,
+                          const std::vector<std::string>& texts) {
   std::vector<std::string> names;
   for (const auto& f : files) names.push_back(f.string());
   const json input{{"files", names}, {"texts", texts}};
@@ -159,23 +176,24 @@ void expect_same_encoding(const std::vector<std::filesystem::path>& files, const
       tok.encode(texts[i], got, scratch);
       if (got != ids[i]) {
         ++failures;
-        ADD_FAILURE() << "text " << json(texts[i]).dump() << ": lrft " << json(got).dump() << ", Hugging Face "
-                      << json(ids[i]).dump();
+        ADD_FAILURE() << "text " << json(texts[i]).dump() << ": lrft " << json(got).dump()
+                      << ", Hugging Face " << json(ids[i]).dump();
         continue;
       }
       const auto text = tok.decode(got);
       ASSERT_TRUE(text.has_value());
       if (*text != decoded[i]) {
         ++failures;
-        ADD_FAILURE() << "decode of " << json(got).dump() << ": lrft " << json(*text).dump() << ", Hugging Face "
-                      << json(decoded[i]).dump();
+        ADD_FAILURE() << "decode of " << json(got).dump() << ": lrft " << json(*text).dump()
+                      << ", Hugging Face " << json(decoded[i]).dump();
       }
     }
   }
 }
 
 // Trains with HF's defaults on `corpus` (one sequence a line) and returns HF's tokenizer.json.
-std::filesystem::path hf_train(const TempDir& dir, const std::string& corpus, const ByteLevelOptions& options) {
+std::filesystem::path hf_train(const TempDir& dir, const std::string& corpus,
+                               const ByteLevelOptions& options) {
   const auto corpus_file = dir / "corpus.txt";
   lrft::testing_support::write_file(corpus_file, corpus);
   const auto out = dir / "hf_trained.json";
@@ -222,12 +240,14 @@ void expect_same_training(const std::string& corpus, const ByteLevelOptions& opt
 
 TEST(BpeTrainerReference, EnglishLikeCorpusGivesTheSameVocabularyAndMerges) {
   std::string corpus;
-  const char* words[] = {"the", "quick", "brown", "fox", "jumps", "over", "lazy", "dog's", "we'll", "robot",
-                         "arm", "grasp", "the", "cup", "123", "4.5", "!!", "  ", "caf\u00e9", "\u00fcber"};
+  const char* words[] = {"the",   "quick", "brown", "fox", "jumps",     "over",     "lazy",
+                         "dog's", "we'll", "robot", "arm", "grasp",     "the",      "cup",
+                         "123",   "4.5",   "!!",    "  ",  "caf\u00e9", "\u00fcber"};
   std::mt19937 rng(3);
   std::uniform_int_distribution<std::size_t> pick(0, std::size(words) - 1);
   for (int line = 0; line < 400; ++line) {
-    for (int w = 0; w < 12; ++w) corpus += std::string(words[pick(rng)]) + (w % 5 == 4 ? "\t" : " ");
+    for (int w = 0; w < 12; ++w)
+      corpus += std::string(words[pick(rng)]) + (w % 5 == 4 ? "\t" : " ");
     corpus += "\n";
   }
   expect_same_training(corpus, {});
@@ -294,7 +314,9 @@ TEST(BpeReference, CharactersWhoseBytesCanMergeOutwardFirstMatch) {
   const auto byte_of = [&](const std::string& token) -> int {
     const auto id = original.token_to_id(token);
     std::string bytes;
-    if (!id || !original.decode_bytes(std::vector<lrft::core::TokenId>{*id}, bytes) || bytes.size() != 1) return -1;
+    if (!id || !original.decode_bytes(std::vector<lrft::core::TokenId>{*id}, bytes) ||
+        bytes.size() != 1)
+      return -1;
     return static_cast<std::uint8_t>(bytes[0]);
   };
   std::vector<std::filesystem::path> files = {hf_file};
@@ -350,7 +372,9 @@ TEST(BpeReference, NonMonotoneMergeOrdersMatch) {
     std::vector<json> merges(doc["model"]["merges"].begin(), doc["model"]["merges"].end());
     if (variant == 0) std::reverse(merges.begin(), merges.end());
     if (variant == 1) std::shuffle(merges.begin(), merges.end(), rng);
-    if (variant == 2) std::rotate(merges.begin(), merges.begin() + static_cast<std::ptrdiff_t>(merges.size() / 3), merges.end());
+    if (variant == 2)
+      std::rotate(merges.begin(), merges.begin() + static_cast<std::ptrdiff_t>(merges.size() / 3),
+                  merges.end());
     if (variant == 3) {  // the first three merges of two multi-character tokens, to the front
       const auto characters = [](const json& part) {
         std::vector<char32_t> cps;
@@ -360,7 +384,8 @@ TEST(BpeReference, NonMonotoneMergeOrdersMatch) {
       int moved = 0;
       for (std::size_t k = 0; k < merges.size() && moved < 3; ++k) {
         if (characters(merges[k][0]) > 2 && characters(merges[k][1]) > 2) {
-          std::rotate(merges.begin(), merges.begin() + static_cast<std::ptrdiff_t>(k), merges.begin() + static_cast<std::ptrdiff_t>(k) + 1);
+          std::rotate(merges.begin(), merges.begin() + static_cast<std::ptrdiff_t>(k),
+                      merges.begin() + static_cast<std::ptrdiff_t>(k) + 1);
           ++moved;
         }
       }
@@ -374,7 +399,8 @@ TEST(BpeReference, NonMonotoneMergeOrdersMatch) {
     files.push_back(file);
   }
   std::vector<std::string> texts;
-  for (int i = 0; i < 300; ++i) texts.push_back(fast_like_text(rng, 1 + i * 3, 354, i % 2 == 0 ? 200 : 10));
+  for (int i = 0; i < 300; ++i)
+    texts.push_back(fast_like_text(rng, 1 + i * 3, 354, i % 2 == 0 ? 200 : 10));
   for (int i = 0; i < 200; ++i) texts.push_back(mixed_text(rng, 1 + i % 50, 0x2FFF));
   expect_same_encoding(files, texts);
 }
@@ -414,12 +440,14 @@ TEST(BpeReference, OptionsAndMergeFormatsMatch) {
               for (const auto& m : doc["model"]["merges"]) {
                 const std::string a = m[0];
                 const std::string b = m[1];
-                any_space = any_space || a.find(' ') != std::string::npos || b.find(' ') != std::string::npos;
+                any_space = any_space || a.find(' ') != std::string::npos ||
+                            b.find(' ') != std::string::npos;
                 merges.push_back(a + " " + b);
               }
               ASSERT_FALSE(any_space);
               doc["model"]["merges"] = merges;
-              doc["pre_tokenizer"] = json{{"type", "Sequence"}, {"pretokenizers", json::array({doc["pre_tokenizer"]})}};
+              doc["pre_tokenizer"] = json{{"type", "Sequence"},
+                                          {"pretokenizers", json::array({doc["pre_tokenizer"]})}};
             }
             doc["model"]["unk_token"] = unk ? json("<unk>") : json(nullptr);
             doc["model"]["fuse_unk"] = fuse;

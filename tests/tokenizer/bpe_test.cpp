@@ -22,7 +22,10 @@ using nlohmann::json;
 
 // A tokenizer.json with the given vocab (token -> id) and merges.
 json document(const json& vocab, const json& merges) {
-  const json bl{{"type", "ByteLevel"}, {"add_prefix_space", false}, {"trim_offsets", true}, {"use_regex", true}};
+  const json bl{{"type", "ByteLevel"},
+                {"add_prefix_space", false},
+                {"trim_offsets", true},
+                {"use_regex", true}};
   return json{{"version", "1.0"},
               {"truncation", nullptr},
               {"padding", nullptr},
@@ -32,10 +35,16 @@ json document(const json& vocab, const json& merges) {
               {"post_processor", nullptr},
               {"decoder", bl},
               {"model",
-               {{"type", "BPE"}, {"dropout", nullptr}, {"unk_token", nullptr},
-                {"continuing_subword_prefix", nullptr}, {"end_of_word_suffix", nullptr},
-                {"fuse_unk", false}, {"byte_fallback", false}, {"ignore_merges", false},
-                {"vocab", vocab}, {"merges", merges}}}};
+               {{"type", "BPE"},
+                {"dropout", nullptr},
+                {"unk_token", nullptr},
+                {"continuing_subword_prefix", nullptr},
+                {"end_of_word_suffix", nullptr},
+                {"fuse_unk", false},
+                {"byte_fallback", false},
+                {"ignore_merges", false},
+                {"vocab", vocab},
+                {"merges", merges}}}};
 }
 
 json vocab_of(const std::vector<std::string>& tokens) {
@@ -53,7 +62,7 @@ json abc_document() {
 TEST(Bpe, EncodesByMergeRank) {
   const auto tok = BpeTokenizer::from_json(abc_document(), "abc.json");
   EXPECT_EQ(tok.vocab_size(), 8u);
-  EXPECT_EQ(tok.encode("abc"), (TokenIds{5}));       // a b -> ab first (rank 0), then ab c
+  EXPECT_EQ(tok.encode("abc"), (TokenIds{5}));  // a b -> ab first (rank 0), then ab c
   EXPECT_EQ(tok.encode("bc"), (TokenIds{4}));
   EXPECT_EQ(tok.encode("cab"), (TokenIds{2, 3}));
   // "Ġabc": a b (rank 0) beats Ġ a (rank 3), then ab c; Ġ abc is no merge.
@@ -65,7 +74,8 @@ TEST(Bpe, EncodesByMergeRank) {
 
 TEST(Bpe, RepeatedPairsMergeLeftToRight) {
   // "aaa" with the single merge a a: the left pair merges first, leaving "aa a".
-  const auto tok = BpeTokenizer::from_json(document(vocab_of({"a", "aa"}), json::array({"a a"})), "aa.json");
+  const auto tok =
+      BpeTokenizer::from_json(document(vocab_of({"a", "aa"}), json::array({"a a"})), "aa.json");
   EXPECT_EQ(tok.encode("aaa"), (TokenIds{1, 0}));
   EXPECT_EQ(tok.encode("aaaa"), (TokenIds{1, 1}));
   EXPECT_EQ(tok.encode("aaaaa"), (TokenIds{1, 1, 0}));
@@ -129,8 +139,12 @@ TEST(Bpe, DecodeBytesAndDecode) {
   json doc = document(vocab_of({"Ã", "a"}), json::array());  // "Ã" is byte 0xC3
   const auto lone = BpeTokenizer::from_json(doc, "lone.json");
   ASSERT_TRUE(lone.decode_bytes(TokenIds{0, 1}, bytes));
-  EXPECT_EQ(bytes, "\xC3" "a");
-  EXPECT_EQ(lone.decode(TokenIds{0, 1}).value(), "\xEF\xBF\xBD" "a");
+  EXPECT_EQ(bytes,
+            "\xC3"
+            "a");
+  EXPECT_EQ(lone.decode(TokenIds{0, 1}).value(),
+            "\xEF\xBF\xBD"
+            "a");
 }
 
 TEST(Bpe, EncodeReusesScratchWithoutGrowing) {
@@ -165,8 +179,10 @@ TEST(Bpe, FromVocabAndMergesChecksAgreement) {
   const std::vector<std::pair<std::string, std::string>> merges = {{"a", "b"}};
   const auto tok = BpeTokenizer::from_vocab_and_merges({"a", "b", "ab"}, merges);
   EXPECT_EQ(tok.encode("ab"), (TokenIds{2}));
-  EXPECT_THROW((void)BpeTokenizer::from_vocab_and_merges({"a", "b"}, merges), lrft::core::InvalidArgument);
-  EXPECT_THROW((void)BpeTokenizer::from_vocab_and_merges({"a", "a"}, {}), lrft::core::InvalidArgument);
+  EXPECT_THROW((void)BpeTokenizer::from_vocab_and_merges({"a", "b"}, merges),
+               lrft::core::InvalidArgument);
+  EXPECT_THROW((void)BpeTokenizer::from_vocab_and_merges({"a", "a"}, {}),
+               lrft::core::InvalidArgument);
 }
 
 TEST(Bpe, CharacterStartsAsItsTokenOnlyWhenNoNeighbourCanTakeItsBytesFirst) {
@@ -209,7 +225,8 @@ TEST(Bpe, CharacterStartsAsItsTokenOnlyWhenNoNeighbourCanTakeItsBytesFirst) {
     EXPECT_EQ(tok.encode(text), expected);
   }
   // ASCII characters are their byte's token; a character with an unknown byte has none.
-  const auto tok = BpeTokenizer::from_vocab_and_merges({"a", "b", "ab"}, std::vector<std::pair<std::string, std::string>>{{"a", "b"}});
+  const auto tok = BpeTokenizer::from_vocab_and_merges(
+      {"a", "b", "ab"}, std::vector<std::pair<std::string, std::string>>{{"a", "b"}});
   EXPECT_EQ(tok.character_token(U'a'), lrft::core::TokenId{0});
   EXPECT_EQ(tok.character_token(U'c'), std::nullopt);
   EXPECT_EQ(tok.character_token(U'\u00e9'), std::nullopt);
@@ -245,14 +262,20 @@ TEST(Bpe, BadDocumentsGiveFileErrorsNamingTheField) {
   expect_file_error(with([](json& d) { d["model"]["merges"] = "a b"; }), "model.merges");
   expect_file_error(with([](json& d) { d["model"]["vocab"]["a"] = "zero"; }), "model.vocab[\"a\"]");
   expect_file_error(with([](json& d) { d["model"]["vocab"]["a"] = 1.5; }), "model.vocab[\"a\"]");
-  expect_file_error(with([](json& d) { d["model"]["vocab"]["a"] = 1; }), "model.vocab[\"b\"]");  // duplicate id
-  expect_file_error(with([](json& d) { d["model"]["vocab"]["a"] = 99; }), "model.vocab[\"a\"]");  // not dense
+  expect_file_error(with([](json& d) { d["model"]["vocab"]["a"] = 1; }),
+                    "model.vocab[\"b\"]");  // duplicate id
+  expect_file_error(with([](json& d) { d["model"]["vocab"]["a"] = 99; }),
+                    "model.vocab[\"a\"]");  // not dense
   expect_file_error(with([](json& d) { d["model"]["vocab"]["a"] = -1; }), "model.vocab[\"a\"]");
-  expect_file_error(with([](json& d) { d["model"]["merges"].push_back("a z"); }), "model.merges[4]");
-  expect_file_error(with([](json& d) { d["model"]["merges"].push_back("c a"); }), "model.merges[4]");  // no "ca"
-  expect_file_error(with([](json& d) { d["model"]["merges"].push_back("a b c"); }), "model.merges[4]");
+  expect_file_error(with([](json& d) { d["model"]["merges"].push_back("a z"); }),
+                    "model.merges[4]");
+  expect_file_error(with([](json& d) { d["model"]["merges"].push_back("c a"); }),
+                    "model.merges[4]");  // no "ca"
+  expect_file_error(with([](json& d) { d["model"]["merges"].push_back("a b c"); }),
+                    "model.merges[4]");
   expect_file_error(with([](json& d) { d["model"]["merges"].push_back("ab"); }), "model.merges[4]");
-  expect_file_error(with([](json& d) { d["model"]["merges"].push_back(json::array({"a"})); }), "model.merges[4]");
+  expect_file_error(with([](json& d) { d["model"]["merges"].push_back(json::array({"a"})); }),
+                    "model.merges[4]");
   expect_file_error(with([](json& d) { d["model"]["merges"].push_back(7); }), "model.merges[4]");
   expect_file_error(with([](json& d) { d["model"]["dropout"] = 0.1; }), "model.dropout");
   expect_file_error(with([](json& d) { d["model"]["dropout"] = "x"; }), "model.dropout");
@@ -260,28 +283,42 @@ TEST(Bpe, BadDocumentsGiveFileErrorsNamingTheField) {
   expect_file_error(with([](json& d) { d["model"]["unk_token"] = 5; }), "model.unk_token");
   expect_file_error(with([](json& d) { d["model"]["continuing_subword_prefix"] = "##"; }),
                     "model.continuing_subword_prefix");
-  expect_file_error(with([](json& d) { d["model"]["end_of_word_suffix"] = "</w>"; }), "model.end_of_word_suffix");
+  expect_file_error(with([](json& d) { d["model"]["end_of_word_suffix"] = "</w>"; }),
+                    "model.end_of_word_suffix");
   expect_file_error(with([](json& d) { d["model"]["fuse_unk"] = "yes"; }), "model.fuse_unk");
   expect_file_error(with([](json& d) { d["normalizer"] = json{{"type", "NFC"}}; }), "normalizer");
   expect_file_error(with([](json& d) { d["truncation"] = json{{"max_length", 3}}; }), "truncation");
   expect_file_error(with([](json& d) { d["padding"] = json::object(); }), "padding");
-  expect_file_error(with([](json& d) { d["added_tokens"] = json::array({json{{"id", 0}}}); }), "added_tokens");
+  expect_file_error(with([](json& d) {
+                      d["added_tokens"] = json::array({json{{"id", 0}}});
+                    }),
+                    "added_tokens");
   expect_file_error(with([](json& d) { d["added_tokens"] = 1; }), "added_tokens");
   expect_file_error(with([](json& d) { d["pre_tokenizer"] = nullptr; }), "pre_tokenizer");
   expect_file_error(with([](json& d) { d.erase("pre_tokenizer"); }), "pre_tokenizer");
-  expect_file_error(with([](json& d) { d["pre_tokenizer"]["type"] = "Whitespace"; }), "pre_tokenizer.type");
+  expect_file_error(with([](json& d) { d["pre_tokenizer"]["type"] = "Whitespace"; }),
+                    "pre_tokenizer.type");
   expect_file_error(with([](json& d) { d["pre_tokenizer"].erase("add_prefix_space"); }),
                     "pre_tokenizer.add_prefix_space");
-  expect_file_error(with([](json& d) { d["pre_tokenizer"]["use_regex"] = 1; }), "pre_tokenizer.use_regex");
+  expect_file_error(with([](json& d) { d["pre_tokenizer"]["use_regex"] = 1; }),
+                    "pre_tokenizer.use_regex");
   expect_file_error(with([](json& d) {
-                      d["pre_tokenizer"] = json{{"type", "Sequence"}, {"pretokenizers", json::array({json{{"type", "Digits"}}})}};
+                      d["pre_tokenizer"] =
+                          json{{"type", "Sequence"},
+                               {"pretokenizers", json::array({json{{"type", "Digits"}}})}};
                     }),
                     "pre_tokenizer.pretokenizers[0].type");
-  expect_file_error(with([](json& d) { d["pre_tokenizer"] = json{{"type", "Sequence"}, {"pretokenizers", json::array()}}; }),
-                    "pre_tokenizer.pretokenizers");
+  expect_file_error(
+      with([](json& d) {
+        d["pre_tokenizer"] = json{{"type", "Sequence"}, {"pretokenizers", json::array()}};
+      }),
+      "pre_tokenizer.pretokenizers");
   expect_file_error(with([](json& d) { d["decoder"] = nullptr; }), "decoder");
   expect_file_error(with([](json& d) { d["decoder"]["type"] = "WordPiece"; }), "decoder.type");
-  expect_file_error(with([](json& d) { d["post_processor"] = json{{"type", "BertProcessing"}}; }), "post_processor.type");
+  expect_file_error(with([](json& d) {
+                      d["post_processor"] = json{{"type", "BertProcessing"}};
+                    }),
+                    "post_processor.type");
   expect_file_error(with([](json& d) { d["version"] = 1; }), "version");
 }
 

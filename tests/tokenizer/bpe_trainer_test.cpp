@@ -22,7 +22,8 @@ using Merges = std::vector<std::pair<std::string, std::string>>;
 
 // The word counts of trainer.rs's test_train, one text per occurrence, kept whole.
 std::vector<std::string> roses() {
-  return {"roses", "are", "are", "red", "voilets", "blue", "BERT", "is", "is", "big", "and", "so", "GPT-2"};
+  return {"roses", "are", "are", "red", "voilets", "blue", "BERT",
+          "is",    "is",  "big", "and", "so",      "GPT-2"};
 }
 
 TEST(BpeTrainer, ReproducesHuggingFacesWorkedExample) {
@@ -32,8 +33,9 @@ TEST(BpeTrainer, ReproducesHuggingFacesWorkedExample) {
   const auto tok = train_bpe(roses(), options);
   // The vocabulary and merges trainer.rs's test_train expects: the sorted alphabet, then
   // "re", "are", "is" (count 2 each; "re" wins the tie on the smaller pair ids).
-  const std::vector<std::string> expected = {"-", "2", "B", "E", "G", "P", "R", "T", "a", "b", "d", "e", "g",
-                                             "i", "l", "n", "o", "r", "s", "t", "u", "v", "re", "are", "is"};
+  const std::vector<std::string> expected = {"-", "2", "B", "E", "G",  "P",   "R", "T", "a",
+                                             "b", "d", "e", "g", "i",  "l",   "n", "o", "r",
+                                             "s", "t", "u", "v", "re", "are", "is"};
   EXPECT_EQ(tok.vocab(), expected);
   EXPECT_EQ(tok.merges(), (Merges{{"r", "e"}, {"a", "re"}, {"i", "s"}}));
 }
@@ -68,16 +70,19 @@ TEST(BpeTrainer, InitialAlphabetIsAddedAndSortedWithTheWordsCharacters) {
   using lrft::testing_support::utf8;
   const std::vector<std::string> alphabet = {utf8(0), "b", "c", "z", utf8(0x2FF), "cb"};
   EXPECT_EQ(tok.vocab(), alphabet);
-  EXPECT_THROW((void)train_bpe(std::vector<std::string>{"a"}, BpeTrainerOptions{30000, 0, {0xD800}, {}, {}}),
-               lrft::core::InvalidArgument);
-  EXPECT_THROW((void)train_bpe(std::vector<std::string>{"a"}, BpeTrainerOptions{30000, 0, {0x110000}, {}, {}}),
+  EXPECT_THROW(
+      (void)train_bpe(std::vector<std::string>{"a"}, BpeTrainerOptions{30000, 0, {0xD800}, {}, {}}),
+      lrft::core::InvalidArgument);
+  EXPECT_THROW((void)train_bpe(std::vector<std::string>{"a"},
+                               BpeTrainerOptions{30000, 0, {0x110000}, {}, {}}),
                lrft::core::InvalidArgument);
 }
 
 TEST(BpeTrainer, MaxTokenLengthBoundsTheMergedTokens) {
   std::mt19937 rng(1);
   std::vector<std::string> texts;
-  for (int i = 0; i < 200; ++i) texts.push_back(lrft::testing_support::fast_like_text(rng, 30, 300, 600));
+  for (int i = 0; i < 200; ++i)
+    texts.push_back(lrft::testing_support::fast_like_text(rng, 30, 300, 600));
   for (const std::size_t max_length : {2u, 3u, 5u}) {
     BpeTrainerOptions options;
     options.max_token_length = max_length;
@@ -87,7 +92,8 @@ TEST(BpeTrainer, MaxTokenLengthBoundsTheMergedTokens) {
       lrft::tokenizer::detail::decode_utf8(a + b, cps);
       // Pairs of two single characters are counted before any length check (as in
       // trainer.rs); later ones only while shorter than max_token_length.
-      EXPECT_TRUE(cps.size() == 2 || cps.size() < max_length) << a << b << " with max " << max_length;
+      EXPECT_TRUE(cps.size() == 2 || cps.size() < max_length)
+          << a << b << " with max " << max_length;
     }
   }
 }
@@ -95,7 +101,8 @@ TEST(BpeTrainer, MaxTokenLengthBoundsTheMergedTokens) {
 TEST(BpeTrainer, TrainedTokenizerRoundTripsItsTrainingTexts) {
   std::mt19937 rng(2);
   std::vector<std::string> texts;
-  for (int i = 0; i < 300; ++i) texts.push_back(lrft::testing_support::fast_like_text(rng, 70, 354, 720));
+  for (int i = 0; i < 300; ++i)
+    texts.push_back(lrft::testing_support::fast_like_text(rng, 70, 354, 720));
   BpeTrainerOptions options;
   options.vocab_size = 1024;
   options.min_frequency = 2;

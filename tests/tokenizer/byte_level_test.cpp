@@ -44,16 +44,16 @@ TEST(ByteLevel, ByteMapIsABijectionOntoPrintableCharacters) {
 
 TEST(ByteLevel, CharacterClassesFollowUnicode16) {
   EXPECT_EQ(char_class(U'a'), CharClass::letter);
-  EXPECT_EQ(char_class(0x4E2D), CharClass::letter);   // CJK
-  EXPECT_EQ(char_class(0x1C89), CharClass::letter);   // new in Unicode 16.0
+  EXPECT_EQ(char_class(0x4E2D), CharClass::letter);  // CJK
+  EXPECT_EQ(char_class(0x1C89), CharClass::letter);  // new in Unicode 16.0
   EXPECT_EQ(char_class(U'7'), CharClass::number);
-  EXPECT_EQ(char_class(0x0661), CharClass::number);   // Arabic-Indic one
-  EXPECT_EQ(char_class(0x2155), CharClass::number);   // vulgar fraction, No
+  EXPECT_EQ(char_class(0x0661), CharClass::number);  // Arabic-Indic one
+  EXPECT_EQ(char_class(0x2155), CharClass::number);  // vulgar fraction, No
   EXPECT_EQ(char_class(U' '), CharClass::space);
   EXPECT_EQ(char_class(0x85), CharClass::space);
   EXPECT_EQ(char_class(0xA0), CharClass::space);
   EXPECT_EQ(char_class(0x3000), CharClass::space);
-  EXPECT_EQ(char_class(0x1C), CharClass::other);      // information separator: not White_Space
+  EXPECT_EQ(char_class(0x1C), CharClass::other);  // information separator: not White_Space
   EXPECT_EQ(char_class(U'!'), CharClass::other);
   EXPECT_EQ(char_class(0xD800), CharClass::other);
   EXPECT_EQ(char_class(0x110000), CharClass::other);
@@ -75,17 +75,20 @@ TEST(ByteLevel, TablesAreSortedAndDisjoint) {
 }
 
 TEST(ByteLevel, SplitsLikeTheGpt2Regex) {
-  EXPECT_EQ(pre_tokenize("Hello my friend, how is your day going?"),
-            (Pieces{"Hello", "Ġmy", "Ġfriend", ",", "Ġhow", "Ġis", "Ġyour", "Ġday", "Ġgoing", "?"}));
+  EXPECT_EQ(
+      pre_tokenize("Hello my friend, how is your day going?"),
+      (Pieces{"Hello", "Ġmy", "Ġfriend", ",", "Ġhow", "Ġis", "Ġyour", "Ġday", "Ġgoing", "?"}));
   // A whitespace run gives up its last space to the next word; at the end it stays whole.
   EXPECT_EQ(pre_tokenize("Hello there       dear"), (Pieces{"Hello", "Ġthere", "ĠĠĠĠĠĠ", "Ġdear"}));
   EXPECT_EQ(pre_tokenize("a  "), (Pieces{"a", "ĠĠ"}));
-  EXPECT_EQ(pre_tokenize("Hello there\nHello there"), (Pieces{"Hello", "Ġthere", "Ċ", "Hello", "Ġthere"}));
+  EXPECT_EQ(pre_tokenize("Hello there\nHello there"),
+            (Pieces{"Hello", "Ġthere", "Ċ", "Hello", "Ġthere"}));
   EXPECT_EQ(pre_tokenize("x\t\ty"), (Pieces{"x", "ĉ", "ĉ", "y"}));
   EXPECT_EQ(pre_tokenize("a\n b"), (Pieces{"a", "Ċ", "Ġb"}));
   // Contractions are lower-case only; a failed one leaves the apostrophe to punctuation.
   EXPECT_EQ(pre_tokenize("ab's 'S"), (Pieces{"ab", "'s", "Ġ'", "S"}));
-  EXPECT_EQ(pre_tokenize("we'll they're I've ''s"), (Pieces{"we", "'ll", "Ġthey", "'re", "ĠI", "'ve", "Ġ''", "s"}));
+  EXPECT_EQ(pre_tokenize("we'll they're I've ''s"),
+            (Pieces{"we", "'ll", "Ġthey", "'re", "ĠI", "'ve", "Ġ''", "s"}));
   EXPECT_EQ(pre_tokenize("x 12ab !!?"), (Pieces{"x", "Ġ12", "ab", "Ġ!!?"}));
   EXPECT_EQ(pre_tokenize("i\u2B62j"), (Pieces{"i", "âŃ¢", "j"}));
   EXPECT_EQ(pre_tokenize(""), Pieces{});
@@ -102,7 +105,9 @@ TEST(ByteLevel, OptionsPrefixSpaceAndNoRegex) {
 
 TEST(ByteLevel, InvalidUtf8ReadsAsReplacementCharacters) {
   // "\xE0\xA0" is a truncated 3-byte sequence: one U+FFFD; a lone continuation byte: another.
-  EXPECT_EQ(pre_tokenize("a\xE0\xA0" "b\x80"), (Pieces{"a", "ï¿½", "b", "ï¿½"}));
+  EXPECT_EQ(pre_tokenize("a\xE0\xA0"
+                         "b\x80"),
+            (Pieces{"a", "ï¿½", "b", "ï¿½"}));
   std::vector<char32_t> cps;
   lrft::tokenizer::detail::decode_utf8("\xF0\x9F\x98\x80\xED\xA0\x80\xC0\xAF", cps);
   EXPECT_EQ(cps, (std::vector<char32_t>{0x1F600, 0xFFFD, 0xFFFD, 0xFFFD, 0xFFFD, 0xFFFD}));
@@ -123,7 +128,8 @@ TEST(ByteLevel, DecoderMapsCharactersBackToBytes) {
   for (char32_t cp = 0; cp < 0x3000; cp += 7) {
     const std::string text = "x" + utf8(cp) + " y";
     std::string back;
-    for (const auto& piece : pre_tokenize(text)) lrft::tokenizer::append_byte_level_decoded(piece, back);
+    for (const auto& piece : pre_tokenize(text))
+      lrft::tokenizer::append_byte_level_decoded(piece, back);
     EXPECT_EQ(back, text) << static_cast<std::uint32_t>(cp);
   }
 }

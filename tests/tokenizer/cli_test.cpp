@@ -52,7 +52,8 @@ class Cli : public ::testing::Test {
  protected:
   void SetUp() override {
     write_file(dir_ / "chunks.jsonl", chunks_jsonl(150, 4, 3, 1));
-    const auto r = run(lrft::cli::run_fit, {"--actions", (dir_ / "chunks.jsonl").string(), "--out", tok()});
+    const auto r =
+        run(lrft::cli::run_fit, {"--actions", (dir_ / "chunks.jsonl").string(), "--out", tok()});
     ASSERT_EQ(r.status, 0) << r.err;
     fit_output_ = r.out;
   }
@@ -62,8 +63,8 @@ class Cli : public ::testing::Test {
 };
 
 TEST_F(Cli, FitPrintsASummaryAndWritesTheDirectory) {
-  for (const char* key : {"chunks:               150", "alphabet size:", "vocabulary size:", "mean tokens / chunk:",
-                          "RMSE per dimension:", "time:"}) {
+  for (const char* key : {"chunks:               150", "alphabet size:", "vocabulary size:",
+                          "mean tokens / chunk:", "RMSE per dimension:", "time:"}) {
     EXPECT_NE(fit_output_.find(key), std::string::npos) << key << "\n" << fit_output_;
   }
   EXPECT_TRUE(std::filesystem::exists(dir_ / "tok" / "tokenizer.json"));
@@ -76,23 +77,26 @@ TEST_F(Cli, FitReadsNpyAndHonoursOptions) {
   for (double& v : values) v = rng.uniform(-1.0, 1.0);
   const std::vector<std::size_t> shape{60, 4, 3};
   lrft::core::write_npy(dir_ / "a.npy", shape, values);
-  const auto r = run(lrft::cli::run_fit, {"--actions", (dir_ / "a.npy").string(), "--out", (dir_ / "t2").string(),
-                                          "--vocab-size", "600", "--scale", "10,20,30", "--min-frequency", "3",
-                                          "--initial-alphabet", "none", "--max-token-length", "4"});
+  const auto r = run(lrft::cli::run_fit,
+                     {"--actions", (dir_ / "a.npy").string(), "--out", (dir_ / "t2").string(),
+                      "--vocab-size", "600", "--scale", "10,20,30", "--min-frequency", "3",
+                      "--initial-alphabet", "none", "--max-token-length", "4"});
   ASSERT_EQ(r.status, 0) << r.err;
   const auto tok = lrft::tokenizer::FastTokenizer::load(dir_ / "t2");
   EXPECT_EQ(tok.scale(), (std::vector<double>{10, 20, 30}));
   EXPECT_EQ(tok.config().vocab_size, 600U);
   for (lrft::core::TokenId id = 0; id < static_cast<lrft::core::TokenId>(tok.vocab_size()); ++id) {
     std::vector<char32_t> cps;
-    ASSERT_TRUE(lrft::tokenizer::decode_utf8(tok.bpe().id_to_token(id), lrft::tokenizer::Utf8Errors::reject, cps));
+    ASSERT_TRUE(lrft::tokenizer::decode_utf8(tok.bpe().id_to_token(id),
+                                             lrft::tokenizer::Utf8Errors::reject, cps));
     EXPECT_LE(cps.size(), 4U);
   }
-  const auto m = run(lrft::cli::run_fit, {"--actions", (dir_ / "a.npy").string(), "--out", (dir_ / "t3").string(),
-                                          "--vocab-size", "600", "--alphabet-margin", "4"});
+  const auto m = run(lrft::cli::run_fit,
+                     {"--actions", (dir_ / "a.npy").string(), "--out", (dir_ / "t3").string(),
+                      "--vocab-size", "600", "--alphabet-margin", "4"});
   ASSERT_EQ(m.status, 0) << m.err;
-  const auto plain = run(lrft::cli::run_fit, {"--actions", (dir_ / "a.npy").string(), "--out", (dir_ / "t4").string(),
-                                              "--vocab-size", "600"});
+  const auto plain = run(lrft::cli::run_fit, {"--actions", (dir_ / "a.npy").string(), "--out",
+                                              (dir_ / "t4").string(), "--vocab-size", "600"});
   ASSERT_EQ(plain.status, 0) << plain.err;
   EXPECT_EQ(lrft::tokenizer::FastTokenizer::load(dir_ / "t3").min_token(),
             lrft::tokenizer::FastTokenizer::load(dir_ / "t4").min_token() - 4);
@@ -101,21 +105,36 @@ TEST_F(Cli, FitReadsNpyAndHonoursOptions) {
 TEST_F(Cli, FitUsageAndDataErrors) {
   EXPECT_EQ(run(lrft::cli::run_fit, {}).status, 2);
   EXPECT_EQ(run(lrft::cli::run_fit, {"--actions", "x.npy"}).status, 2);
-  EXPECT_EQ(run(lrft::cli::run_fit, {"--actions", "x", "--out", "y", "--initial-alphabet", "all"}).status, 2);
-  EXPECT_EQ(run(lrft::cli::run_fit, {"--actions", "x", "--out", "y", "--alphabet-margin", "-1"}).status, 2);
-  EXPECT_EQ(run(lrft::cli::run_fit, {"--actions", "x", "--out", "y", "--alphabet-margin", "3", "--initial-alphabet", "none"}).status, 2);
-  EXPECT_EQ(run(lrft::cli::run_fit, {"--actions", "x", "--out", "y", "--vocab-size", "ten"}).status, 2);
+  EXPECT_EQ(
+      run(lrft::cli::run_fit, {"--actions", "x", "--out", "y", "--initial-alphabet", "all"}).status,
+      2);
+  EXPECT_EQ(
+      run(lrft::cli::run_fit, {"--actions", "x", "--out", "y", "--alphabet-margin", "-1"}).status,
+      2);
+  EXPECT_EQ(run(lrft::cli::run_fit, {"--actions", "x", "--out", "y", "--alphabet-margin", "3",
+                                     "--initial-alphabet", "none"})
+                .status,
+            2);
+  EXPECT_EQ(run(lrft::cli::run_fit, {"--actions", "x", "--out", "y", "--vocab-size", "ten"}).status,
+            2);
   EXPECT_EQ(run(lrft::cli::run_fit, {"--actions", "x", "--out", "y", "--bogus", "1"}).status, 2);
-  const auto missing = run(lrft::cli::run_fit, {"--actions", (dir_ / "none.jsonl").string(), "--out", tok()});
+  const auto missing =
+      run(lrft::cli::run_fit, {"--actions", (dir_ / "none.jsonl").string(), "--out", tok()});
   EXPECT_EQ(missing.status, 1);
   EXPECT_NE(missing.err.find("none.jsonl"), std::string::npos);
   write_file(dir_ / "bad.jsonl", chunks_jsonl(2, 4, 3, 1) + "{\"actions\": [[1, 2, \"x\"]]}\n");
-  const auto bad = run(lrft::cli::run_fit, {"--actions", (dir_ / "bad.jsonl").string(), "--out", tok()});
+  const auto bad =
+      run(lrft::cli::run_fit, {"--actions", (dir_ / "bad.jsonl").string(), "--out", tok()});
   EXPECT_EQ(bad.status, 1);
   EXPECT_NE(bad.err.find("line 3"), std::string::npos) << bad.err;
   write_file(dir_ / "empty.jsonl", "");
-  EXPECT_EQ(run(lrft::cli::run_fit, {"--actions", (dir_ / "empty.jsonl").string(), "--out", tok()}).status, 1);
-  EXPECT_EQ(run(lrft::cli::run_fit, {"--actions", (dir_ / "chunks.jsonl").string(), "--out", tok(), "--vocab-size", "3"}).status, 1);
+  EXPECT_EQ(run(lrft::cli::run_fit, {"--actions", (dir_ / "empty.jsonl").string(), "--out", tok()})
+                .status,
+            1);
+  EXPECT_EQ(run(lrft::cli::run_fit, {"--actions", (dir_ / "chunks.jsonl").string(), "--out", tok(),
+                                     "--vocab-size", "3"})
+                .status,
+            1);
   EXPECT_EQ(run(lrft::cli::run_fit, {"--help"}).status, 0);
 }
 
@@ -123,7 +142,8 @@ TEST_F(Cli, EncodeThenDecodeRoundTrips) {
   const std::string input = chunks_jsonl(20, 4, 3, 1);
   const auto enc = run(lrft::cli::run_encode, {"--tokenizer", tok()}, input);
   ASSERT_EQ(enc.status, 0) << enc.err;
-  const auto dec = run(lrft::cli::run_decode, {"--tokenizer", tok(), "--horizon", "4", "--dim", "3"}, enc.out);
+  const auto dec =
+      run(lrft::cli::run_decode, {"--tokenizer", tok(), "--horizon", "4", "--dim", "3"}, enc.out);
   ASSERT_EQ(dec.status, 0) << dec.err;
   std::istringstream in_lines(input);
   std::istringstream out_lines(dec.out);
@@ -160,8 +180,10 @@ TEST_F(Cli, DecodeReportsInvalidIdsPerLine) {
   EXPECT_EQ(errors[0].rfind("empty_input", 0), 0U) << errors[0];
   EXPECT_EQ(errors[1].rfind("id_out_of_range", 0), 0U) << errors[1];
   EXPECT_EQ(errors[2].rfind("wrong_count", 0), 0U) << errors[2];
-  const auto ref = run(lrft::cli::run_decode, {"--tokenizer", tok(), "--horizon", "4", "--dim", "3", "--mode", "reference"},
-                       "{\"ids\": [0]}\n");
+  const auto ref =
+      run(lrft::cli::run_decode,
+          {"--tokenizer", tok(), "--horizon", "4", "--dim", "3", "--mode", "reference"},
+          "{\"ids\": [0]}\n");
   ASSERT_EQ(ref.status, 0);
   const auto j = nlohmann::json::parse(ref.out);
   EXPECT_FALSE(j["valid"].get<bool>());
@@ -169,31 +191,42 @@ TEST_F(Cli, DecodeReportsInvalidIdsPerLine) {
 }
 
 TEST_F(Cli, BadLinesAreNamedByNumber) {
-  const auto enc = run(lrft::cli::run_encode, {"--tokenizer", tok()}, chunks_jsonl(1, 4, 3, 1) + "not json\n");
+  const auto enc =
+      run(lrft::cli::run_encode, {"--tokenizer", tok()}, chunks_jsonl(1, 4, 3, 1) + "not json\n");
   EXPECT_EQ(enc.status, 1);
   EXPECT_NE(enc.err.find("line 2"), std::string::npos) << enc.err;
-  const auto nan = run(lrft::cli::run_encode, {"--tokenizer", tok()}, "{\"actions\": [[null, 0, 0]]}\n");
+  const auto nan =
+      run(lrft::cli::run_encode, {"--tokenizer", tok()}, "{\"actions\": [[null, 0, 0]]}\n");
   EXPECT_EQ(nan.status, 1);
   EXPECT_NE(nan.err.find("line 1"), std::string::npos) << nan.err;
-  const auto ids = run(lrft::cli::run_decode, {"--tokenizer", tok(), "--horizon", "4", "--dim", "3"},
-                       "{\"ids\": [1]}\n{\"ids\": [1.5]}\n");
+  const auto ids =
+      run(lrft::cli::run_decode, {"--tokenizer", tok(), "--horizon", "4", "--dim", "3"},
+          "{\"ids\": [1]}\n{\"ids\": [1.5]}\n");
   EXPECT_EQ(ids.status, 1);
   EXPECT_NE(ids.err.find("line 2"), std::string::npos) << ids.err;
-  const auto huge = run(lrft::cli::run_decode, {"--tokenizer", tok(), "--horizon", "4", "--dim", "3"},
-                        "{\"ids\": [99999999999]}\n");
+  const auto huge =
+      run(lrft::cli::run_decode, {"--tokenizer", tok(), "--horizon", "4", "--dim", "3"},
+          "{\"ids\": [99999999999]}\n");
   EXPECT_EQ(huge.status, 1);
-  const auto no_field = run(lrft::cli::run_decode, {"--tokenizer", tok(), "--horizon", "4", "--dim", "3"}, "{}\n");
+  const auto no_field =
+      run(lrft::cli::run_decode, {"--tokenizer", tok(), "--horizon", "4", "--dim", "3"}, "{}\n");
   EXPECT_EQ(no_field.status, 1);
   // No input at all is not an error.
   EXPECT_EQ(run(lrft::cli::run_encode, {"--tokenizer", tok()}, "").status, 0);
-  EXPECT_EQ(run(lrft::cli::run_decode, {"--tokenizer", tok(), "--horizon", "4", "--dim", "3"}, "").status, 0);
+  EXPECT_EQ(
+      run(lrft::cli::run_decode, {"--tokenizer", tok(), "--horizon", "4", "--dim", "3"}, "").status,
+      0);
 }
 
 TEST_F(Cli, UsageErrors) {
   EXPECT_EQ(run(lrft::cli::run_encode, {}).status, 2);
   EXPECT_EQ(run(lrft::cli::run_decode, {"--tokenizer", tok()}).status, 2);
-  EXPECT_EQ(run(lrft::cli::run_decode, {"--tokenizer", tok(), "--horizon", "0", "--dim", "3"}).status, 2);
-  EXPECT_EQ(run(lrft::cli::run_decode, {"--tokenizer", tok(), "--horizon", "4", "--dim", "3", "--mode", "lax"}).status, 2);
+  EXPECT_EQ(
+      run(lrft::cli::run_decode, {"--tokenizer", tok(), "--horizon", "0", "--dim", "3"}).status, 2);
+  EXPECT_EQ(run(lrft::cli::run_decode,
+                {"--tokenizer", tok(), "--horizon", "4", "--dim", "3", "--mode", "lax"})
+                .status,
+            2);
   EXPECT_EQ(run(lrft::cli::run_encode, {"--tokenizer", (dir_ / "nope").string()}).status, 1);
 }
 

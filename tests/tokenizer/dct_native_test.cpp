@@ -12,10 +12,10 @@
 
 namespace {
 
-using lrft::tokenizer::dct_ortho;
-using lrft::tokenizer::idct_ortho;
 using lrft::testing_support::naive_dct;
 using lrft::testing_support::naive_idct;
+using lrft::tokenizer::dct_ortho;
+using lrft::tokenizer::idct_ortho;
 
 TEST(DctNative, EveryKernelShapeMatchesTheDefinition) {
   // Every register count (H 1 .. 47: 1 to 6 registers of frequencies or time steps; H 48 ..
@@ -29,7 +29,8 @@ TEST(DctNative, EveryKernelShapeMatchesTheDefinition) {
       ASSERT_LE((out - naive_dct(x)).cwiseAbs().maxCoeff(), 1e-13) << "H=" << h << " D=" << d;
       out.setConstant(7.0);
       idct_ortho<double>(x, out);
-      ASSERT_LE((out - naive_idct(x)).cwiseAbs().maxCoeff(), 1e-13) << "inverse, H=" << h << " D=" << d;
+      ASSERT_LE((out - naive_idct(x)).cwiseAbs().maxCoeff(), 1e-13)
+          << "inverse, H=" << h << " D=" << d;
     }
   }
 }
@@ -42,14 +43,18 @@ TEST(DctNative, KernelWritesOnlyItsBlockOfALargerMatrix) {
     const auto expect_block_only = [&](auto transform, auto definition, const char* what) {
       Eigen::MatrixXd out = Eigen::MatrixXd::Zero(140, 9);
       transform(big.block(5, 1, h, 5), out.block(3, 2, h, 5));
-      EXPECT_LE((out.block(3, 2, h, 5) - definition(big.block(5, 1, h, 5))).cwiseAbs().maxCoeff(), 1e-13) << what << h;
+      EXPECT_LE((out.block(3, 2, h, 5) - definition(big.block(5, 1, h, 5))).cwiseAbs().maxCoeff(),
+                1e-13)
+          << what << h;
       EXPECT_EQ(out.topRows(3).cwiseAbs().maxCoeff(), 0.0) << what << h;
       EXPECT_EQ(out.bottomRows(140 - 3 - h).cwiseAbs().maxCoeff(), 0.0) << what << h;
       EXPECT_EQ(out.leftCols(2).cwiseAbs().maxCoeff(), 0.0) << what << h;
       EXPECT_EQ(out.rightCols(2).cwiseAbs().maxCoeff(), 0.0) << what << h;
     };
-    expect_block_only([](const auto& in, auto out) { dct_ortho<double>(in, out); }, naive_dct, "H=");
-    expect_block_only([](const auto& in, auto out) { idct_ortho<double>(in, out); }, naive_idct, "inverse, H=");
+    expect_block_only([](const auto& in, auto out) { dct_ortho<double>(in, out); }, naive_dct,
+                      "H=");
+    expect_block_only([](const auto& in, auto out) { idct_ortho<double>(in, out); }, naive_idct,
+                      "inverse, H=");
   }
 }
 

@@ -104,11 +104,14 @@ TEST(DctReference, MatchesScipyAndNumpyAround) {
       for (Eigen::Index j = 0; j < d; ++j) {
         const auto i = static_cast<std::size_t>(k * d + j);
         EXPECT_NEAR(coeff(k, j), values[i], 1e-12 * size) << "dct H=" << h << " D=" << d;
-        EXPECT_NEAR(back(k, j), values[static_cast<std::size_t>(h * d) + i], 1e-12 * size) << "idct H=" << h;
+        EXPECT_NEAR(back(k, j), values[static_cast<std::size_t>(h * d) + i], 1e-12 * size)
+            << "idct H=" << h;
         // Rounding agrees unless the scaled value sits within rounding noise of a half.
         const double scaled = values[i] * c.scale;
-        if (std::abs(std::abs(scaled - std::floor(scaled)) - 0.5) > 1e-9 || scaled == std::floor(scaled) + 0.5) {
-          EXPECT_EQ(q(k, j), values[static_cast<std::size_t>(2 * h * d) + i]) << "around H=" << h << " D=" << d;
+        if (std::abs(std::abs(scaled - std::floor(scaled)) - 0.5) > 1e-9 ||
+            scaled == std::floor(scaled) + 0.5) {
+          EXPECT_EQ(q(k, j), values[static_cast<std::size_t>(2 * h * d) + i])
+              << "around H=" << h << " D=" << d;
         }
         ++checked;
       }

@@ -67,13 +67,17 @@ TEST(Dct, WorksOnBlocksOfLargerMatrices) {
   Eigen::MatrixXd big = Eigen::MatrixXd::Random(20, 9);
   Eigen::MatrixXd out = Eigen::MatrixXd::Zero(20, 9);
   dct_ortho<double>(big.topLeftCorner(10, 4), out.bottomRightCorner(10, 4));
-  EXPECT_LE((out.bottomRightCorner(10, 4) - naive_dct(big.topLeftCorner(10, 4))).cwiseAbs().maxCoeff(), 1e-13);
+  EXPECT_LE(
+      (out.bottomRightCorner(10, 4) - naive_dct(big.topLeftCorner(10, 4))).cwiseAbs().maxCoeff(),
+      1e-13);
   EXPECT_EQ(out.topLeftCorner(10, 5).cwiseAbs().maxCoeff(), 0.0);
   // The symmetric product on blocks: its halves and reversal go through the strides.
   Eigen::MatrixXd tall = Eigen::MatrixXd::Random(130, 9);
   Eigen::MatrixXd tall_out = Eigen::MatrixXd::Zero(130, 9);
   dct_ortho<double>(tall.block(3, 2, 61, 5), tall_out.block(60, 4, 61, 5));
-  EXPECT_LE((tall_out.block(60, 4, 61, 5) - naive_dct(tall.block(3, 2, 61, 5))).cwiseAbs().maxCoeff(), 1e-13);
+  EXPECT_LE(
+      (tall_out.block(60, 4, 61, 5) - naive_dct(tall.block(3, 2, 61, 5))).cwiseAbs().maxCoeff(),
+      1e-13);
   EXPECT_EQ(tall_out.topRows(60).cwiseAbs().maxCoeff(), 0.0);
 }
 

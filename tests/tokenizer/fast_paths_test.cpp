@@ -29,7 +29,8 @@ using lrft::testing_support::fast_like_text;
 using lrft::testing_support::mixed_text;
 using lrft::testing_support::naive_encode;
 
-std::vector<std::string> fast_corpus(std::uint32_t seed, int count, int length, int center, int span) {
+std::vector<std::string> fast_corpus(std::uint32_t seed, int count, int length, int center,
+                                     int span) {
   std::mt19937 rng(seed);
   std::uniform_int_distribution<int> len(1, length);
   std::vector<std::string> texts;
@@ -45,7 +46,8 @@ TEST(BpeFastPaths, TrainedVocabulariesAreMonotoneAndMergeAsTheNaiveRule) {
   ASSERT_TRUE(tok.monotone_merges());
   ASSERT_GT(tok.merges().size(), 50u);
   const auto texts = fast_corpus(2, 150, 60, 60, 120);
-  for (const std::string& text : texts) EXPECT_EQ(tok.encode(text), naive_encode(tok, text)) << text;
+  for (const std::string& text : texts)
+    EXPECT_EQ(tok.encode(text), naive_encode(tok, text)) << text;
 }
 
 TEST(BpeFastPaths, LongWordsMergeAsTheNaiveRule) {
@@ -70,7 +72,8 @@ TEST(BpeFastPaths, WordsThatLeaveTheContextFreeCharactersMidwayMergeAsTheNaiveRu
   // whose bytes the vocabulary lacks (dropped), at every length of the ASCII prefix.
   std::mt19937 rng(12);
   std::vector<std::string> corpus;
-  for (int i = 0; i < 200; ++i) corpus.push_back(fast_like_text(rng, 60, 70, 20) + fast_like_text(rng, 60, 300, 20));
+  for (int i = 0; i < 200; ++i)
+    corpus.push_back(fast_like_text(rng, 60, 70, 20) + fast_like_text(rng, 60, 300, 20));
   BpeTrainerOptions options;
   options.vocab_size = 500;
   const BpeTokenizer tok = train_bpe(corpus, options);
@@ -80,8 +83,9 @@ TEST(BpeFastPaths, WordsThatLeaveTheContextFreeCharactersMidwayMergeAsTheNaiveRu
   ASSERT_TRUE(tok.encode(zhe).empty());
   for (int prefix = 0; prefix < 40; ++prefix) {
     const std::string ascii = fast_like_text(rng, prefix, 70, 20);
-    for (const std::string& rest : {fast_like_text(rng, 30, 300, 20), zhe + fast_like_text(rng, 30, 70, 20),
-                                    fast_like_text(rng, 5, 300, 20) + zhe + fast_like_text(rng, 25, 300, 20)}) {
+    for (const std::string& rest :
+         {fast_like_text(rng, 30, 300, 20), zhe + fast_like_text(rng, 30, 70, 20),
+          fast_like_text(rng, 5, 300, 20) + zhe + fast_like_text(rng, 25, 300, 20)}) {
       const std::string text = ascii + rest;
       EXPECT_EQ(tok.encode(text), naive_encode(tok, text)) << "prefix " << prefix;
     }
@@ -110,13 +114,15 @@ TEST(BpeFastPaths, NonMonotoneMergesMergeAsTheNaiveRule) {
   // ab c is made after its rank has gone by in rank order: "abcd" is "abc d", where merging rank
   // by rank (a b, then c d) would give "ab cd". Words long enough for the passes.
   const auto late = BpeTokenizer::from_vocab_and_merges(
-      {"a", "b", "c", "d", "ab", "abc", "cd"}, std::vector<std::pair<std::string, std::string>>{{"ab", "c"}, {"a", "b"}, {"c", "d"}});
+      {"a", "b", "c", "d", "ab", "abc", "cd"},
+      std::vector<std::pair<std::string, std::string>>{{"ab", "c"}, {"a", "b"}, {"c", "d"}});
   EXPECT_FALSE(late.monotone_merges());
   EXPECT_EQ(late.encode("abcd"), (TokenIds{5, 3}));
   for (int length : {16, 40, 200}) {
     std::string text;
     for (int i = 0; i < length; ++i) text += static_cast<char>('a' + letter(rng));
-    for (const std::string& word : {text, std::string(static_cast<std::size_t>(length), 'a') + "bcd" + text}) {
+    for (const std::string& word :
+         {text, std::string(static_cast<std::size_t>(length), 'a') + "bcd" + text}) {
       EXPECT_EQ(late.encode(word), naive_encode(late, word)) << word;
     }
     std::string repeated;
@@ -138,7 +144,9 @@ TEST(BpeFastPaths, TrainedMergesInNonMonotoneOrdersMergeAsTheNaiveRule) {
   for (int variant = 0; variant < 3; ++variant) {
     if (variant == 0) std::reverse(merges.begin(), merges.end());
     if (variant == 1) std::shuffle(merges.begin(), merges.end(), rng);
-    if (variant == 2) std::rotate(merges.begin(), merges.begin() + static_cast<std::ptrdiff_t>(merges.size() / 3), merges.end());
+    if (variant == 2)
+      std::rotate(merges.begin(), merges.begin() + static_cast<std::ptrdiff_t>(merges.size() / 3),
+                  merges.end());
     const auto tok = BpeTokenizer::from_vocab_and_merges(vocab, merges);
     ASSERT_FALSE(tok.monotone_merges()) << "variant " << variant;
     for (int i = 0; i < 20; ++i) {
@@ -167,7 +175,8 @@ TEST(BpeFastPaths, CacheHitAndMissGiveTheSameIds) {
 }
 
 TEST(BpeFastPaths, WordsMissingFromTheVocabularyAreCachedAsNoIds) {
-  const auto tok = BpeTokenizer::from_vocab_and_merges({"a", "b", "ab"}, std::vector<std::pair<std::string, std::string>>{{"a", "b"}});
+  const auto tok = BpeTokenizer::from_vocab_and_merges(
+      {"a", "b", "ab"}, std::vector<std::pair<std::string, std::string>>{{"a", "b"}});
   BpeTokenizer::Scratch scratch;
   TokenIds out;
   tok.encode("zz ab zz", out, scratch);
@@ -246,7 +255,8 @@ TEST(BpeFastPaths, EncodeCodePointsEqualsEncodeOfTheText) {
   TokenIds from_text;
   TokenIds from_codes;
   for (int i = 0; i < 200; ++i) {
-    const std::string text = i % 2 == 0 ? fast_like_text(rng, 1 + i % 40, 40, 80) : mixed_text(rng, 1 + i % 40, 0x3000);
+    const std::string text =
+        i % 2 == 0 ? fast_like_text(rng, 1 + i % 40, 40, 80) : mixed_text(rng, 1 + i % 40, 0x3000);
     std::vector<char32_t> codes;
     detail::decode_utf8(text, codes);
     for (const BpeTokenizer* t : {&tok, &with_prefix}) {
@@ -301,7 +311,8 @@ bool same_bits(const ActionChunk& a, const ActionChunk& b) {
 TEST(FastTokenizerFastPaths, EncodeAndDecodeEqualThePlainPipelineBitForBit) {
   for (const auto& [h, d] : {std::pair{10, 7}, std::pair{16, 3}}) {
     const auto train = walks(300, h, d, 20 + static_cast<std::uint64_t>(h));
-    for (const std::vector<double>& scale : {std::vector<double>{10.0}, std::vector<double>(static_cast<std::size_t>(d), 7.0)}) {
+    for (const std::vector<double>& scale :
+         {std::vector<double>{10.0}, std::vector<double>(static_cast<std::size_t>(d), 7.0)}) {
       FastFitOptions fit;
       fit.vocab_size = 600;
       fit.scale = scale;
@@ -362,7 +373,9 @@ TEST(FastTokenizerFastPaths, TokensThatSplitACharacterDecodeThroughTheBytes) {
   for (std::size_t i = 0; i < tok.vocab_size() && !lead; ++i) {
     const auto id = static_cast<lrft::core::TokenId>(i);
     ASSERT_TRUE(tok.bpe().decode_bytes(TokenIds{id}, bytes));
-    if (bytes.size() == 1 && static_cast<unsigned char>(bytes[0]) >= 0xC2 && static_cast<unsigned char>(bytes[0]) <= 0xDF) lead = id;
+    if (bytes.size() == 1 && static_cast<unsigned char>(bytes[0]) >= 0xC2 &&
+        static_cast<unsigned char>(bytes[0]) <= 0xDF)
+      lead = id;
   }
   ASSERT_TRUE(lead.has_value());
   const auto r = tok.decode_into(TokenIds(8, *lead), {4, 2}, out, scratch);

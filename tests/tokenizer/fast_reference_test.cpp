@@ -117,8 +117,10 @@ struct Corpus {
 
 Corpus make_corpus() {
   Corpus corpus;
-  const auto actions = lrft::core::read_npy(LRFT_DATA_DIR "/real_actions/robosuite_v1_panda/actions.npy");
-  const auto ends = lrft::core::read_npy(LRFT_DATA_DIR "/real_actions/robosuite_v1_panda/episode_ends.npy");
+  const auto actions =
+      lrft::core::read_npy(LRFT_DATA_DIR "/real_actions/robosuite_v1_panda/actions.npy");
+  const auto ends =
+      lrft::core::read_npy(LRFT_DATA_DIR "/real_actions/robosuite_v1_panda/episode_ends.npy");
   const std::size_t dim = actions.shape.at(1);
   std::size_t start = 0;
   for (double end_value : ends.data) {
@@ -126,7 +128,8 @@ Corpus make_corpus() {
     for (std::size_t t = start; t + 10 <= end; t += 3) {
       ActionChunk c(10, static_cast<long>(dim));
       for (std::size_t s = 0; s < 10; ++s) {
-        for (std::size_t d = 0; d < dim; ++d) c(static_cast<long>(s), static_cast<long>(d)) = actions.data[(t + s) * dim + d];
+        for (std::size_t d = 0; d < dim; ++d)
+          c(static_cast<long>(s), static_cast<long>(d)) = actions.data[(t + s) * dim + d];
       }
       corpus.chunks.push_back(c);
     }
@@ -145,8 +148,9 @@ Corpus make_corpus() {
     corpus.chunks.push_back(c);
   }
   corpus.fit_count = corpus.chunks.size();
-  for (std::size_t i = 0; i < 300; ++i) corpus.chunks.push_back(corpus.chunks[i * 3] * 4.0);  // outside the range
-  for (int i = 0; i < 100; ++i) {  // other shapes through the same tokenizer
+  for (std::size_t i = 0; i < 300; ++i)
+    corpus.chunks.push_back(corpus.chunks[i * 3] * 4.0);  // outside the range
+  for (int i = 0; i < 100; ++i) {                         // other shapes through the same tokenizer
     ActionChunk c(4 + i % 3, 2 + i % 5);
     for (long k = 0; k < c.size(); ++k) c.data()[k] = rng.uniform(-1.0, 1.0);
     corpus.chunks.push_back(c);
@@ -205,7 +209,8 @@ void check_against_hugging_face(const FastTokenizer& tok, const std::string& tok
     ASSERT_TRUE(tok.encode_into(chunks[i], ids, scratch));
     const auto expected = hf["ids"][i].get<TokenIds>();
     tokens += expected.size();
-    if (ids != expected && ++mismatches <= 5) ADD_FAILURE() << "chunk " << i << ": ids differ from Hugging Face's";
+    if (ids != expected && ++mismatches <= 5)
+      ADD_FAILURE() << "chunk " << i << ": ids differ from Hugging Face's";
   }
   EXPECT_EQ(mismatches, 0U);
   EXPECT_GT(tokens, chunks.size());
@@ -230,7 +235,9 @@ void check_against_hugging_face(const FastTokenizer& tok, const std::string& tok
     const bool python_ok = expected[k]["ok"].get<bool>();
     python_failures += python_ok ? 0 : 1;
     if (r.has_value() != python_ok) {
-      if (++failures <= 5) ADD_FAILURE() << "input " << k << ": lrft " << (r ? "ok" : r.error().message) << ", python " << python_ok;
+      if (++failures <= 5)
+        ADD_FAILURE() << "input " << k << ": lrft " << (r ? "ok" : r.error().message) << ", python "
+                      << python_ok;
       continue;
     }
     const auto values = expected[k]["values"].get<std::vector<double>>();
@@ -241,7 +248,8 @@ void check_against_hugging_face(const FastTokenizer& tok, const std::string& tok
         worst = std::max(worst, std::abs(out(t, d) - want) / std::max(1.0, std::abs(want)));
       }
     }
-    if (worst > 1e-12 && ++failures <= 5) ADD_FAILURE() << "input " << k << ": decoded values differ by " << worst;
+    if (worst > 1e-12 && ++failures <= 5)
+      ADD_FAILURE() << "input " << k << ": decoded values differ by " << worst;
     // Strict decoding agrees wherever it accepts.
     ActionChunk strict;
     if (tok.decode_into(in, shape, strict, scratch)) {
@@ -263,7 +271,8 @@ TEST(FastReference, QuantizationMatchesThePythonProcessor) {
     scale_and_round<double>(dct_ortho<double>(chunks[i]), std::vector<double>{10.0}, q);
     ASSERT_TRUE(to_code_points(q, min_token, codes));
     std::vector<char32_t> expected;
-    for (const auto& c : py["codes"][i]) expected.push_back(static_cast<char32_t>(c.get<std::int64_t>()));
+    for (const auto& c : py["codes"][i])
+      expected.push_back(static_cast<char32_t>(c.get<std::int64_t>()));
     ASSERT_EQ(codes, expected) << "chunk " << i;
   }
 }
@@ -273,9 +282,12 @@ TEST(FastReference, TokenizerTrainedByHuggingFace) {
   const std::string path = (dir / "tokenizer.json").string();
   // Let Hugging Face train first (the node run writes the file), then load it in lrft.
   const auto& py = python_codes();
-  json job = {{"tokenizer", path}, {"strings", json::array()}, {"train_file", (dir / "train.txt").string()},
+  json job = {{"tokenizer", path},
+              {"strings", json::array()},
+              {"train_file", (dir / "train.txt").string()},
               {"train", json::array()}};
-  for (std::size_t i = 0; i < corpus().fit_count; ++i) job["train"].push_back(string_of(py["codes"][i]));
+  for (std::size_t i = 0; i < corpus().fit_count; ++i)
+    job["train"].push_back(string_of(py["codes"][i]));
   (void)run_node(kNodeScript, job.dump());
   ProcessorConfig config;
   config.scale = {10.0};

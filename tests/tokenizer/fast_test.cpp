@@ -25,7 +25,9 @@ nlohmann::json byte_vocab_tokenizer_json() {
     append_utf8(detail::kByteToChar[static_cast<std::size_t>(b)], token);
     vocab[token] = b;
   }
-  const nlohmann::json byte_level = {{"type", "ByteLevel"}, {"add_prefix_space", false}, {"trim_offsets", true},
+  const nlohmann::json byte_level = {{"type", "ByteLevel"},
+                                     {"add_prefix_space", false},
+                                     {"trim_offsets", true},
                                      {"use_regex", true}};
   return {{"version", "1.0"},
           {"truncation", nullptr},
@@ -36,9 +38,16 @@ nlohmann::json byte_vocab_tokenizer_json() {
           {"post_processor", nullptr},
           {"decoder", byte_level},
           {"model",
-           {{"type", "BPE"}, {"dropout", nullptr}, {"unk_token", nullptr}, {"continuing_subword_prefix", nullptr},
-            {"end_of_word_suffix", nullptr}, {"fuse_unk", false}, {"byte_fallback", false}, {"ignore_merges", false},
-            {"vocab", vocab}, {"merges", nlohmann::json::array()}}}};
+           {{"type", "BPE"},
+            {"dropout", nullptr},
+            {"unk_token", nullptr},
+            {"continuing_subword_prefix", nullptr},
+            {"end_of_word_suffix", nullptr},
+            {"fuse_unk", false},
+            {"byte_fallback", false},
+            {"ignore_merges", false},
+            {"vocab", vocab},
+            {"merges", nlohmann::json::array()}}}};
 }
 
 // scale 10, alphabet [-5, 20] (code points 0..25), shape 2 x 3.
@@ -64,7 +73,8 @@ TokenIds ids_of(const std::vector<char32_t>& codes) {
 }
 
 // The chunk whose coefficients (frequency-major) are (codes + min_token) / scale.
-ActionChunk expected_chunk(const std::vector<char32_t>& codes, double scale, ChunkShape shape, int min_token = -5) {
+ActionChunk expected_chunk(const std::vector<char32_t>& codes, double scale, ChunkShape shape,
+                           int min_token = -5) {
   ActionChunk coeff = ActionChunk::Zero(shape.horizon, shape.dim);
   for (std::size_t i = 0; i < codes.size() && i < static_cast<std::size_t>(shape.size()); ++i) {
     coeff(static_cast<long>(i) / shape.dim, static_cast<long>(i) % shape.dim) =
@@ -80,7 +90,8 @@ TEST(FastTokenizer, EncodesConstantColumnsToKnownCodePoints) {
   // A constant column v has the single coefficient v * sqrt(H) at frequency 0.
   ActionChunk chunk(2, 3);
   const std::vector<int> q{3, -7, 12};
-  for (int d = 0; d < 3; ++d) chunk.col(d).setConstant(q[static_cast<std::size_t>(d)] / (10.0 * std::sqrt(2.0)));
+  for (int d = 0; d < 3; ++d)
+    chunk.col(d).setConstant(q[static_cast<std::size_t>(d)] / (10.0 * std::sqrt(2.0)));
   auto ids = tok.encode(chunk);
   ASSERT_TRUE(ids) << ids.error().message;
   // -7 is below min_token -5 and clamps to code point 0, as the reference's np.maximum does.
@@ -114,7 +125,8 @@ TEST(FastTokenizer, RoundTripWithinTheQuantizationStep) {
     const std::vector<double> scale{10.0, 20.0, 5.0};
     for (int d = 0; d < 3; ++d) {
       // Each coefficient moves by at most half a step; the orthonormal DCT keeps that in L2.
-      EXPECT_LE((out.col(d) - chunk.col(d)).norm(), 0.5 / scale[static_cast<std::size_t>(d)] * std::sqrt(2.0) + 1e-12);
+      EXPECT_LE((out.col(d) - chunk.col(d)).norm(),
+                0.5 / scale[static_cast<std::size_t>(d)] * std::sqrt(2.0) + 1e-12);
     }
   }
 }
@@ -138,7 +150,8 @@ TEST(FastTokenizer, EncodeRejectsBadChunks) {
 
 TEST(FastTokenizer, EncodeRejectsCoefficientsThatAreNotScalarValues) {
   const auto tok = byte_tokenizer();
-  for (const double q : {55291.0 /* 0xD800 + min_token */, 57338.0 /* 0xDFFF - 5 */, 1114107.0 /* 0x110000 - 5 */, 1e18}) {
+  for (const double q : {55291.0 /* 0xD800 + min_token */, 57338.0 /* 0xDFFF - 5 */,
+                         1114107.0 /* 0x110000 - 5 */, 1e18}) {
     ActionChunk chunk = ActionChunk::Zero(2, 3);
     chunk.col(1).setConstant(q / (10.0 * std::sqrt(2.0)));
     auto r = tok.encode(chunk);
@@ -189,10 +202,12 @@ TEST(FastTokenizer, PadOrTruncateRepairsTheCount) {
   auto shorter = tok.decode(ids_of({9, 8, 7, 6}), kShape, relaxed);
   ASSERT_TRUE(shorter);
   // Missing coefficients are zero coefficients (code point 5 = -min_token).
-  EXPECT_LE((*shorter - expected_chunk({9, 8, 7, 6, 5, 5}, 10.0, kShape)).cwiseAbs().maxCoeff(), 1e-14);
+  EXPECT_LE((*shorter - expected_chunk({9, 8, 7, 6, 5, 5}, 10.0, kShape)).cwiseAbs().maxCoeff(),
+            1e-14);
   auto longer = tok.decode(ids_of({9, 8, 7, 6, 5, 4, 3, 2}), kShape, relaxed);
   ASSERT_TRUE(longer);
-  EXPECT_LE((*longer - expected_chunk({9, 8, 7, 6, 5, 4}, 10.0, kShape)).cwiseAbs().maxCoeff(), 1e-14);
+  EXPECT_LE((*longer - expected_chunk({9, 8, 7, 6, 5, 4}, 10.0, kShape)).cwiseAbs().maxCoeff(),
+            1e-14);
   EXPECT_EQ(tok.decode(ids_of({9, 26}), kShape, relaxed).error().code, Errc::out_of_alphabet);
   EXPECT_EQ(tok.decode({}, kShape, relaxed).error().code, Errc::empty_input);
 }
@@ -202,9 +217,11 @@ TEST(FastTokenizer, PrefixRowsDecodesWholeLowFrequencyRows) {
   const DecodeOptions prefix{DecodeMode::prefix_rows};
   auto one_row = tok.decode(ids_of({9, 8, 7}), kShape, prefix);
   ASSERT_TRUE(one_row);
-  EXPECT_LE((*one_row - expected_chunk({9, 8, 7, 5, 5, 5}, 10.0, kShape)).cwiseAbs().maxCoeff(), 1e-14);
+  EXPECT_LE((*one_row - expected_chunk({9, 8, 7, 5, 5, 5}, 10.0, kShape)).cwiseAbs().maxCoeff(),
+            1e-14);
   EXPECT_EQ(tok.decode(ids_of({9, 8, 7, 6}), kShape, prefix).error().code, Errc::wrong_count);
-  EXPECT_EQ(tok.decode(ids_of({9, 8, 7, 6, 5, 4, 3, 2, 1}), kShape, prefix).error().code, Errc::wrong_count);
+  EXPECT_EQ(tok.decode(ids_of({9, 8, 7, 6, 5, 4, 3, 2, 1}), kShape, prefix).error().code,
+            Errc::wrong_count);
   EXPECT_TRUE(tok.decode(ids_of({9, 8, 7, 6, 5, 4}), kShape, prefix));
 }
 
@@ -214,13 +231,15 @@ TEST(FastTokenizer, ReferenceModeReproducesThePythonOutputs) {
   // Invalid UTF-8 becomes U+FFFD, decoded as the coefficient 65533 + min_token.
   auto lossy = tok.decode(TokenIds{1, 2, 3, 4, 5, 0x80}, kShape, reference);
   ASSERT_TRUE(lossy);
-  EXPECT_LE((*lossy - expected_chunk({1, 2, 3, 4, 5, 0xFFFD}, 10.0, kShape)).cwiseAbs().maxCoeff(), 1e-9);
+  EXPECT_LE((*lossy - expected_chunk({1, 2, 3, 4, 5, 0xFFFD}, 10.0, kShape)).cwiseAbs().maxCoeff(),
+            1e-9);
   // No alphabet check.
   EXPECT_TRUE(tok.decode(ids_of({1, 2, 3, 4, 5, 200}), kShape, reference));
   // Ids past the vocabulary are skipped, as Hugging Face's decode skips them.
   auto skipped = tok.decode(TokenIds{1, 2, 999, 3, 4, 5, 6}, kShape, reference);
   ASSERT_TRUE(skipped);
-  EXPECT_LE((*skipped - expected_chunk({1, 2, 3, 4, 5, 6}, 10.0, kShape)).cwiseAbs().maxCoeff(), 1e-14);
+  EXPECT_LE((*skipped - expected_chunk({1, 2, 3, 4, 5, 6}, 10.0, kShape)).cwiseAbs().maxCoeff(),
+            1e-14);
   // Where Python returns zeros, so does lrft, and says why.
   FastTokenizer::Scratch scratch;
   ActionChunk out = ActionChunk::Constant(2, 3, 7.0);
@@ -228,8 +247,9 @@ TEST(FastTokenizer, ReferenceModeReproducesThePythonOutputs) {
   ASSERT_FALSE(wrong);
   EXPECT_EQ(wrong.error().code, Errc::wrong_count);
   EXPECT_EQ(out, ActionChunk::Zero(2, 3));
-  EXPECT_EQ(tok.decode_into(TokenIds{-3, 1, 2, 3, 4, 5}, kShape, out, scratch, reference).error().code,
-            Errc::id_out_of_range);
+  EXPECT_EQ(
+      tok.decode_into(TokenIds{-3, 1, 2, 3, 4, 5}, kShape, out, scratch, reference).error().code,
+      Errc::id_out_of_range);
   EXPECT_EQ(tok.decode_into({}, kShape, out, scratch, reference).error().code, Errc::empty_input);
 }
 
@@ -239,9 +259,13 @@ TEST(FastTokenizer, ReferenceModeAppliesCleanUpTokenizationSpaces) {
   // " ." -> "." and " 's" -> "'s": 8 code points become 6.
   auto r = tok.decode(ids_of({' ', '.', 1, 2, ' ', '\'', 's', 3}), kShape, reference);
   ASSERT_TRUE(r) << r.error().message;
-  EXPECT_LE((*r - expected_chunk({'.', 1, 2, '\'', 's', 3}, 10.0, kShape)).cwiseAbs().maxCoeff(), 1e-12);
+  EXPECT_LE((*r - expected_chunk({'.', 1, 2, '\'', 's', 3}, 10.0, kShape)).cwiseAbs().maxCoeff(),
+            1e-12);
   // Without the flag nothing is rewritten.
-  EXPECT_EQ(byte_tokenizer().decode(ids_of({' ', '.', 1, 2, ' ', '\'', 's', 3}), kShape, reference).error().code,
+  EXPECT_EQ(byte_tokenizer()
+                .decode(ids_of({' ', '.', 1, 2, ' ', '\'', 's', 3}), kShape, reference)
+                .error()
+                .code,
             Errc::wrong_count);
 }
 
@@ -249,7 +273,8 @@ TEST(FastTokenizer, BadShapesAreInvalidArguments) {
   const auto tok = byte_tokenizer();
   FastTokenizer::Scratch scratch;
   ActionChunk out;
-  EXPECT_THROW((void)tok.decode_into(ids_of({1}), ChunkShape{0, 3}, out, scratch), lrft::core::InvalidArgument);
+  EXPECT_THROW((void)tok.decode_into(ids_of({1}), ChunkShape{0, 3}, out, scratch),
+               lrft::core::InvalidArgument);
   EXPECT_THROW((void)tok.decode(ids_of({1}), ChunkShape{2, 0}), lrft::core::InvalidArgument);
   EXPECT_THROW((void)byte_tokenizer({1.0, 2.0}), lrft::core::InvalidArgument);
   EXPECT_THROW((void)byte_tokenizer({10.0, 10.0, 10.0}).decode(ids_of({1}), ChunkShape{2, 4}),
@@ -326,14 +351,16 @@ TEST(FastTokenizerFit, MinTokenIsTheSmallestRoundedCoefficient) {
   ActionChunk out;
   for (const auto& c : chunks) {
     ASSERT_TRUE(tok.encode_into(c, ids, scratch));
-    ASSERT_TRUE(tok.decode_into(ids, tok.shape(), out, scratch)) << "every training chunk round-trips";
+    ASSERT_TRUE(tok.decode_into(ids, tok.shape(), out, scratch))
+        << "every training chunk round-trips";
     EXPECT_LE((out - c).norm(), 0.5 / 10.0 * std::sqrt(70.0) + 1e-12);
   }
 }
 
 TEST(FastTokenizerFit, PerDimensionScale) {
   const auto chunks = smooth_chunks(100, 5, 3, 12);
-  const auto tok = FastTokenizer::fit(chunks, FastFitOptions{.vocab_size = 4096, .scale = {10.0, 50.0, 5.0}});
+  const auto tok =
+      FastTokenizer::fit(chunks, FastFitOptions{.vocab_size = 4096, .scale = {10.0, 50.0, 5.0}});
   EXPECT_EQ(tok.scale(), (std::vector<double>{10.0, 50.0, 5.0}));
   const auto ids = tok.encode(chunks[0]);
   ASSERT_TRUE(ids);
@@ -345,7 +372,8 @@ TEST(FastTokenizerFit, PerDimensionScale) {
 TEST(FastTokenizerFit, AlphabetMarginKeepsChunksBeyondTheFittingDataExact) {
   const auto chunks = smooth_chunks(200, 10, 3, 21);
   const auto plain = FastTokenizer::fit(chunks, FastFitOptions{.vocab_size = 512});
-  const auto wide = FastTokenizer::fit(chunks, FastFitOptions{.vocab_size = 512, .alphabet_margin = 6});
+  const auto wide =
+      FastTokenizer::fit(chunks, FastFitOptions{.vocab_size = 512, .alphabet_margin = 6});
   ASSERT_TRUE(plain.max_token() && wide.max_token());
   EXPECT_EQ(wide.min_token(), plain.min_token() - 6);
   EXPECT_EQ(*wide.max_token(), *plain.max_token() + 6);
@@ -354,8 +382,10 @@ TEST(FastTokenizerFit, AlphabetMarginKeepsChunksBeyondTheFittingDataExact) {
   ActionChunk beyond = chunks[0];
   Eigen::MatrixXd q(10, 3);
   scale_and_round<double>(dct_ortho<double>(beyond), std::vector<double>{10.0}, q);
-  const double shift = (static_cast<double>(*plain.max_token()) + 5.0 - q(0, 0)) / 10.0 / std::sqrt(10.0);
-  beyond.col(0).array() += shift;  // the DC coefficient of column 0 grows by shift * sqrt(H) * scale
+  const double shift =
+      (static_cast<double>(*plain.max_token()) + 5.0 - q(0, 0)) / 10.0 / std::sqrt(10.0);
+  beyond.col(0).array() +=
+      shift;  // the DC coefficient of column 0 grows by shift * sqrt(H) * scale
   const auto strict_plain = plain.encode(beyond);
   ASSERT_TRUE(strict_plain);
   EXPECT_FALSE(plain.decode(*strict_plain, {10, 3})) << "outside the reference's alphabet";
@@ -381,13 +411,19 @@ TEST(FastTokenizerFit, RejectsBadInput) {
   chunks[4](1, 1) = std::numeric_limits<double>::infinity();
   EXPECT_THROW((void)FastTokenizer::fit(chunks), lrft::core::InvalidArgument);
   chunks[4](1, 1) = 0;
-  EXPECT_THROW((void)FastTokenizer::fit(chunks, FastFitOptions{.scale = {1.0, 2.0, 3.0}}), lrft::core::InvalidArgument);
-  EXPECT_THROW((void)FastTokenizer::fit(chunks, FastFitOptions{.vocab_size = 2}), lrft::core::InvalidArgument);
-  EXPECT_THROW((void)FastTokenizer::fit(chunks, FastFitOptions{.alphabet_margin = -1}), lrft::core::InvalidArgument);
-  EXPECT_THROW((void)FastTokenizer::fit(chunks, FastFitOptions{.initial_alphabet = InitialAlphabet::none, .alphabet_margin = 2}),
+  EXPECT_THROW((void)FastTokenizer::fit(chunks, FastFitOptions{.scale = {1.0, 2.0, 3.0}}),
                lrft::core::InvalidArgument);
-  EXPECT_THROW((void)FastTokenizer::fit(chunks, FastFitOptions{.vocab_size = 64, .alphabet_margin = 40}),
+  EXPECT_THROW((void)FastTokenizer::fit(chunks, FastFitOptions{.vocab_size = 2}),
                lrft::core::InvalidArgument);
+  EXPECT_THROW((void)FastTokenizer::fit(chunks, FastFitOptions{.alphabet_margin = -1}),
+               lrft::core::InvalidArgument);
+  EXPECT_THROW(
+      (void)FastTokenizer::fit(
+          chunks, FastFitOptions{.initial_alphabet = InitialAlphabet::none, .alphabet_margin = 2}),
+      lrft::core::InvalidArgument);
+  EXPECT_THROW(
+      (void)FastTokenizer::fit(chunks, FastFitOptions{.vocab_size = 64, .alphabet_margin = 40}),
+      lrft::core::InvalidArgument);
   const std::vector<ActionChunk> empty_shape{ActionChunk(0, 2)};
   EXPECT_THROW((void)FastTokenizer::fit(empty_shape), lrft::core::InvalidArgument);
 }

@@ -306,7 +306,8 @@ TEST(FormatConstraint, MaskedLogitsSampleValidChunksThroughEveryLmMap) {
 TEST(FormatConstraint, MaskLogitsLeavesAllowedEntriesUntouched) {
   const FastTokenizer& tok = fast_fit_vocabulary();
   const auto v = static_cast<TokenId>(tok.vocab_size());
-  const FormatConstraint constraint(tok, kConstraintShape, {.lm_map = LmMap::offset(10), .eos_id = 2});
+  const FormatConstraint constraint(tok, kConstraintShape,
+                                    {.lm_map = LmMap::offset(10), .eos_id = 2});
   std::vector<double> row(static_cast<std::size_t>(v) + 15);
   for (std::size_t i = 0; i < row.size(); ++i) row[i] = 0.25 * static_cast<double>(i);
   const FormatState s = constraint.start();
@@ -652,9 +653,12 @@ TEST(FormatConstraint, BadArgumentsThrow) {
   const auto v = static_cast<TokenId>(tok.vocab_size());
   EXPECT_THROW(FormatConstraint(tok, kConstraintShape, {.eos_id = 3}),
                InvalidArgument);  // eos is an action token
-  EXPECT_THROW(FormatConstraint(tok, kConstraintShape, {.eos_id = -2}), InvalidArgument);  // negative
-  EXPECT_THROW(FormatConstraint(tok, kConstraintShape, {.lm_map = LmMap::table({1, 2, 3})}), InvalidArgument);
-  EXPECT_THROW(FormatConstraint(tok, kConstraintShape, {.lm_map = LmMap::from_end(v, 128)}), InvalidArgument);
+  EXPECT_THROW(FormatConstraint(tok, kConstraintShape, {.eos_id = -2}),
+               InvalidArgument);  // negative
+  EXPECT_THROW(FormatConstraint(tok, kConstraintShape, {.lm_map = LmMap::table({1, 2, 3})}),
+               InvalidArgument);
+  EXPECT_THROW(FormatConstraint(tok, kConstraintShape, {.lm_map = LmMap::from_end(v, 128)}),
+               InvalidArgument);
   // A per-dimension scale of another size than D.
   const FastTokenizer per_dim = FastTokenizer::fit(
       constraint_walks(100, 5, 3, 9), FastFitOptions{.vocab_size = 256, .scale = {10, 20, 30}});

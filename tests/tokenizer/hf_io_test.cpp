@@ -29,7 +29,8 @@ std::vector<ActionChunk> chunks(int n, int h, int d) {
 }
 
 const FastTokenizer& fitted() {
-  static const FastTokenizer tok = FastTokenizer::fit(chunks(200, 5, 3), FastFitOptions{.vocab_size = 512});
+  static const FastTokenizer tok =
+      FastTokenizer::fit(chunks(200, 5, 3), FastFitOptions{.vocab_size = 512});
   return tok;
 }
 
@@ -48,7 +49,8 @@ void expect_file_error(F&& f, const std::string& file, const std::string& field)
 TEST(HfIo, SaveWritesTheHuggingFaceLayout) {
   TempDir dir;
   fitted().save(dir.path());
-  for (const char* name : {"tokenizer.json", "processor_config.json", "tokenizer_config.json", "special_tokens_map.json"}) {
+  for (const char* name : {"tokenizer.json", "processor_config.json", "tokenizer_config.json",
+                           "special_tokens_map.json"}) {
     EXPECT_TRUE(std::filesystem::exists(dir / name)) << name;
   }
   const auto processor = nlohmann::json::parse(read_file(dir / "processor_config.json"));
@@ -65,7 +67,8 @@ TEST(HfIo, SaveWritesTheHuggingFaceLayout) {
   const auto config = nlohmann::json::parse(read_file(dir / "tokenizer_config.json"));
   EXPECT_EQ(config["tokenizer_class"], "PreTrainedTokenizerFast");
   EXPECT_EQ(config["clean_up_tokenization_spaces"], false);
-  EXPECT_EQ(nlohmann::json::parse(read_file(dir / "special_tokens_map.json")), nlohmann::json::object());
+  EXPECT_EQ(nlohmann::json::parse(read_file(dir / "special_tokens_map.json")),
+            nlohmann::json::object());
 }
 
 TEST(HfIo, LoadGivesTheSameTokenizer) {
@@ -82,7 +85,8 @@ TEST(HfIo, LoadGivesTheSameTokenizer) {
 
 TEST(HfIo, PerDimensionScaleIsAList) {
   TempDir dir;
-  const auto tok = FastTokenizer::fit(chunks(100, 5, 3), FastFitOptions{.vocab_size = 2048, .scale = {10, 20, 5}});
+  const auto tok = FastTokenizer::fit(chunks(100, 5, 3),
+                                      FastFitOptions{.vocab_size = 2048, .scale = {10, 20, 5}});
   tok.save(dir.path());
   const auto processor = nlohmann::json::parse(read_file(dir / "processor_config.json"));
   EXPECT_EQ(processor["scale"], nlohmann::json::parse("[10.0, 20.0, 5.0]"));
@@ -93,8 +97,9 @@ TEST(HfIo, ReadsAFastPlusStyleConfig) {
   TempDir dir;
   fitted().save(dir.path());
   // FAST+'s processor_config.json: null shape, integer scale; no tokenizer_config.json needed.
-  write_file(dir / "processor_config.json",
-             R"({"action_dim": null, "auto_map": {"AutoProcessor": "processing_action_tokenizer.UniversalActionProcessor"},
+  write_file(
+      dir / "processor_config.json",
+      R"({"action_dim": null, "auto_map": {"AutoProcessor": "processing_action_tokenizer.UniversalActionProcessor"},
                  "min_token": -354, "processor_class": "UniversalActionProcessor", "scale": 10,
                  "time_horizon": null, "vocab_size": 2048})");
   std::filesystem::remove(dir / "tokenizer_config.json");
@@ -118,15 +123,23 @@ TEST(HfIo, MalformedProcessorConfigNamesTheField) {
   expect_file_error(with(R"({"scale": "ten", "min_token": 0})"), "processor_config.json", "scale");
   expect_file_error(with(R"({"scale": 0, "min_token": 0})"), "processor_config.json", "scale");
   expect_file_error(with(R"({"scale": [], "min_token": 0})"), "processor_config.json", "scale");
-  expect_file_error(with(R"({"scale": [1, "x"], "min_token": 0})"), "processor_config.json", "scale[1]");
+  expect_file_error(with(R"({"scale": [1, "x"], "min_token": 0})"), "processor_config.json",
+                    "scale[1]");
   expect_file_error(with(R"({"min_token": 0})"), "processor_config.json", "scale");
-  expect_file_error(with(R"({"scale": 10, "min_token": 1.5})"), "processor_config.json", "min_token");
-  expect_file_error(with(R"({"scale": 10, "min_token": 0, "vocab_size": -3})"), "processor_config.json", "vocab_size");
-  expect_file_error(with(R"({"scale": 10, "time_horizon": 0})"), "processor_config.json", "time_horizon");
-  expect_file_error(with(R"({"scale": 10, "action_dim": "7"})"), "processor_config.json", "action_dim");
-  expect_file_error(with(R"({"scale": 10, "processor_class": "Other"})"), "processor_config.json", "processor_class");
-  expect_file_error(with(R"({"scale": [1, 2], "action_dim": 3})"), "processor_config.json", "scale");
-  expect_file_error(with(R"({"scale": 10, "min_token": 0, "max_token": -1})"), "processor_config.json", "max_token");
+  expect_file_error(with(R"({"scale": 10, "min_token": 1.5})"), "processor_config.json",
+                    "min_token");
+  expect_file_error(with(R"({"scale": 10, "min_token": 0, "vocab_size": -3})"),
+                    "processor_config.json", "vocab_size");
+  expect_file_error(with(R"({"scale": 10, "time_horizon": 0})"), "processor_config.json",
+                    "time_horizon");
+  expect_file_error(with(R"({"scale": 10, "action_dim": "7"})"), "processor_config.json",
+                    "action_dim");
+  expect_file_error(with(R"({"scale": 10, "processor_class": "Other"})"), "processor_config.json",
+                    "processor_class");
+  expect_file_error(with(R"({"scale": [1, 2], "action_dim": 3})"), "processor_config.json",
+                    "scale");
+  expect_file_error(with(R"({"scale": 10, "min_token": 0, "max_token": -1})"),
+                    "processor_config.json", "max_token");
   expect_file_error(with(R"([1, 2])"), "processor_config.json", "");
   expect_file_error(with(R"({"scale": 10, "min_tok)"), "processor_config.json", "");
   expect_file_error(with(""), "processor_config.json", "");
@@ -152,7 +165,8 @@ TEST(HfIo, MalformedTokenizerFilesAreFileErrors) {
   expect_file_error([&] { (void)FastTokenizer::load(dir.path()); }, "tokenizer.json", "");
   write_file(dir / "tokenizer.json", good);
   write_file(dir / "tokenizer_config.json", R"({"clean_up_tokenization_spaces": "yes"})");
-  expect_file_error([&] { (void)FastTokenizer::load(dir.path()); }, "tokenizer_config.json", "clean_up_tokenization_spaces");
+  expect_file_error([&] { (void)FastTokenizer::load(dir.path()); }, "tokenizer_config.json",
+                    "clean_up_tokenization_spaces");
   write_file(dir / "tokenizer_config.json", "{}");
   write_file(dir / "special_tokens_map.json", "[]");
   expect_file_error([&] { (void)FastTokenizer::load(dir.path()); }, "special_tokens_map.json", "");

@@ -52,15 +52,16 @@ std::vector<std::uint32_t> pass16(std::uint32_t left, std::uint32_t right, std::
                                   const std::vector<std::uint32_t>& ids) {
   std::vector<std::uint16_t> narrow(ids.begin(), ids.end());
   narrow.push_back(0xFFFF);
-  narrow.resize(detail::merge_pass(static_cast<std::uint16_t>(left), static_cast<std::uint16_t>(right),
+  narrow.resize(detail::merge_pass(static_cast<std::uint16_t>(left),
+                                   static_cast<std::uint16_t>(right),
                                    static_cast<std::uint16_t>(result), narrow.data(), ids.size()));
   return {narrow.begin(), narrow.end()};
 }
 #endif
 
 // Both widths where the build has the 16-bit pass, else the 32-bit one.
-void expect_pass(std::uint32_t left, std::uint32_t right, std::uint32_t result, const std::vector<std::uint32_t>& ids,
-                 const std::string& what) {
+void expect_pass(std::uint32_t left, std::uint32_t right, std::uint32_t result,
+                 const std::vector<std::uint32_t>& ids, const std::string& what) {
   const auto expected = naive_pass(left, right, result, ids);
   EXPECT_EQ(pass(left, right, result, ids), expected) << what;
 #if defined(LRFT_DETAIL_MERGE_PASS16)
@@ -82,7 +83,8 @@ TEST(MergePass, LeftmostPairsPairRunsFromTheirStart) {
 
 TEST(MergePass, RunsOfOneTokenPairFromTheStartAcrossBlocks) {
   // Runs of 0 with the rule 0 0 -> 9, ending and starting on both sides of the 64-id blocks.
-  for (std::size_t n : {0u, 1u, 2u, 3u, 15u, 16u, 17u, 63u, 64u, 65u, 66u, 127u, 128u, 129u, 200u}) {
+  for (std::size_t n :
+       {0u, 1u, 2u, 3u, 15u, 16u, 17u, 63u, 64u, 65u, 66u, 127u, 128u, 129u, 200u}) {
     const std::vector<std::uint32_t> run(n, 0);
     expect_pass(0, 0, 9, run, std::to_string(n));
     for (std::size_t gap = 0; gap < n; gap += 7) {

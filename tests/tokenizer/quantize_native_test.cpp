@@ -29,8 +29,9 @@ constexpr bool kFused =
 
 // The two-step reference: scale_and_round, then to_code_points (fails where the fused path
 // must decline).
-lrft::core::Result<void> two_steps(const Eigen::Ref<const Chunk<double>>& coeff, const std::vector<double>& scale,
-                                   std::int64_t min_token, std::vector<char32_t>& codes) {
+lrft::core::Result<void> two_steps(const Eigen::Ref<const Chunk<double>>& coeff,
+                                   const std::vector<double>& scale, std::int64_t min_token,
+                                   std::vector<char32_t>& codes) {
   Chunk<double> q(coeff.rows(), coeff.cols());
   scale_and_round<double>(coeff, scale, q);
   return to_code_points(q, min_token, codes);
@@ -47,7 +48,8 @@ TEST(QuantizeNative, OnePassEqualsTheTwoSteps) {
       std::vector<double> scale(static_cast<std::size_t>(d));
       for (double& s : scale) s = 1.0 + (rng() % 200) / 10.0;
       for (const auto& sc : {std::vector<double>{10.0}, scale}) {
-        for (const std::int64_t min_token : {std::int64_t{-354}, std::int64_t{-40}, std::int64_t{0}, std::int64_t{25}}) {
+        for (const std::int64_t min_token :
+             {std::int64_t{-354}, std::int64_t{-40}, std::int64_t{0}, std::int64_t{25}}) {
           std::vector<char32_t> expected;
           ASSERT_TRUE(two_steps(coeff, sc, min_token, expected));
           std::vector<char32_t> fused{1, 2, 3};
@@ -62,7 +64,8 @@ TEST(QuantizeNative, OnePassEqualsTheTwoSteps) {
 }
 
 TEST(QuantizeNative, DeclinesWhatTheTwoStepsCheck) {
-  if (!kFused) GTEST_SKIP() << "no AVX-512 on this build machine: the one-pass path does not exist here";
+  if (!kFused)
+    GTEST_SKIP() << "no AVX-512 on this build machine: the one-pass path does not exist here";
   const std::vector<double> scale{1.0};
   const std::int64_t min_token = -100;
   // q - min_token = 0xD7FF is the last code point below the surrogates: accepted; 0xD800 not.
@@ -72,15 +75,18 @@ TEST(QuantizeNative, DeclinesWhatTheTwoStepsCheck) {
     bool accepted;
   };
   const double inf = std::numeric_limits<double>::infinity();
-  for (const Case c : {Case{last, true}, Case{last + 1, false}, Case{last + 0.4, true}, Case{last + 0.6, false},
-                       Case{-1e300, true}, Case{std::numeric_limits<double>::quiet_NaN(), false}, Case{inf, false},
-                       Case{-inf, false}, Case{1e300, false}}) {
-    for (int at : {0, 5, 13, 20}) {  // in the first and in the second register of a row, and the last row
+  for (const Case c :
+       {Case{last, true}, Case{last + 1, false}, Case{last + 0.4, true}, Case{last + 0.6, false},
+        Case{-1e300, true}, Case{std::numeric_limits<double>::quiet_NaN(), false}, Case{inf, false},
+        Case{-inf, false}, Case{1e300, false}}) {
+    for (int at :
+         {0, 5, 13, 20}) {  // in the first and in the second register of a row, and the last row
       Chunk<double> coeff = Chunk<double>::Zero(3, 21);
       coeff(at % 3, at) = c.value;
       std::vector<char32_t> fused;
       std::vector<char32_t> expected;
-      EXPECT_EQ(detail::quantize_to_code_points(coeff, scale, min_token, fused), c.accepted) << c.value << " at " << at;
+      EXPECT_EQ(detail::quantize_to_code_points(coeff, scale, min_token, fused), c.accepted)
+          << c.value << " at " << at;
       const bool valid = static_cast<bool>(two_steps(coeff, scale, min_token, expected));
       if (c.accepted) {
         ASSERT_TRUE(valid);
@@ -95,7 +101,8 @@ TEST(QuantizeNative, DeclinesWhatTheTwoStepsCheck) {
 }
 
 TEST(QuantizeNative, RoundsInTheCurrentModeAsNearbyint) {
-  if (!kFused) GTEST_SKIP() << "no AVX-512 on this build machine: the one-pass path does not exist here";
+  if (!kFused)
+    GTEST_SKIP() << "no AVX-512 on this build machine: the one-pass path does not exist here";
   Chunk<double> coeff(4, 3);
   coeff << 0.5, 1.5, 2.5, -0.5, -1.5, -2.5, 0.25, 0.75, -0.75, 3.5, 4.5, -3.5;
   const std::vector<double> scale{1.0};

@@ -28,14 +28,12 @@ TEST(Quantize, RoundsHalfToEvenLikeNumpy) {
 
 TEST(Quantize, ScalesPerDimensionAndFlattensFrequencyMajor) {
   Eigen::MatrixXd coeff(2, 3);
-  coeff << 0.14, -0.26, 1.0,
-           0.05, 0.35, -0.04;
+  coeff << 0.14, -0.26, 1.0, 0.05, 0.35, -0.04;
   Eigen::MatrixXd q(2, 3);
   const std::vector<double> scale{10.0, 10.0, 100.0};
   scale_and_round<double>(coeff, scale, q);
   Eigen::MatrixXd expected(2, 3);
-  expected << 1, -3, 100,
-              0, 4, -4;
+  expected << 1, -3, 100, 0, 4, -4;
   EXPECT_EQ(q, expected);
   std::vector<char32_t> codes;
   ASSERT_TRUE(to_code_points(q, -3, codes));
@@ -43,8 +41,7 @@ TEST(Quantize, ScalesPerDimensionAndFlattensFrequencyMajor) {
   Eigen::MatrixXd back(2, 3);
   dequantize<double>(codes, -3, scale, back);
   Eigen::MatrixXd expected_back(2, 3);
-  expected_back << 0.1, -0.3, 1.0,
-                   0.0, 0.4, -0.03;  // -4 clamped to the alphabet's bottom -3
+  expected_back << 0.1, -0.3, 1.0, 0.0, 0.4, -0.03;  // -4 clamped to the alphabet's bottom -3
   EXPECT_LE((back - expected_back).cwiseAbs().maxCoeff(), 1e-15);
 }
 
@@ -59,14 +56,20 @@ TEST(Quantize, ScalarScaleAppliesToEveryDimension) {
 TEST(Quantize, RejectsBadScales) {
   Eigen::MatrixXd coeff = Eigen::MatrixXd::Zero(2, 3);
   Eigen::MatrixXd q(2, 3);
-  EXPECT_THROW(scale_and_round<double>(coeff, std::vector<double>{1.0, 2.0}, q), lrft::core::InvalidArgument);
-  EXPECT_THROW(scale_and_round<double>(coeff, std::vector<double>{}, q), lrft::core::InvalidArgument);
-  EXPECT_THROW(scale_and_round<double>(coeff, std::vector<double>{0.0}, q), lrft::core::InvalidArgument);
-  EXPECT_THROW(scale_and_round<double>(coeff, std::vector<double>{std::nan("")}, q), lrft::core::InvalidArgument);
+  EXPECT_THROW(scale_and_round<double>(coeff, std::vector<double>{1.0, 2.0}, q),
+               lrft::core::InvalidArgument);
+  EXPECT_THROW(scale_and_round<double>(coeff, std::vector<double>{}, q),
+               lrft::core::InvalidArgument);
+  EXPECT_THROW(scale_and_round<double>(coeff, std::vector<double>{0.0}, q),
+               lrft::core::InvalidArgument);
+  EXPECT_THROW(scale_and_round<double>(coeff, std::vector<double>{std::nan("")}, q),
+               lrft::core::InvalidArgument);
   Eigen::MatrixXd wrong(3, 3);
-  EXPECT_THROW(scale_and_round<double>(coeff, std::vector<double>{1.0}, wrong), lrft::core::InvalidArgument);
+  EXPECT_THROW(scale_and_round<double>(coeff, std::vector<double>{1.0}, wrong),
+               lrft::core::InvalidArgument);
   std::vector<char32_t> codes(5, 0);
-  EXPECT_THROW(dequantize<double>(codes, 0, std::vector<double>{1.0}, q), lrft::core::InvalidArgument);
+  EXPECT_THROW(dequantize<double>(codes, 0, std::vector<double>{1.0}, q),
+               lrft::core::InvalidArgument);
 }
 
 TEST(Quantize, NonScalarValuesAndNonFiniteAreErrors) {
@@ -110,13 +113,15 @@ TEST(Quantize, OneBadValueAmongManyIsFoundAndNamed) {
   // anywhere that is not finite or not a scalar value once shifted must still fail, naming it.
   Eigen::MatrixXd q(50, 14);
   for (Eigen::Index d = 0; d < q.cols(); ++d) {
-    for (Eigen::Index k = 0; k < q.rows(); ++k) q(k, d) = static_cast<double>((k * 37 + d * 11) % 900) - 500.0;
+    for (Eigen::Index k = 0; k < q.rows(); ++k)
+      q(k, d) = static_cast<double>((k * 37 + d * 11) % 900) - 500.0;
   }
   std::vector<char32_t> codes;
   ASSERT_TRUE(to_code_points(q, -354, codes));
   for (Eigen::Index k = 0; k < q.rows(); ++k) {
     for (Eigen::Index d = 0; d < q.cols(); ++d) {
-      EXPECT_EQ(codes[static_cast<std::size_t>(k * q.cols() + d)], static_cast<char32_t>(std::max(q(k, d) + 354.0, 0.0)));
+      EXPECT_EQ(codes[static_cast<std::size_t>(k * q.cols() + d)],
+                static_cast<char32_t>(std::max(q(k, d) + 354.0, 0.0)));
     }
   }
   const struct {
@@ -134,7 +139,8 @@ TEST(Quantize, OneBadValueAmongManyIsFoundAndNamed) {
       const auto r = to_code_points(with, -354, codes);
       ASSERT_FALSE(r) << value;
       EXPECT_EQ(r.error().code, code) << value;
-      EXPECT_NE(r.error().message.find("frequency " + std::to_string(k) + ", dimension " + std::to_string(d)),
+      EXPECT_NE(r.error().message.find("frequency " + std::to_string(k) + ", dimension " +
+                                       std::to_string(d)),
                 std::string::npos)
           << r.error().message;
     }
@@ -168,9 +174,9 @@ TEST(Quantize, Utf8DecodingRejectsOrReplacesLikeRust) {
   const std::vector<Case> cases = {
       {"\x80", {0xFFFD}},
       {"a\xC3", {'a', 0xFFFD}},
-      {"\xE2\x82", {0xFFFD}},                 // one maximal subpart
+      {"\xE2\x82", {0xFFFD}},  // one maximal subpart
       {"\xE2\x82z", {0xFFFD, 'z'}},
-      {"\xC0\x80", {0xFFFD, 0xFFFD}},         // overlong: C0 never starts a sequence
+      {"\xC0\x80", {0xFFFD, 0xFFFD}},              // overlong: C0 never starts a sequence
       {"\xED\xA0\x80", {0xFFFD, 0xFFFD, 0xFFFD}},  // a surrogate
       {"\xF4\x90\x80\x80", {0xFFFD, 0xFFFD, 0xFFFD, 0xFFFD}},  // above U+10FFFF
       {"\xF0\x9F\x98", {0xFFFD}},

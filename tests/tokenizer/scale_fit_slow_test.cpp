@@ -49,7 +49,8 @@ Split load(const std::string& name) {
     begin = static_cast<Index>(end);
   }
   Index fit_rows = 0;
-  for (std::size_t e = 0; e < episodes.size(); e += 2) fit_rows += episodes[e].second - episodes[e].first;
+  for (std::size_t e = 0; e < episodes.size(); e += 2)
+    fit_rows += episodes[e].second - episodes[e].first;
   Eigen::MatrixXd fit_samples(fit_rows, dim);
   Index r = 0;
   for (std::size_t e = 0; e < episodes.size(); e += 2) {
@@ -74,17 +75,23 @@ void print_table(const std::string& name, const tok::TokenizerMeasurement& scala
                  const tok::TokenizerMeasurement& scalar_held, const tok::TunedTokenizer& tuned,
                  const tok::TokenizerMeasurement& tuned_held) {
   std::printf("\n%s: %zu dims, target RMSE %.5f, tuning %.2f s (%d Ceres solves)\n", name.c_str(),
-              tuned.fit.dims.size(), tuned.fit.dims.front().target, tuned.fit.seconds, tuned.fit.solver_runs);
-  std::printf("  dim  scale10 rmse fit/held        tuned scale  rmse fit/held        max_abs fit   flips fit/held\n");
+              tuned.fit.dims.size(), tuned.fit.dims.front().target, tuned.fit.seconds,
+              tuned.fit.solver_runs);
+  std::printf(
+      "  dim  scale10 rmse fit/held        tuned scale  rmse fit/held        max_abs fit   flips "
+      "fit/held\n");
   for (std::size_t d = 0; d < tuned.fit.dims.size(); ++d) {
     const auto& f = tuned.fit.dims[d];
-    std::printf("  %3zu  %.5f / %.5f   %9.3f  %.5f / %.5f   %.4f%s   %zu/%zu\n", d, scalar_fit.dims[d].rmse,
-                scalar_held.dims[d].rmse, f.scale, f.error.rmse, tuned_held.dims[d].rmse, f.error.max_abs,
-                f.state ? " (state)" : "", f.error.state_mismatches, tuned_held.dims[d].state_mismatches);
+    std::printf("  %3zu  %.5f / %.5f   %9.3f  %.5f / %.5f   %.4f%s   %zu/%zu\n", d,
+                scalar_fit.dims[d].rmse, scalar_held.dims[d].rmse, f.scale, f.error.rmse,
+                tuned_held.dims[d].rmse, f.error.max_abs, f.state ? " (state)" : "",
+                f.error.state_mismatches, tuned_held.dims[d].state_mismatches);
   }
-  std::printf("  tokens per chunk: scale 10 %.3f fit / %.3f held-out; tuned %.3f fit / %.3f held-out (%+.1f%% held-out)\n",
-              scalar_fit.mean_tokens, scalar_held.mean_tokens, tuned.measured.mean_tokens, tuned_held.mean_tokens,
-              100.0 * (tuned_held.mean_tokens / scalar_held.mean_tokens - 1.0));
+  std::printf(
+      "  tokens per chunk: scale 10 %.3f fit / %.3f held-out; tuned %.3f fit / %.3f held-out "
+      "(%+.1f%% held-out)\n",
+      scalar_fit.mean_tokens, scalar_held.mean_tokens, tuned.measured.mean_tokens,
+      tuned_held.mean_tokens, 100.0 * (tuned_held.mean_tokens / scalar_held.mean_tokens - 1.0));
   std::fflush(stdout);
 }
 
@@ -99,7 +106,8 @@ std::pair<double, double> compare(const std::string& name, const std::vector<Ind
   const auto scalar_held = tok::measure_tokenizer(scalar, split.held_out, state_dims);
   double target = 0.0;
   for (std::size_t d = 0; d < scalar_fit.dims.size(); ++d) {
-    if (std::find(state_dims.begin(), state_dims.end(), static_cast<Index>(d)) == state_dims.end()) {
+    if (std::find(state_dims.begin(), state_dims.end(), static_cast<Index>(d)) ==
+        state_dims.end()) {
       target = std::max(target, scalar_fit.dims[d].rmse);
     }
   }
@@ -113,8 +121,10 @@ std::pair<double, double> compare(const std::string& name, const std::vector<Ind
   }
   const auto tuned_held = tok::measure_tokenizer(tuned->tokenizer, split.held_out, state_dims);
   print_table(name, scalar_fit, scalar_held, *tuned, tuned_held);
-  std::printf("  held-out chunks that do not round-trip (a coefficient outside the fitted alphabet): scale 10 %zu, tuned %zu of %zu\n",
-              scalar_held.failures, tuned_held.failures, split.held_out.size());
+  std::printf(
+      "  held-out chunks that do not round-trip (a coefficient outside the fitted alphabet): scale "
+      "10 %zu, tuned %zu of %zu\n",
+      scalar_held.failures, tuned_held.failures, split.held_out.size());
   for (std::size_t d = 0; d < tuned->fit.dims.size(); ++d) {
     const auto& f = tuned->fit.dims[d];
     if (f.state) {
@@ -133,8 +143,12 @@ TEST(ScaleFitRealData, PandaNeedsAtLeastTenPercentFewerTokens) {
   EXPECT_LE(tuned, 0.9 * scalar);
 }
 
-TEST(ScaleFitRealData, BridgeNeverNeedsMoreTokens) { (void)compare("bridge_v1_widowx", {6}); }
+TEST(ScaleFitRealData, BridgeNeverNeedsMoreTokens) {
+  (void)compare("bridge_v1_widowx", {6});
+}
 
-TEST(ScaleFitRealData, AdroitNeverNeedsMoreTokens) { (void)compare("adroit_door_human", {}); }
+TEST(ScaleFitRealData, AdroitNeverNeedsMoreTokens) {
+  (void)compare("adroit_door_human", {});
+}
 
 }  // namespace

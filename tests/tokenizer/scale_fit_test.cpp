@@ -25,8 +25,8 @@ using lrft::core::Errc;
 using lrft::core::Index;
 using lrft::core::Rng;
 using lrft::tokenizer::ErrorMetric;
-using lrft::tokenizer::ScaleFitOptions;
 using lrft::tokenizer::quantization_errors;
+using lrft::tokenizer::ScaleFitOptions;
 using lrft::tokenizer::tune_scales;
 
 constexpr Index kH = 10;
@@ -81,9 +81,11 @@ TEST(ScaleFitModel, JetDerivativeMatchesFiniteDifferences) {
     const Jet bits = lrft::tokenizer::detail::model_bits(bins, Jet(u, 0), 4.0);
     const double h = 1e-6;
     const double mse_fd = (lrft::tokenizer::detail::model_mse(bins, u + h, 4.0) -
-                           lrft::tokenizer::detail::model_mse(bins, u - h, 4.0)) / (2 * h);
+                           lrft::tokenizer::detail::model_mse(bins, u - h, 4.0)) /
+                          (2 * h);
     const double bits_fd = (lrft::tokenizer::detail::model_bits(bins, u + h, 4.0) -
-                            lrft::tokenizer::detail::model_bits(bins, u - h, 4.0)) / (2 * h);
+                            lrft::tokenizer::detail::model_bits(bins, u - h, 4.0)) /
+                           (2 * h);
     EXPECT_NEAR(mse.a, lrft::tokenizer::detail::model_mse(bins, u, 4.0), 1e-15);
     EXPECT_NEAR(mse.v[0], mse_fd, 1e-6 * std::max(1.0, std::abs(mse_fd)));
     EXPECT_NEAR(bits.v[0], bits_fd, 1e-6 * std::max(1.0, std::abs(bits_fd)));
@@ -110,8 +112,10 @@ TEST(ScaleFitModel, LimitsAreTheRoundingRegimes) {
   EXPECT_NEAR(lrft::tokenizer::detail::model_mse(bins, tiny, 4.0), 0.25, 1e-6);
   EXPECT_NEAR(lrft::tokenizer::detail::model_bits(bins, tiny, 4.0), 0.0, 1e-6);
   const double s = 1e4;
-  EXPECT_NEAR(lrft::tokenizer::detail::model_mse(bins, std::log(s), 4.0), 1.0 / (12 * s * s), 1e-3 / (12 * s * s));
-  EXPECT_NEAR(lrft::tokenizer::detail::model_bits(bins, std::log(s), 4.0), 2 * std::log2(1 + s), 1e-3);
+  EXPECT_NEAR(lrft::tokenizer::detail::model_mse(bins, std::log(s), 4.0), 1.0 / (12 * s * s),
+              1e-3 / (12 * s * s));
+  EXPECT_NEAR(lrft::tokenizer::detail::model_bits(bins, std::log(s), 4.0), 2 * std::log2(1 + s),
+              1e-3);
 }
 
 TEST(ScaleFit, OrdersScalesByRoughnessAndTarget) {
@@ -152,7 +156,8 @@ TEST(ScaleFit, GuaranteeHoldsOnFitAndWithinFivePercentOnHeldOut) {
       const double target = options.max_error[d];
       const double on_fit = metric == ErrorMetric::rmse ? fitting[d].rmse : fitting[d].max_abs;
       EXPECT_LE(on_fit, target) << "dimension " << d;
-      EXPECT_EQ(on_fit, metric == ErrorMetric::rmse ? fit->dims[d].error.rmse : fit->dims[d].error.max_abs);
+      EXPECT_EQ(on_fit,
+                metric == ErrorMetric::rmse ? fit->dims[d].error.rmse : fit->dims[d].error.max_abs);
       // Not far from the target either: the search found (nearly) the smallest scale.
       EXPECT_GT(on_fit, 0.5 * target) << "dimension " << d;
       if (metric == ErrorMetric::rmse) {
@@ -227,7 +232,8 @@ TEST(ScaleFit, BudgetModeSpendsAtMostTheBudget) {
     EXPECT_GT(fit->mean_tokens, 0.9 * budget) << "the budget should be nearly spent";
     EXPECT_LE(fit->token_evaluations, options.max_token_evaluations);
     EXPECT_EQ(fit->dims[3].error.state_mismatches, 0U);
-    const double pose_error = fit->dims[0].error.rmse + fit->dims[1].error.rmse + fit->dims[2].error.rmse;
+    const double pose_error =
+        fit->dims[0].error.rmse + fit->dims[1].error.rmse + fit->dims[2].error.rmse;
     EXPECT_GT(pose_error, previous_error) << "a smaller budget must cost accuracy";
     previous_error = pose_error;
   }
@@ -254,9 +260,8 @@ TEST(ScaleFitBadInput, BudgetUnderOneTokenPerDimension) {
   // Above D but below what the coarsest scales need (the +-1 gripper held exactly).
   options.token_budget = 4.0;
   options.state_dims = {3};
-  const auto coarse = tune_scales(chunks, options, [&](std::span<const double> s) {
-    return 4.0 + nonzero_tokens(chunks, s);
-  });
+  const auto coarse = tune_scales(
+      chunks, options, [&](std::span<const double> s) { return 4.0 + nonzero_tokens(chunks, s); });
   ASSERT_FALSE(coarse);
   EXPECT_EQ(coarse.error().code, Errc::unreachable);
   EXPECT_THAT(coarse.error().message, testing::HasSubstr("smallest scale"));
@@ -305,7 +310,7 @@ TEST(ScaleFitBadInput, TooFewChunksAndMalformedOptions) {
   broken = options;
   broken.token_budget = 20.0;  // both targets
   EXPECT_THROW((void)tune_scales(chunks, broken), lrft::core::InvalidArgument);
-  broken.max_error.clear();    // budget without a counter
+  broken.max_error.clear();  // budget without a counter
   EXPECT_THROW((void)tune_scales(chunks, broken), lrft::core::InvalidArgument);
   broken = options;
   broken.state_dims = {4};
@@ -335,7 +340,8 @@ TEST(TuneFastTokenizer, GuaranteeHoldsThroughTheTruePipeline) {
   const auto tuned = lrft::tokenizer::tune_fast_tokenizer(chunks, options, fast);
   ASSERT_TRUE(tuned) << tuned.error().message;
   EXPECT_EQ(tuned->tokenizer.scale(), tuned->fit.scales);
-  const auto measured = lrft::tokenizer::measure_tokenizer(tuned->tokenizer, chunks, options.state_dims);
+  const auto measured =
+      lrft::tokenizer::measure_tokenizer(tuned->tokenizer, chunks, options.state_dims);
   EXPECT_EQ(measured.failures, 0U);
   for (std::size_t d = 0; d < 3; ++d) {
     EXPECT_LE(measured.dims[d].rmse, options.max_error[d]) << "dimension " << d;
@@ -382,7 +388,8 @@ TEST(TuneFastTokenizer, BudgetWithTheTrueBpe) {
   options.token_budget = 0.7 * scalar_tokens;
   const auto tuned = lrft::tokenizer::tune_fast_tokenizer(chunks, options, fast);
   ASSERT_TRUE(tuned) << tuned.error().message;
-  const auto measured = lrft::tokenizer::measure_tokenizer(tuned->tokenizer, chunks, options.state_dims);
+  const auto measured =
+      lrft::tokenizer::measure_tokenizer(tuned->tokenizer, chunks, options.state_dims);
   EXPECT_LE(measured.mean_tokens, *options.token_budget);
   EXPECT_EQ(measured.dims[3].state_mismatches, 0U);
 }
@@ -394,8 +401,11 @@ TEST(ScaleTuningCli, ParsesAndRejectsOptionCombinations) {
   auto valued = lrft::cli::scale_tuning_valued_options();
   valued.insert("scale");
   const auto flags = lrft::cli::scale_tuning_flag_options();
-  auto parse = [&](std::vector<std::string> argv) { return parse_scale_tuning_options(Args(argv, valued, flags)); };
-  const auto o = parse({"--tune-scales", "--max-error", "0.01,0.02", "--state-dims", "6", "--error-metric", "max-abs"});
+  auto parse = [&](std::vector<std::string> argv) {
+    return parse_scale_tuning_options(Args(argv, valued, flags));
+  };
+  const auto o = parse({"--tune-scales", "--max-error", "0.01,0.02", "--state-dims", "6",
+                        "--error-metric", "max-abs"});
   EXPECT_TRUE(o.tune);
   EXPECT_EQ(o.fit.max_error, (std::vector<double>{0.01, 0.02}));
   EXPECT_EQ(o.fit.state_dims, (std::vector<Index>{6}));
@@ -433,7 +443,8 @@ TEST(ScaleTuningCli, ReportsTunedAndScalarSideBySide) {
   EXPECT_THAT(report, testing::HasSubstr("mean tokens / chunk:"));
   options.fit.max_error = {1e-9};
   std::ostringstream ignored;
-  EXPECT_THROW((void)lrft::cli::tune_scales_for_fit(options, chunks, fast, ignored), std::runtime_error);
+  EXPECT_THROW((void)lrft::cli::tune_scales_for_fit(options, chunks, fast, ignored),
+               std::runtime_error);
 }
 
 }  // namespace

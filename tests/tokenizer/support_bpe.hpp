@@ -9,9 +9,9 @@
 #include <cstddef>
 #include <cstdint>
 #include <limits>
-#include <utility>
 #include <random>
 #include <string>
+#include <utility>
 #include <vector>
 
 namespace lrft::testing_support {
@@ -48,9 +48,9 @@ inline std::string fast_like_text(std::mt19937& rng, int length, int center, int
 /// A random text over a mixed alphabet: ASCII letters, digits, punctuation, apostrophes and
 /// whitespace of several kinds, Latin-1, and code points up to `max_cp` (no surrogates).
 inline std::string mixed_text(std::mt19937& rng, int length, char32_t max_cp) {
-  static const char32_t kSpecial[] = {U' ', U' ', U' ', U'\n', U'\t', U'\r', U'\'', U's', U't', U'l',
-                                      U'e', U'r', U'v', U'm', U'd', U'0', U'7', U'!', U'.', 0xA0,
-                                      0x85, 0x2028, 0x3000, 0x1C, 0x0B, 0x0C};
+  static const char32_t kSpecial[] = {U' ', U' ', U' ', U'\n',  U'\t',  U'\r', U'\'', U's', U't',
+                                      U'l', U'e', U'r', U'v',   U'm',   U'd',  U'0',  U'7', U'!',
+                                      U'.', 0xA0, 0x85, 0x2028, 0x3000, 0x1C,  0x0B,  0x0C};
   std::uniform_int_distribution<int> coin(0, 99);
   std::uniform_int_distribution<std::size_t> special(0, std::size(kSpecial) - 1);
   std::uniform_int_distribution<std::uint32_t> any(0, static_cast<std::uint32_t>(max_cp));
@@ -87,15 +87,17 @@ inline std::vector<std::string> lines_with_ending(const std::string& text) {
 
 /// The merge rule Hugging Face applies, written the slow and obvious way for byte-level
 /// symbols: while some adjacent pair has a merge, merge the one of lowest rank, leftmost first.
-inline core::TokenIds naive_encode_word(const tokenizer::BpeTokenizer& tok, const std::string& byte_level_word,
-                                        const std::vector<std::pair<std::string, std::string>>& merges) {
+inline core::TokenIds naive_encode_word(
+    const tokenizer::BpeTokenizer& tok, const std::string& byte_level_word,
+    const std::vector<std::pair<std::string, std::string>>& merges) {
   std::vector<std::string> symbols;
   std::size_t pos = 0;
   while (pos < byte_level_word.size()) {
     const std::size_t start = pos;
     (void)tokenizer::detail::decode_utf8_at(byte_level_word, pos);
     std::string piece = byte_level_word.substr(start, pos - start);
-    if (tok.token_to_id(piece)) symbols.push_back(std::move(piece));  // dropped when unknown (no unk)
+    if (tok.token_to_id(piece))
+      symbols.push_back(std::move(piece));  // dropped when unknown (no unk)
   }
   while (true) {
     std::size_t best = std::numeric_limits<std::size_t>::max();

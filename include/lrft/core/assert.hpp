@@ -20,7 +20,7 @@ namespace lrft::core::detail {
 /// or exceptions. Define LRFT_ASSERT before including lrft to route failures elsewhere, as
 /// FMT_ASSERT allows; define it to nothing to remove the checks.
 #ifndef LRFT_ASSERT
-#define LRFT_ASSERT(condition, message)                                              \
-  ((condition) ? static_cast<void>(0)                                                \
+#define LRFT_ASSERT(condition, message) \
+  ((condition) ? static_cast<void>(0)   \
                : ::lrft::core::detail::assert_fail(__FILE__, __LINE__, (message)))
 #endif

@@ -217,8 +217,8 @@ class JsonObjectReader {
       T out;
       out.reserve(value.size());
       for (std::size_t i = 0; i < value.size(); ++i) {
-        out.push_back(convert<typename T::value_type>(value[i],
-                                                      field + "[" + std::to_string(i) + "]"));
+        out.push_back(
+            convert<typename T::value_type>(value[i], field + "[" + std::to_string(i) + "]"));
       }
       return out;
     }

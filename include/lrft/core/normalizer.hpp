@@ -41,7 +41,10 @@ class QuantileNormalizer {
   /// dimension.
   QuantileNormalizer(std::vector<double> q01, std::vector<double> q99,
                      std::vector<bool> normalized = {}, bool clip = false)
-      : q01_(std::move(q01)), q99_(std::move(q99)), normalized_(std::move(normalized)), clip_(clip) {
+      : q01_(std::move(q01)),
+        q99_(std::move(q99)),
+        normalized_(std::move(normalized)),
+        clip_(clip) {
     if (q01_.empty()) throw InvalidArgument("QuantileNormalizer: no dimensions");
     if (q01_.size() != q99_.size()) {
       throw InvalidArgument("QuantileNormalizer: q01 has " + std::to_string(q01_.size()) +
@@ -59,9 +62,8 @@ class QuantileNormalizer {
                               " has a non-finite quantile");
       }
       if (q99_[d] < q01_[d]) {
-        throw InvalidArgument("QuantileNormalizer: dimension " + std::to_string(d) +
-                              " has q99 " + std::to_string(q99_[d]) + " below q01 " +
-                              std::to_string(q01_[d]));
+        throw InvalidArgument("QuantileNormalizer: dimension " + std::to_string(d) + " has q99 " +
+                              std::to_string(q99_[d]) + " below q01 " + std::to_string(q01_[d]));
       }
     }
   }
@@ -186,13 +188,14 @@ class QuantileNormalizer {
     const bool clip = reader.get<bool>("clip", false);
     reader.reject_unknown();
     if (q01.size() != q99.size()) {
-      throw FileError(source, "q99", "has " + std::to_string(q99.size()) + " values but q01 has " +
-                                         std::to_string(q01.size()));
+      throw FileError(source, "q99",
+                      "has " + std::to_string(q99.size()) + " values but q01 has " +
+                          std::to_string(q01.size()));
     }
     if (!flags.empty() && flags.size() != q01.size()) {
-      throw FileError(source, "normalized", "has " + std::to_string(flags.size()) +
-                                                " flags for " + std::to_string(q01.size()) +
-                                                " dimensions");
+      throw FileError(source, "normalized",
+                      "has " + std::to_string(flags.size()) + " flags for " +
+                          std::to_string(q01.size()) + " dimensions");
     }
     try {
       return QuantileNormalizer(std::move(q01), std::move(q99), std::move(flags), clip);
@@ -219,8 +222,8 @@ class QuantileNormalizer {
   }
 
   template <typename Scalar>
-  Result<void> check(const Eigen::Ref<const Chunk<Scalar>>& in, const Eigen::Ref<Chunk<Scalar>>& out,
-                     const char* what) const {
+  Result<void> check(const Eigen::Ref<const Chunk<Scalar>>& in,
+                     const Eigen::Ref<Chunk<Scalar>>& out, const char* what) const {
     if (in.cols() != dim()) {
       return fail(Errc::shape_mismatch, std::string(what) + ": input has " +
                                             std::to_string(in.cols()) + " dimensions, expected " +

@@ -55,7 +55,8 @@ inline std::string npy_header_value(std::string_view header, std::string_view ke
 
 /// Parses the bytes of a .npy file; `source` names the file in errors.
 [[nodiscard]] inline NpyArray parse_npy(std::string_view bytes, const std::string& source) {
-  static_assert(std::endian::native == std::endian::little, "lrft's .npy reader assumes little-endian");
+  static_assert(std::endian::native == std::endian::little,
+                "lrft's .npy reader assumes little-endian");
   if (bytes.size() < 10 || bytes.substr(0, 6) != "\x93NUMPY") {
     throw FileError(source, "", "not a .npy file (bad magic)");
   }
@@ -116,12 +117,14 @@ inline std::string npy_header_value(std::string_view header, std::string_view ke
   } else if (array.dtype == "|b1" || array.dtype == "|u1" || array.dtype == "|i1") {
     item = 1;
   } else {
-    throw FileError(source, "descr", "unsupported dtype '" + array.dtype +
-                                         "' (float32, float64, int32, int64, bool)");
+    throw FileError(
+        source, "descr",
+        "unsupported dtype '" + array.dtype + "' (float32, float64, int32, int64, bool)");
   }
   if (bytes.size() - offset < count * item) {
-    throw FileError(source, "", "truncated data: expected " + std::to_string(count * item) +
-                                    " bytes, found " + std::to_string(bytes.size() - offset));
+    throw FileError(source, "",
+                    "truncated data: expected " + std::to_string(count * item) + " bytes, found " +
+                        std::to_string(bytes.size() - offset));
   }
   array.data.resize(count);
   const char* p = bytes.data() + offset;

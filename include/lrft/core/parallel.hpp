@@ -56,7 +56,8 @@ void parallel_for(Index n, Body&& body, int threads = 0) {
   std::mutex error_mutex;
   auto run = [&](int worker) {
     try {
-      for (Index begin = next.fetch_add(chunk, std::memory_order_relaxed); begin < n && !failed.load(std::memory_order_relaxed);
+      for (Index begin = next.fetch_add(chunk, std::memory_order_relaxed);
+           begin < n && !failed.load(std::memory_order_relaxed);
            begin = next.fetch_add(chunk, std::memory_order_relaxed)) {
         const Index end = std::min(n, begin + chunk);
         for (Index i = begin; i < end; ++i) body(i, worker);

@@ -15,31 +15,41 @@ namespace lrft::core {
 
 /// What went wrong, coarse enough to branch on; Error::message says the details.
 enum class Errc {
-  invalid_argument,     ///< An argument out of its documented domain.
-  non_finite,           ///< A NaN or infinity where a finite number is required.
-  shape_mismatch,       ///< Sizes that disagree (wrong H, D, group size, mask length).
-  empty_input,          ///< Nothing to work on (no ids, no chunks, an empty batch).
-  id_out_of_range,      ///< A token id outside the vocabulary or the action-token range.
-  invalid_utf8,         ///< Decoded bytes that are not valid UTF-8.
-  not_scalar_value,     ///< A code point that is a surrogate or above U+10FFFF.
-  out_of_alphabet,      ///< A decoded coefficient outside the tokenizer's alphabet.
-  wrong_count,          ///< A number of decoded coefficients other than H * D.
-  unreachable,          ///< A target no solution reaches (inverse kinematics, a tuning target).
+  invalid_argument,  ///< An argument out of its documented domain.
+  non_finite,        ///< A NaN or infinity where a finite number is required.
+  shape_mismatch,    ///< Sizes that disagree (wrong H, D, group size, mask length).
+  empty_input,       ///< Nothing to work on (no ids, no chunks, an empty batch).
+  id_out_of_range,   ///< A token id outside the vocabulary or the action-token range.
+  invalid_utf8,      ///< Decoded bytes that are not valid UTF-8.
+  not_scalar_value,  ///< A code point that is a surrogate or above U+10FFFF.
+  out_of_alphabet,   ///< A decoded coefficient outside the tokenizer's alphabet.
+  wrong_count,       ///< A number of decoded coefficients other than H * D.
+  unreachable,       ///< A target no solution reaches (inverse kinematics, a tuning target).
 };
 
 /// A short, stable name of an error code ("invalid_utf8"), for logs and JSON output.
 [[nodiscard]] constexpr std::string_view to_string(Errc code) noexcept {
   switch (code) {
-    case Errc::invalid_argument: return "invalid_argument";
-    case Errc::non_finite: return "non_finite";
-    case Errc::shape_mismatch: return "shape_mismatch";
-    case Errc::empty_input: return "empty_input";
-    case Errc::id_out_of_range: return "id_out_of_range";
-    case Errc::invalid_utf8: return "invalid_utf8";
-    case Errc::not_scalar_value: return "not_scalar_value";
-    case Errc::out_of_alphabet: return "out_of_alphabet";
-    case Errc::wrong_count: return "wrong_count";
-    case Errc::unreachable: return "unreachable";
+    case Errc::invalid_argument:
+      return "invalid_argument";
+    case Errc::non_finite:
+      return "non_finite";
+    case Errc::shape_mismatch:
+      return "shape_mismatch";
+    case Errc::empty_input:
+      return "empty_input";
+    case Errc::id_out_of_range:
+      return "id_out_of_range";
+    case Errc::invalid_utf8:
+      return "invalid_utf8";
+    case Errc::not_scalar_value:
+      return "not_scalar_value";
+    case Errc::out_of_alphabet:
+      return "out_of_alphabet";
+    case Errc::wrong_count:
+      return "wrong_count";
+    case Errc::unreachable:
+      return "unreachable";
   }
   return "unknown";
 }
@@ -144,6 +154,8 @@ class [[nodiscard]] Result<void> {
 };
 
 /// A successful Result<void>.
-[[nodiscard]] inline Result<void> ok() { return {}; }
+[[nodiscard]] inline Result<void> ok() {
+  return {};
+}
 
 }  // namespace lrft::core

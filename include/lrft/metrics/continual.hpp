@@ -4,8 +4,8 @@
 /// definitions). Task k appears (is non-null) from the stage l_k that learns it on:
 ///
 ///     FWT_k = s[l_k][k]
-///     NBT_k = mean over stages tau > l_k of (s[l_k][k] - s[tau][k])   (0 when l_k is the last stage)
-///     AUC_k = mean of s[l_k][k] and every s[tau][k], tau > l_k
+///     NBT_k = mean over stages tau > l_k of (s[l_k][k] - s[tau][k])   (0 when l_k is the last
+///     stage) AUC_k = mean of s[l_k][k] and every s[tau][k], tau > l_k
 ///
 /// and FWT, NBT, AUC are the means of the per-task values over all tasks.
 
@@ -31,23 +31,25 @@ struct TaskMetrics {
 
 /// The averages and the per-task terms.
 struct ContinualMetrics {
-  double fwt = 0;                   ///< Mean FWT_k over tasks.
-  double nbt = 0;                   ///< Mean NBT_k over tasks.
-  double auc = 0;                   ///< Mean AUC_k over tasks.
-  std::vector<TaskMetrics> tasks;   ///< Per task, in column order.
+  double fwt = 0;                  ///< Mean FWT_k over tasks.
+  double nbt = 0;                  ///< Mean NBT_k over tasks.
+  double auc = 0;                  ///< Mean AUC_k over tasks.
+  std::vector<TaskMetrics> tasks;  ///< Per task, in column order.
 };
 
 /// FWT, NBT and AUC of `s` (see the file comment). Throws core::InvalidArgument, naming the
 /// stage and task, when `s` is empty, its rows differ in length, a value is not finite, a task
 /// is never learned, or a task has a null after it was learned.
 [[nodiscard]] inline ContinualMetrics continual_metrics(const SuccessMatrix& s) {
-  if (s.empty() || s.front().empty()) throw core::InvalidArgument("continual_metrics: empty success matrix");
+  if (s.empty() || s.front().empty())
+    throw core::InvalidArgument("continual_metrics: empty success matrix");
   const std::size_t stages = s.size();
   const std::size_t tasks = s.front().size();
   for (std::size_t st = 0; st < stages; ++st) {
     if (s[st].size() != tasks) {
       throw core::InvalidArgument("continual_metrics: stage " + std::to_string(st) + " has " +
-                                  std::to_string(s[st].size()) + " tasks, stage 0 has " + std::to_string(tasks));
+                                  std::to_string(s[st].size()) + " tasks, stage 0 has " +
+                                  std::to_string(tasks));
     }
   }
   ContinualMetrics out;
@@ -58,18 +60,21 @@ struct ContinualMetrics {
       const auto& v = s[st][k];
       if (!v) {
         if (first < stages) {
-          throw core::InvalidArgument("continual_metrics: task " + std::to_string(k) + " is null at stage " +
-                                      std::to_string(st) + " after being learned at stage " + std::to_string(first));
+          throw core::InvalidArgument("continual_metrics: task " + std::to_string(k) +
+                                      " is null at stage " + std::to_string(st) +
+                                      " after being learned at stage " + std::to_string(first));
         }
         continue;
       }
       if (!std::isfinite(*v)) {
-        throw core::InvalidArgument("continual_metrics: s[" + std::to_string(st) + "][" + std::to_string(k) +
-                                    "] is not finite");
+        throw core::InvalidArgument("continual_metrics: s[" + std::to_string(st) + "][" +
+                                    std::to_string(k) + "] is not finite");
       }
       if (first == stages) first = st;
     }
-    if (first == stages) throw core::InvalidArgument("continual_metrics: task " + std::to_string(k) + " is never learned");
+    if (first == stages)
+      throw core::InvalidArgument("continual_metrics: task " + std::to_string(k) +
+                                  " is never learned");
     TaskMetrics& m = out.tasks[k];
     m.learned_stage = first;
     m.fwt = *s[first][k];

@@ -22,10 +22,11 @@ namespace lrft::reward {
 
 /// The dimensions CTAR reads, resolved for one action dimension D.
 struct CtarDims {
-  std::span<const core::Index> pose;     ///< Pose dimensions (empty with default_pose: use 0 .. D-2).
-  std::span<const core::Index> gripper;  ///< Gripper dimensions (empty with default_gripper: use D-1).
-  bool default_pose = true;              ///< Every dimension but the last.
-  bool default_gripper = true;           ///< The last dimension.
+  std::span<const core::Index> pose;  ///< Pose dimensions (empty with default_pose: use 0 .. D-2).
+  std::span<const core::Index>
+      gripper;                  ///< Gripper dimensions (empty with default_gripper: use D-1).
+  bool default_pose = true;     ///< Every dimension but the last.
+  bool default_gripper = true;  ///< The last dimension.
 };
 
 /// The parameters of CTAR.
@@ -38,19 +39,21 @@ struct CtarParams {
 /// CTAR of `pred` against `target` (both H x D, normalized); `dims` must lie in [0, D) (the
 /// caller validates them, see ProcessReward). Throws core::InvalidArgument when the shapes differ.
 template <typename Scalar = double, typename PredDerived, typename TargetDerived>
-[[nodiscard]] Scalar ctar(const Eigen::MatrixBase<PredDerived>& pred, const Eigen::MatrixBase<TargetDerived>& target,
-                          const CtarDims& dims, const CtarParams& params) {
+[[nodiscard]] Scalar ctar(const Eigen::MatrixBase<PredDerived>& pred,
+                          const Eigen::MatrixBase<TargetDerived>& target, const CtarDims& dims,
+                          const CtarParams& params) {
   const core::Index h = target.rows();
   const core::Index d = target.cols();
   if (pred.rows() != h || pred.cols() != d || h == 0 || d == 0) {
     throw core::InvalidArgument("ctar: prediction is " + std::to_string(pred.rows()) + " x " +
-                                std::to_string(pred.cols()) + ", target " + std::to_string(h) + " x " +
-                                std::to_string(d));
+                                std::to_string(pred.cols()) + ", target " + std::to_string(h) +
+                                " x " + std::to_string(d));
   }
   const Scalar alpha = static_cast<Scalar>(params.alpha);
   const Scalar beta = static_cast<Scalar>(params.beta);
   const Scalar threshold = static_cast<Scalar>(params.gripper_threshold);
-  const core::Index pose_count = dims.default_pose ? d - 1 : static_cast<core::Index>(dims.pose.size());
+  const core::Index pose_count =
+      dims.default_pose ? d - 1 : static_cast<core::Index>(dims.pose.size());
   Scalar sum = 0;
   for (core::Index t = 0; t < h; ++t) {
     Scalar l1 = 0;
@@ -61,10 +64,12 @@ template <typename Scalar = double, typename PredDerived, typename TargetDerived
     const Scalar dist = pose_count > 0 ? l1 / static_cast<Scalar>(pose_count) : Scalar(0);
     bool same = true;
     if (dims.default_gripper) {
-      same = (static_cast<Scalar>(pred(t, d - 1)) > threshold) == (static_cast<Scalar>(target(t, d - 1)) > threshold);
+      same = (static_cast<Scalar>(pred(t, d - 1)) > threshold) ==
+             (static_cast<Scalar>(target(t, d - 1)) > threshold);
     } else {
       for (const core::Index j : dims.gripper) {
-        same = same && ((static_cast<Scalar>(pred(t, j)) > threshold) == (static_cast<Scalar>(target(t, j)) > threshold));
+        same = same && ((static_cast<Scalar>(pred(t, j)) > threshold) ==
+                        (static_cast<Scalar>(target(t, j)) > threshold));
       }
     }
     sum += beta * std::exp(-alpha * dist) + (Scalar(1) - beta) * (same ? Scalar(1) : Scalar(0));

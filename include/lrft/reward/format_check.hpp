@@ -55,16 +55,17 @@ inline std::int64_t map_action_ids(core::TokenSpan completion, const LmMap& map,
 /// first LM id outside the action range, and with Errc::empty_input when nothing precedes the
 /// eos (or the completion is empty). Allocates nothing on success once `out` has grown.
 inline core::Result<void> to_action_ids(core::TokenSpan completion, const LmMap& map,
-                                        std::optional<core::TokenId> eos_id, std::size_t action_vocab,
-                                        core::TokenIds& out) {
+                                        std::optional<core::TokenId> eos_id,
+                                        std::size_t action_vocab, core::TokenIds& out) {
   const std::int64_t at = detail::map_action_ids(completion, map, eos_id, action_vocab, out);
   if (at < 0) return core::ok();
   if (static_cast<std::size_t>(at) == completion.size()) {
     return core::fail(core::Errc::empty_input, "the completion has no action tokens");
   }
   const auto i = static_cast<std::size_t>(at);
-  return core::fail(core::Errc::id_out_of_range, "completion[" + std::to_string(i) + "] = " +
-                                                     std::to_string(completion[i]) + " is not an action token");
+  return core::fail(core::Errc::id_out_of_range, "completion[" + std::to_string(i) +
+                                                     "] = " + std::to_string(completion[i]) +
+                                                     " is not an action token");
 }
 
 }  // namespace lrft::reward

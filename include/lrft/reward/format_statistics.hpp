@@ -20,8 +20,9 @@ namespace lrft::reward {
 
 /// The error codes a completion's format check can give, in the order FormatStatistics counts them.
 inline constexpr std::array<core::Errc, 7> kFormatErrors = {
-    core::Errc::empty_input,  core::Errc::id_out_of_range, core::Errc::invalid_utf8, core::Errc::not_scalar_value,
-    core::Errc::out_of_alphabet, core::Errc::wrong_count, core::Errc::non_finite};
+    core::Errc::empty_input,      core::Errc::id_out_of_range, core::Errc::invalid_utf8,
+    core::Errc::not_scalar_value, core::Errc::out_of_alphabet, core::Errc::wrong_count,
+    core::Errc::non_finite};
 
 /// Format figures of a batch of completions.
 struct FormatStatistics {
@@ -29,7 +30,8 @@ struct FormatStatistics {
   std::size_t valid = 0;        ///< Those that passed the format check.
   /// errors[k]: completions that failed with kFormatErrors[k].
   std::array<std::size_t, kFormatErrors.size()> errors{};
-  std::size_t other_errors = 0;  ///< Failures with a code outside kFormatErrors (a custom decoder's).
+  std::size_t other_errors =
+      0;  ///< Failures with a code outside kFormatErrors (a custom decoder's).
   /// count_distance[k]: completions whose coefficient count is H x D +- k (index 0: exact).
   std::vector<std::size_t> count_distance;
   std::size_t count_unknown = 0;  ///< Completions whose count is unknown (coefficients < 0).
@@ -84,7 +86,8 @@ template <typename Scalar>
       ++s.count_unknown;
       continue;
     }
-    const auto distance = static_cast<std::size_t>(b.coefficients > want ? b.coefficients - want : want - b.coefficients);
+    const auto distance = static_cast<std::size_t>(b.coefficients > want ? b.coefficients - want
+                                                                         : want - b.coefficients);
     if (s.count_distance.size() <= distance) s.count_distance.resize(distance + 1, 0);
     ++s.count_distance[distance];
   }

@@ -54,8 +54,10 @@ void group_advantage(const Scalar* rewards, std::size_t n, Scalar* out, Scalar b
   Scalar stddev = 0;
   mean_std(rewards, n, options.std, mean, stddev);
   Scalar denominator = 1;
-  if (options.scale == AdvantageScale::group) denominator = stddev + static_cast<Scalar>(options.adv_eps);
-  if (options.scale == AdvantageScale::batch) denominator = batch_std + static_cast<Scalar>(options.adv_eps);
+  if (options.scale == AdvantageScale::group)
+    denominator = stddev + static_cast<Scalar>(options.adv_eps);
+  if (options.scale == AdvantageScale::batch)
+    denominator = batch_std + static_cast<Scalar>(options.adv_eps);
   for (std::size_t i = 0; i < n; ++i) out[i] = (rewards[i] - mean) / denominator;
 }
 
@@ -64,7 +66,8 @@ core::Result<void> check_rewards(std::span<const Scalar> rewards, std::size_t ou
   if (rewards.empty()) throw core::InvalidArgument("group_advantages: empty batch (no rewards)");
   if (out_size != rewards.size()) {
     throw core::InvalidArgument("group_advantages: " + std::to_string(out_size) +
-                                " advantage slots for " + std::to_string(rewards.size()) + " rewards");
+                                " advantage slots for " + std::to_string(rewards.size()) +
+                                " rewards");
   }
   for (std::size_t i = 0; i < rewards.size(); ++i) {
     if (!std::isfinite(rewards[i])) {
@@ -109,7 +112,8 @@ core::Result<void> group_advantages(std::span<const Scalar> rewards, core::Index
   }
   const Scalar batch_std = detail::batch_std_of(rewards, options);
   for (std::size_t start = 0; start < rewards.size(); start += g) {
-    detail::group_advantage(rewards.data() + start, g, advantages.data() + start, batch_std, options);
+    detail::group_advantage(rewards.data() + start, g, advantages.data() + start, batch_std,
+                            options);
   }
   return core::ok();
 }

@@ -26,8 +26,9 @@ template <typename Scalar>
 struct GrpoBatch {
   TokenMatrixRef<Scalar> logp;      ///< N x T log-probs under the policy being optimized.
   TokenMatrixRef<Scalar> old_logp;  ///< N x T log-probs under the policy that sampled.
-  TokenMatrixRef<Scalar> ref_logp;  ///< N x T log-probs under the frozen reference; 0 x 0 when kl_coef is 0.
-  TokenMatrixRef<Scalar> mask;      ///< N x T, 1 for completion tokens and 0 for padding.
+  TokenMatrixRef<Scalar>
+      ref_logp;  ///< N x T log-probs under the frozen reference; 0 x 0 when kl_coef is 0.
+  TokenMatrixRef<Scalar> mask;         ///< N x T, 1 for completion tokens and 0 for padding.
   std::span<const Scalar> advantages;  ///< N advantages, one per completion.
   /// dapo's normalizer (TRL's num_items_in_batch): the token count of the whole generation
   /// batch when this call sees a micro-batch of it; default the mask's sum.
@@ -37,11 +38,12 @@ struct GrpoBatch {
 /// The loss and what a trainer logs about it.
 template <typename Scalar>
 struct GrpoLoss {
-  Scalar loss = 0;           ///< The aggregated loss (clipped surrogate plus kl_coef * KL).
-  Scalar policy_loss = 0;    ///< The clipped-surrogate part of `loss`.
-  Scalar kl = 0;             ///< Mean KL estimator over completion tokens (0 without ref_logp).
-  Scalar clip_fraction = 0;  ///< Share of tokens (sequences, for sequence ratios) whose gradient the clip stops.
-  core::Index tokens = 0;    ///< Number of completion tokens (mask sum).
+  Scalar loss = 0;         ///< The aggregated loss (clipped surrogate plus kl_coef * KL).
+  Scalar policy_loss = 0;  ///< The clipped-surrogate part of `loss`.
+  Scalar kl = 0;           ///< Mean KL estimator over completion tokens (0 without ref_logp).
+  Scalar clip_fraction =
+      0;  ///< Share of tokens (sequences, for sequence ratios) whose gradient the clip stops.
+  core::Index tokens = 0;  ///< Number of completion tokens (mask sum).
 };
 
 }  // namespace lrft::rl

@@ -34,7 +34,8 @@ enum class KlEstimator {
   k1,          ///< logp - ref.
   k2,          ///< 0.5 (logp - ref)^2.
   k3,          ///< exp(ref - logp) - (ref - logp) - 1 (TRL's estimator).
-  low_var_kl,  ///< k3 with ref - logp clamped to [-20, 20] and the result clamped to [-10, 10] (verl).
+  low_var_kl,  ///< k3 with ref - logp clamped to [-20, 20] and the result clamped to [-10, 10]
+               ///< (verl).
   abs,         ///< |logp - ref| (verl "abs").
 };
 
@@ -50,21 +51,22 @@ enum class LossType {
 /// importance_sampling_level="sequence", the mean log-ratio: sequence_mean.
 enum class ImportanceLevel {
   token,          ///< One ratio per token: exp(logp_t - old_logp_t) (TRL "token").
-  sequence_sum,   ///< One ratio per completion from its summed log-ratio: exp(sum_t (logp_t - old_t)).
+  sequence_sum,   ///< One ratio per completion from its summed log-ratio: exp(sum_t (logp_t -
+                  ///< old_t)).
   sequence_mean,  ///< One ratio per completion from the mean log-ratio (TRL "sequence", GSPO).
 };
 
 /// Every setting of GRPO advantages and loss; field names and defaults are those of grpo.json.
 struct GrpoOptions {
-  StdKind std = StdKind::sample;                  ///< Sample (unbiased) or population std.
-  double adv_eps = 1e-4;                          ///< eps in (r - mean) / (std + eps); TRL 1e-4, verl 1e-6.
-  AdvantageScale scale = AdvantageScale::group;   ///< Per group, per batch, or no scaling.
-  double clip_low = 0.2;                          ///< The ratio is clipped below at 1 - clip_low.
-  double clip_high = 0.2;                         ///< The ratio is clipped above at 1 + clip_high.
-  double kl_coef = 0.001;                         ///< The paper's gamma (TRL beta, verl kl_loss_coef).
-  KlEstimator kl = KlEstimator::k3;               ///< The KL estimator.
-  LossType loss_type = LossType::grpo;            ///< The aggregation.
-  ::std::optional<core::Index> max_len;           ///< dr_grpo's length; default: the mask's width.
+  StdKind std = StdKind::sample;  ///< Sample (unbiased) or population std.
+  double adv_eps = 1e-4;          ///< eps in (r - mean) / (std + eps); TRL 1e-4, verl 1e-6.
+  AdvantageScale scale = AdvantageScale::group;  ///< Per group, per batch, or no scaling.
+  double clip_low = 0.2;                         ///< The ratio is clipped below at 1 - clip_low.
+  double clip_high = 0.2;                        ///< The ratio is clipped above at 1 + clip_high.
+  double kl_coef = 0.001;                ///< The paper's gamma (TRL beta, verl kl_loss_coef).
+  KlEstimator kl = KlEstimator::k3;      ///< The KL estimator.
+  LossType loss_type = LossType::grpo;   ///< The aggregation.
+  ::std::optional<core::Index> max_len;  ///< dr_grpo's length; default: the mask's width.
   ImportanceLevel importance = ImportanceLevel::token;  ///< Token or sequence importance ratios.
   /// Dual clip (verl's clip_ratio_c, 3 there): for A < 0 the surrogate is capped at -A * c, so a
   /// ratio above c adds no gradient. Unset: off (TRL has none); when set, > 1.
@@ -84,39 +86,54 @@ struct GrpoOptions {
 /// The grpo.json spelling of an AdvantageScale.
 [[nodiscard]] constexpr std::string_view to_string(AdvantageScale v) noexcept {
   switch (v) {
-    case AdvantageScale::group: return "group";
-    case AdvantageScale::batch: return "batch";
-    case AdvantageScale::none: return "none";
+    case AdvantageScale::group:
+      return "group";
+    case AdvantageScale::batch:
+      return "batch";
+    case AdvantageScale::none:
+      return "none";
   }
   return "group";
 }
 /// The grpo.json spelling of a KlEstimator.
 [[nodiscard]] constexpr std::string_view to_string(KlEstimator v) noexcept {
   switch (v) {
-    case KlEstimator::k1: return "k1";
-    case KlEstimator::k2: return "k2";
-    case KlEstimator::k3: return "k3";
-    case KlEstimator::low_var_kl: return "low_var_kl";
-    case KlEstimator::abs: return "abs";
+    case KlEstimator::k1:
+      return "k1";
+    case KlEstimator::k2:
+      return "k2";
+    case KlEstimator::k3:
+      return "k3";
+    case KlEstimator::low_var_kl:
+      return "low_var_kl";
+    case KlEstimator::abs:
+      return "abs";
   }
   return "k3";
 }
 /// The grpo.json spelling of a LossType.
 [[nodiscard]] constexpr std::string_view to_string(LossType v) noexcept {
   switch (v) {
-    case LossType::grpo: return "grpo";
-    case LossType::bnpo: return "bnpo";
-    case LossType::dr_grpo: return "dr_grpo";
-    case LossType::dapo: return "dapo";
+    case LossType::grpo:
+      return "grpo";
+    case LossType::bnpo:
+      return "bnpo";
+    case LossType::dr_grpo:
+      return "dr_grpo";
+    case LossType::dapo:
+      return "dapo";
   }
   return "grpo";
 }
 /// The grpo.json spelling of an ImportanceLevel.
 [[nodiscard]] constexpr std::string_view to_string(ImportanceLevel v) noexcept {
   switch (v) {
-    case ImportanceLevel::token: return "token";
-    case ImportanceLevel::sequence_sum: return "sequence_sum";
-    case ImportanceLevel::sequence_mean: return "sequence_mean";
+    case ImportanceLevel::token:
+      return "token";
+    case ImportanceLevel::sequence_sum:
+      return "sequence_sum";
+    case ImportanceLevel::sequence_mean:
+      return "sequence_mean";
   }
   return "token";
 }
@@ -126,16 +143,21 @@ inline void GrpoOptions::validate() const {
     throw core::InvalidArgument("GrpoOptions::" + ::std::string(field) + " = " +
                                 ::std::to_string(value) + ": " + rule);
   };
-  if (!(adv_eps >= 0.0) || !::std::isfinite(adv_eps)) bad("adv_eps", adv_eps, "must be finite and >= 0");
+  if (!(adv_eps >= 0.0) || !::std::isfinite(adv_eps))
+    bad("adv_eps", adv_eps, "must be finite and >= 0");
   if (!(clip_low >= 0.0 && clip_low <= 1.0)) bad("clip_low", clip_low, "must be in [0, 1]");
-  if (!(clip_high >= 0.0) || !::std::isfinite(clip_high)) bad("clip_high", clip_high, "must be finite and >= 0");
-  if (!(kl_coef >= 0.0) || !::std::isfinite(kl_coef)) bad("kl_coef", kl_coef, "must be finite and >= 0");
+  if (!(clip_high >= 0.0) || !::std::isfinite(clip_high))
+    bad("clip_high", clip_high, "must be finite and >= 0");
+  if (!(kl_coef >= 0.0) || !::std::isfinite(kl_coef))
+    bad("kl_coef", kl_coef, "must be finite and >= 0");
   if (max_len && *max_len <= 0) bad("max_len", static_cast<double>(*max_len), "must be positive");
   if (clip_ratio_c && !(*clip_ratio_c > 1.0 && ::std::isfinite(*clip_ratio_c))) {
-    bad("clip_ratio_c", *clip_ratio_c, "must be finite and > 1 (verl: 3), or unset for no dual clip");
+    bad("clip_ratio_c", *clip_ratio_c,
+        "must be finite and > 1 (verl: 3), or unset for no dual clip");
   }
   if (log_ratio_clamp && !(*log_ratio_clamp > 0.0 && ::std::isfinite(*log_ratio_clamp))) {
-    bad("log_ratio_clamp", *log_ratio_clamp, "must be finite and > 0 (verl: 20), or unset for no clamp");
+    bad("log_ratio_clamp", *log_ratio_clamp,
+        "must be finite and > 0 (verl: 20), or unset for no clamp");
   }
 }
 
@@ -168,16 +190,18 @@ Enum parse_enum(core::JsonObjectReader& reader, std::string_view key, Enum fallb
   GrpoOptions o;
   o.std = detail::parse_enum(reader, "std", o.std, {StdKind::sample, StdKind::population});
   o.adv_eps = reader.get("adv_eps", o.adv_eps);
-  o.scale = detail::parse_enum(reader, "scale", o.scale,
-                               {AdvantageScale::group, AdvantageScale::batch, AdvantageScale::none});
+  o.scale =
+      detail::parse_enum(reader, "scale", o.scale,
+                         {AdvantageScale::group, AdvantageScale::batch, AdvantageScale::none});
   o.clip_low = reader.get("clip_low", o.clip_low);
   o.clip_high = reader.get("clip_high", o.clip_high);
   o.kl_coef = reader.get("kl_coef", o.kl_coef);
   o.kl = detail::parse_enum(reader, "kl", o.kl,
                             {KlEstimator::k1, KlEstimator::k2, KlEstimator::k3,
                              KlEstimator::low_var_kl, KlEstimator::abs});
-  o.loss_type = detail::parse_enum(reader, "loss_type", o.loss_type,
-                                   {LossType::grpo, LossType::bnpo, LossType::dr_grpo, LossType::dapo});
+  o.loss_type =
+      detail::parse_enum(reader, "loss_type", o.loss_type,
+                         {LossType::grpo, LossType::bnpo, LossType::dr_grpo, LossType::dapo});
   o.max_len = reader.maybe<core::Index>("max_len");
   if (reader.contains("importance") && json.at("importance") == "sequence") {
     // TRL's spelling (importance_sampling_level="sequence", GSPO): the mean log-ratio. Before
@@ -199,19 +223,21 @@ Enum parse_enum(core::JsonObjectReader& reader, std::string_view key, Enum fallb
 /// grpo.json for `options` (every key written; max_len, clip_ratio_c and log_ratio_clamp null
 /// when unset).
 [[nodiscard]] inline nlohmann::json to_json(const GrpoOptions& options) {
-  return nlohmann::json{{"std", to_string(options.std)},
-                        {"adv_eps", options.adv_eps},
-                        {"scale", to_string(options.scale)},
-                        {"clip_low", options.clip_low},
-                        {"clip_high", options.clip_high},
-                        {"kl_coef", options.kl_coef},
-                        {"kl", to_string(options.kl)},
-                        {"loss_type", to_string(options.loss_type)},
-                        {"max_len", options.max_len ? nlohmann::json(*options.max_len) : nlohmann::json()},
-                        {"importance", to_string(options.importance)},
-                        {"clip_ratio_c", options.clip_ratio_c ? nlohmann::json(*options.clip_ratio_c) : nlohmann::json()},
-                        {"log_ratio_clamp",
-                         options.log_ratio_clamp ? nlohmann::json(*options.log_ratio_clamp) : nlohmann::json()}};
+  return nlohmann::json{
+      {"std", to_string(options.std)},
+      {"adv_eps", options.adv_eps},
+      {"scale", to_string(options.scale)},
+      {"clip_low", options.clip_low},
+      {"clip_high", options.clip_high},
+      {"kl_coef", options.kl_coef},
+      {"kl", to_string(options.kl)},
+      {"loss_type", to_string(options.loss_type)},
+      {"max_len", options.max_len ? nlohmann::json(*options.max_len) : nlohmann::json()},
+      {"importance", to_string(options.importance)},
+      {"clip_ratio_c",
+       options.clip_ratio_c ? nlohmann::json(*options.clip_ratio_c) : nlohmann::json()},
+      {"log_ratio_clamp",
+       options.log_ratio_clamp ? nlohmann::json(*options.log_ratio_clamp) : nlohmann::json()}};
 }
 
 }  // namespace lrft::rl

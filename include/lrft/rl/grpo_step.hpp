@@ -31,14 +31,15 @@ namespace lrft::rl {
 struct GrpoStepOptions {
   core::Index group_size = 8;  ///< G, completions sampled per prompt; >= 1.
   double temperature = 0.8;    ///< Sampling (and log-prob) temperature; > 0.
-  int num_iterations = 1;      ///< Optimizer steps on each sampled batch (TRL num_iterations, mu); >= 1.
-  GrpoOptions grpo = {};       ///< Advantages and loss.
+  int num_iterations =
+      1;                  ///< Optimizer steps on each sampled batch (TRL num_iterations, mu); >= 1.
+  GrpoOptions grpo = {};  ///< Advantages and loss.
 };
 
 /// What one step did, as a trainer logs it.
 struct GrpoStepStats {
-  double mean_reward = 0;   ///< Mean total reward over the B x G completions.
-  double reward_std = 0;    ///< Mean over groups of the group's sample std of the reward.
+  double mean_reward = 0;  ///< Mean total reward over the B x G completions.
+  double reward_std = 0;   ///< Mean over groups of the group's sample std of the reward.
   /// Share of groups whose G rewards are all equal: their advantages are 0, they teach nothing.
   double zero_variance_groups = 0;
   /// Share of the within-group reward variance that validity explains: sum over groups of
@@ -47,11 +48,11 @@ struct GrpoStepStats {
   /// say "valid or not" and hardly how good the valid completions are.
   double validity_explained = 0;
   std::vector<std::pair<std::string, double>> terms;  ///< Mean of each reward component, by name.
-  double valid_rate = 0;    ///< Share of completions the reward judged valid.
-  double kl = 0;            ///< Mean token KL to the reference (first iteration).
-  double clip_fraction = 0; ///< Mean clip fraction over the iterations.
-  double loss = 0;          ///< Loss of the first iteration (before any update).
-  double mean_length = 0;   ///< Mean completion length in tokens.
+  double valid_rate = 0;     ///< Share of completions the reward judged valid.
+  double kl = 0;             ///< Mean token KL to the reference (first iteration).
+  double clip_fraction = 0;  ///< Mean clip fraction over the iterations.
+  double loss = 0;           ///< Loss of the first iteration (before any update).
+  double mean_length = 0;    ///< Mean completion length in tokens.
 };
 
 /// One GRPO step: `prompts[b]` is scored against `targets[b]` for b < B.
@@ -79,11 +80,13 @@ core::Result<GrpoStepStats> grpo_step(P& policy, const P& reference, const R& re
     throw core::InvalidArgument("grpo_step: " + std::to_string(prompts.size()) + " prompts but " +
                                 std::to_string(targets.size()) + " targets");
   }
-  if (options.group_size < 1) throw core::InvalidArgument("grpo_step: group_size must be at least 1");
+  if (options.group_size < 1)
+    throw core::InvalidArgument("grpo_step: group_size must be at least 1");
   if (!(options.temperature > 0.0) || !std::isfinite(options.temperature)) {
     throw core::InvalidArgument("grpo_step: temperature must be positive and finite");
   }
-  if (options.num_iterations < 1) throw core::InvalidArgument("grpo_step: num_iterations must be at least 1");
+  if (options.num_iterations < 1)
+    throw core::InvalidArgument("grpo_step: num_iterations must be at least 1");
   options.grpo.validate();
 
   const auto g = static_cast<std::size_t>(options.group_size);
@@ -98,18 +101,22 @@ core::Result<GrpoStepStats> grpo_step(P& policy, const P& reference, const R& re
     const core::Rng base(rng());
     std::vector<core::Rng> streams;
     streams.reserve(n);
-    for (std::size_t i = 0; i < n; ++i) streams.push_back(base.split(static_cast<std::uint64_t>(i)));
+    for (std::size_t i = 0; i < n; ++i)
+      streams.push_back(base.split(static_cast<std::uint64_t>(i)));
     if constexpr (BatchPolicy<P>) {
-      policy.sample_batch(prompts, g, temperature, std::span<core::Rng>(streams), std::span<Completion>(completions));
+      policy.sample_batch(prompts, g, temperature, std::span<core::Rng>(streams),
+                          std::span<Completion>(completions));
     } else {
-      for (std::size_t i = 0; i < n; ++i) policy.sample(prompts[i / g], temperature, streams[i], completions[i]);
+      for (std::size_t i = 0; i < n; ++i)
+        policy.sample(prompts[i / g], temperature, streams[i], completions[i]);
     }
   }
   std::size_t longest = 1;
   for (std::size_t i = 0; i < n; ++i) {
     if (completions[i].logp.size() != completions[i].ids.size()) {
-      throw core::InvalidArgument("grpo_step: the policy sampled " + std::to_string(completions[i].ids.size()) +
-                                  " ids with " + std::to_string(completions[i].logp.size()) + " log-probs");
+      throw core::InvalidArgument("grpo_step: the policy sampled " +
+                                  std::to_string(completions[i].ids.size()) + " ids with " +
+                                  std::to_string(completions[i].logp.size()) + " log-probs");
     }
     ids[i] = completions[i].ids;
     longest = std::max(longest, ids[i].size());
@@ -139,7 +146,8 @@ core::Result<GrpoStepStats> grpo_step(P& policy, const P& reference, const R& re
 
   // 3. Group advantages.
   std::vector<double> advantages(n);
-  if (auto done = group_advantages<double>(rewards, options.group_size, advantages, options.grpo); !done) {
+  if (auto done = group_advantages<double>(rewards, options.group_size, advantages, options.grpo);
+      !done) {
     return core::fail(done.error().code, "grpo_step: " + done.error().message);
   }
 
@@ -174,8 +182,9 @@ core::Result<GrpoStepStats> grpo_step(P& policy, const P& reference, const R& re
     } else {
       for (std::size_t i = 0; i < n; ++i) {
         if (ids[i].empty()) continue;
-        model.log_probs(prompts[i / g], ids[i], temperature,
-                        std::span<double>(out.row(static_cast<core::Index>(i)).data(), ids[i].size()));
+        model.log_probs(
+            prompts[i / g], ids[i], temperature,
+            std::span<double>(out.row(static_cast<core::Index>(i)).data(), ids[i].size()));
       }
     }
   };
@@ -186,8 +195,10 @@ core::Result<GrpoStepStats> grpo_step(P& policy, const P& reference, const R& re
   double clip_sum = 0;
   for (int it = 0; it < options.num_iterations; ++it) {
     teacher_force(policy, logp);
-    const GrpoBatch<double> batch{logp, old_logp, with_ref ? TokenMatrixRef<double>(ref_logp) : TokenMatrixRef<double>(no_ref),
-                                  mask, advantages};
+    const GrpoBatch<double> batch{
+        logp, old_logp,
+        with_ref ? TokenMatrixRef<double>(ref_logp) : TokenMatrixRef<double>(no_ref), mask,
+        advantages};
     auto loss = grpo_loss(batch, options.grpo, J_loss_logp);
     if (!loss) return core::fail(loss.error().code, "grpo_step: " + loss.error().message);
     if (it == 0) {
@@ -198,8 +209,9 @@ core::Result<GrpoStepStats> grpo_step(P& policy, const P& reference, const R& re
     for (std::size_t i = 0; i < n; ++i) {
       const auto len = ids[i].size();
       if (len == 0) continue;
-      policy.backward(prompts[i / g], ids[i], temperature,
-                      std::span<const double>(J_loss_logp.row(static_cast<core::Index>(i)).data(), len));
+      policy.backward(
+          prompts[i / g], ids[i], temperature,
+          std::span<const double>(J_loss_logp.row(static_cast<core::Index>(i)).data(), len));
     }
     policy.step();
   }

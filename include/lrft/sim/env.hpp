@@ -46,10 +46,11 @@ using Observation = std::array<double, kObservationSize>;
 
 /// What one step reports.
 struct StepResult {
-  bool success = false;    ///< Whether the task's goals hold after the step.
-  bool done = false;       ///< Whether the episode ended (success or time limit).
-  int steps = 0;           ///< Steps taken so far.
-  bool reached = true;     ///< Whether the arm could move toward the action's pose target (see apply_ee_action).
+  bool success = false;  ///< Whether the task's goals hold after the step.
+  bool done = false;     ///< Whether the episode ended (success or time limit).
+  int steps = 0;         ///< Steps taken so far.
+  bool reached =
+      true;  ///< Whether the arm could move toward the action's pose target (see apply_ee_action).
 };
 
 /// One task's episodes: a deterministic kinematic simulation.
@@ -62,7 +63,8 @@ class Env {
     if (!robot) throw core::InvalidArgument("task " + task_.name + ": " + robot.error().message);
     robot_ = *robot;
     control_ = control_spec(*robot_);
-    if (task_.variants.empty()) throw core::InvalidArgument("task " + task_.name + " has no variants");
+    if (task_.variants.empty())
+      throw core::InvalidArgument("task " + task_.name + " has no variants");
     for (const auto& variant : task_.variants) {
       auto has_object = [&](const std::string& name) {
         for (const auto& o : variant.objects) {
@@ -77,12 +79,15 @@ class Env {
         return false;
       };
       for (const auto& goal : variant.goals) {
-        const bool drawer = goal.kind == Goal::Kind::drawer_open || goal.kind == Goal::Kind::drawer_closed;
+        const bool drawer =
+            goal.kind == Goal::Kind::drawer_open || goal.kind == Goal::Kind::drawer_closed;
         const bool ok = drawer ? has_drawer(goal.target)
                                : has_object(goal.source) && (goal.kind == Goal::Kind::lift ||
                                                              goal.kind == Goal::Kind::switch_on ||
                                                              has_object(goal.target));
-        if (!ok) throw core::InvalidArgument("task " + task_.name + ": a goal names a missing object or drawer");
+        if (!ok)
+          throw core::InvalidArgument("task " + task_.name +
+                                      ": a goal names a missing object or drawer");
       }
     }
     reset(0);
@@ -91,7 +96,8 @@ class Env {
   /// Starts an episode: the robot at home, the layout drawn from `seed`.
   void reset(std::uint64_t seed) {
     core::Rng rng(seed);
-    variant_ = task_.variants.size() == 1 ? 0 : static_cast<std::size_t>(rng.below(task_.variants.size()));
+    variant_ =
+        task_.variants.size() == 1 ? 0 : static_cast<std::size_t>(rng.below(task_.variants.size()));
     const TaskVariant& variant = task_.variants[variant_];
     scene_ = Scene{};
     scene_.table_height = task_.table_height;
@@ -99,8 +105,9 @@ class Env {
       Object object = spawn.object;
       const int base = spawn.on.empty() ? -1 : scene_.find(spawn.on);
       for (int attempt = 0; attempt < 200; ++attempt) {
-        Eigen::Vector2d xy = spawn.center + Eigen::Vector2d(rng.uniform(-1, 1) * spawn.half_range.x(),
-                                                            rng.uniform(-1, 1) * spawn.half_range.y());
+        Eigen::Vector2d xy =
+            spawn.center + Eigen::Vector2d(rng.uniform(-1, 1) * spawn.half_range.x(),
+                                           rng.uniform(-1, 1) * spawn.half_range.y());
         if (base >= 0) xy += scene_.objects[static_cast<std::size_t>(base)].position.head<2>();
         object.position.head<2>() = xy;
         if (base >= 0 || !overlaps(object)) break;
@@ -122,7 +129,8 @@ class Env {
     observed_.clear();
     auto observe = [&](const std::string& name) {
       const int i = scene_.find(name);
-      if (i >= 0 && std::find(observed_.begin(), observed_.end(), static_cast<std::size_t>(i)) == observed_.end()) {
+      if (i >= 0 && std::find(observed_.begin(), observed_.end(), static_cast<std::size_t>(i)) ==
+                        observed_.end()) {
         observed_.push_back(static_cast<std::size_t>(i));
       }
     };
@@ -150,7 +158,8 @@ class Env {
   /// is and sets StepResult::reached to false (the step still counts). Fails (state unchanged)
   /// on a wrong size, a non-finite entry, or a step after the episode ended.
   core::Result<StepResult> step(std::span<const double> action) {
-    if (done()) return core::fail(core::Errc::invalid_argument, "Env::step: the episode is over; call reset");
+    if (done())
+      return core::fail(core::Errc::invalid_argument, "Env::step: the episode is over; call reset");
     const double width_before = arm_.width;
     auto applied = apply_ee_action(*robot_, control_, arm_, action, tracking_);
     if (!applied) return core::Failure{applied.error()};
@@ -159,9 +168,12 @@ class Env {
 
   /// One control step with a joint-position action: dof() targets, then the gripper entry.
   core::Result<StepResult> step_joints(std::span<const double> action) {
-    if (done()) return core::fail(core::Errc::invalid_argument, "Env::step_joints: the episode is over; call reset");
+    if (done())
+      return core::fail(core::Errc::invalid_argument,
+                        "Env::step_joints: the episode is over; call reset");
     const double width_before = arm_.width;
-    if (auto applied = apply_joint_action(*robot_, control_, arm_, action); !applied) return core::Failure{applied.error()};
+    if (auto applied = apply_joint_action(*robot_, control_, arm_, action); !applied)
+      return core::Failure{applied.error()};
     return finish_step(width_before, true);
   }
 
@@ -174,7 +186,9 @@ class Env {
   /// The time limit, in steps.
   [[nodiscard]] int max_steps() const noexcept { return task_.max_steps; }
   /// The instruction of this episode's variant.
-  [[nodiscard]] const std::string& instruction() const { return task_.variants[variant_].instruction; }
+  [[nodiscard]] const std::string& instruction() const {
+    return task_.variants[variant_].instruction;
+  }
   /// The task.
   [[nodiscard]] const TaskSpec& task() const noexcept { return task_; }
   /// This episode's variant.
@@ -190,13 +204,19 @@ class Env {
   /// The tool pose now (base_from_tool).
   [[nodiscard]] const Pose<double>& tool() const noexcept { return tool_; }
   /// Tool positions since reset (one per step, and the start).
-  [[nodiscard]] const std::vector<Eigen::Vector3d>& tool_path() const noexcept { return tool_path_; }
+  [[nodiscard]] const std::vector<Eigen::Vector3d>& tool_path() const noexcept {
+    return tool_path_;
+  }
   /// Where object i started this episode.
-  [[nodiscard]] const Eigen::Vector3d& initial_position(std::size_t i) const { return initial_positions_.at(i); }
+  [[nodiscard]] const Eigen::Vector3d& initial_position(std::size_t i) const {
+    return initial_positions_.at(i);
+  }
   /// Whether goal i of this episode's variant holds now.
   [[nodiscard]] bool goal_holds(std::size_t i) const { return goal_state_.at(i); }
   /// Indices of the objects in the observation, in order.
-  [[nodiscard]] const std::vector<std::size_t>& observed_objects() const noexcept { return observed_; }
+  [[nodiscard]] const std::vector<std::size_t>& observed_objects() const noexcept {
+    return observed_;
+  }
   /// Whether switch object i is on.
   [[nodiscard]] bool switch_on(std::size_t i) const { return switches_.at(i); }
 
@@ -206,7 +226,10 @@ class Env {
     for (Eigen::Index j = 0; j < arm_.q.size(); ++j) obs[static_cast<std::size_t>(j)] = arm_.q[j];
     for (int i = 0; i < 3; ++i) obs[7 + static_cast<std::size_t>(i)] = tool_.translation[i];
     const Eigen::Quaterniond quat(tool_.rotation);
-    obs[10] = quat.w(); obs[11] = quat.x(); obs[12] = quat.y(); obs[13] = quat.z();
+    obs[10] = quat.w();
+    obs[11] = quat.x();
+    obs[12] = quat.y();
+    obs[13] = quat.z();
     obs[14] = arm_.width;
     for (std::size_t k = 0; k < kObservedObjects && k < observed_.size(); ++k) {
       const Object& object = scene_.objects[observed_[k]];
@@ -214,13 +237,16 @@ class Env {
       for (int i = 0; i < 3; ++i) obs[15 + 4 * k + static_cast<std::size_t>(i)] = rel[i];
       obs[15 + 4 * k + 3] = object.yaw;
     }
-    for (std::size_t k = 0; k < kObservedDrawers && k < scene_.drawers.size(); ++k) obs[39 + k] = scene_.drawers[k].opening;
+    for (std::size_t k = 0; k < kObservedDrawers && k < scene_.drawers.size(); ++k)
+      obs[39 + k] = scene_.drawers[k].opening;
     obs[41] = scene_.held.kind == Held::Kind::object ? 1.0 : 0.0;
     obs[42] = scene_.held.kind == Held::Kind::object ? scene_.held.index + 1.0 : 0.0;
     obs[43] = scene_.held.kind == Held::Kind::drawer ? 1.0 : 0.0;
     std::size_t holding = 0;
     for (const bool g : goal_state_) holding += g ? 1 : 0;
-    obs[44] = goal_state_.empty() ? 0.0 : static_cast<double>(holding) / static_cast<double>(goal_state_.size());
+    obs[44] = goal_state_.empty()
+                  ? 0.0
+                  : static_cast<double>(holding) / static_cast<double>(goal_state_.size());
     obs[45] = static_cast<double>(steps_) / task_.max_steps;
     return obs;
   }
@@ -256,7 +282,8 @@ class Env {
   core::Result<StepResult> finish_step(double width_before, bool reached) {
     update_tool();
     const double target = detail::gripper_target_width(*robot_, control_, arm_);
-    arm_.min_width = scene_.update_grasp(tool_.translation, tool_yaw(), width_before, arm_.width, target);
+    arm_.min_width =
+        scene_.update_grasp(tool_.translation, tool_yaw(), width_before, arm_.width, target);
     arm_.width = std::max(arm_.width, arm_.min_width);
     press_switches();
     ++steps_;
@@ -270,7 +297,8 @@ class Env {
       const Object& o = scene_.objects[i];
       if (o.graspable || o.support) continue;
       const Eigen::Vector3d d = tool_.translation - o.position;
-      if (d.head<2>().norm() <= 0.02 && d.z() <= o.half_extents.z() + 0.02 && d.z() >= -o.half_extents.z()) {
+      if (d.head<2>().norm() <= 0.02 && d.z() <= o.half_extents.z() + 0.02 &&
+          d.z() >= -o.half_extents.z()) {
         switches_[i] = true;
       }
     }
@@ -341,7 +369,8 @@ class Env {
         }
         return false;
       }
-      case Goal::Kind::switch_on: return switches_[static_cast<std::size_t>(s)];
+      case Goal::Kind::switch_on:
+        return switches_[static_cast<std::size_t>(s)];
     }
     return false;
   }

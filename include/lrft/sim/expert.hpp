@@ -21,8 +21,8 @@ namespace lrft::sim {
 
 /// Options of the scripted expert.
 struct ExpertOptions {
-  double noise = 0.1;     ///< Standard deviation of the action noise, as a fraction of the step size.
-  double step = 0;        ///< Largest tool motion per step, m (0: the robot's default).
+  double noise = 0.1;  ///< Standard deviation of the action noise, as a fraction of the step size.
+  double step = 0;     ///< Largest tool motion per step, m (0: the robot's default).
   double tolerance = 0.006;  ///< Distance at which a waypoint counts as reached, m.
 };
 
@@ -41,8 +41,10 @@ class Expert {
     Eigen::Vector3d dp = plan.position - env.tool().translation;
     if (dp.norm() > step) dp *= step / dp.norm();
     for (int i = 0; i < 3; ++i) dp[i] += options_.noise * step * rng.normal();
-    const Eigen::Matrix3d delta = reference_rotation(env, plan.position) * env.tool().rotation.transpose();
-    Eigen::Vector3d dr = spec.rotation == ControlSpec::Rotation::rpy ? rotation_rpy(delta) : rotation_log(delta);
+    const Eigen::Matrix3d delta =
+        reference_rotation(env, plan.position) * env.tool().rotation.transpose();
+    Eigen::Vector3d dr =
+        spec.rotation == ControlSpec::Rotation::rpy ? rotation_rpy(delta) : rotation_log(delta);
     const double max_rotation = spec.rotation_clip > 0 ? spec.rotation_clip : 0.2;
     if (dr.norm() > max_rotation) dr *= max_rotation / dr.norm();
     std::array<double, kEeActionDim> action{};
@@ -51,9 +53,15 @@ class Expert {
       action[static_cast<std::size_t>(i) + 3] = dr[i] / spec.rotation_scale;
     }
     switch (spec.gripper) {
-      case ControlSpec::Gripper::absolute_open_is_one: action[6] = plan.close ? 0.0 : 1.0; break;
-      case ControlSpec::Gripper::relative_close_is_plus: action[6] = plan.close ? 1.0 : -1.0; break;
-      case ControlSpec::Gripper::command_close_is_plus: action[6] = plan.close ? 1.0 : -1.0; break;
+      case ControlSpec::Gripper::absolute_open_is_one:
+        action[6] = plan.close ? 0.0 : 1.0;
+        break;
+      case ControlSpec::Gripper::relative_close_is_plus:
+        action[6] = plan.close ? 1.0 : -1.0;
+        break;
+      case ControlSpec::Gripper::command_close_is_plus:
+        action[6] = plan.close ? 1.0 : -1.0;
+        break;
     }
     return action;
   }
@@ -73,13 +81,15 @@ class Expert {
   // The home orientation turned about the vertical by the waypoint's azimuth change, seen from
   // the base (a top-down approach that turns with the arm, as a person would).
   static Eigen::Matrix3d reference_rotation(const Env& env, const Eigen::Vector3d& waypoint) {
-    const Pose<double> home =
-        tool_pose<double>(env.robot(), {env.robot().home().data(), static_cast<std::size_t>(env.robot().dof())});
-    const double turn = std::atan2(waypoint.y(), waypoint.x()) - std::atan2(home.translation.y(), home.translation.x());
+    const Pose<double> home = tool_pose<double>(
+        env.robot(), {env.robot().home().data(), static_cast<std::size_t>(env.robot().dof())});
+    const double turn = std::atan2(waypoint.y(), waypoint.x()) -
+                        std::atan2(home.translation.y(), home.translation.x());
     return Eigen::AngleAxisd(turn, Eigen::Vector3d::UnitZ()).toRotationMatrix() * home.rotation;
   }
 
-  [[nodiscard]] bool near(const Eigen::Vector3d& a, const Eigen::Vector3d& b, double scale = 1) const {
+  [[nodiscard]] bool near(const Eigen::Vector3d& a, const Eigen::Vector3d& b,
+                          double scale = 1) const {
     return (a - b).norm() <= options_.tolerance * scale;
   }
 
@@ -94,7 +104,8 @@ class Expert {
   }
 
   // Travel to `goal` above obstacles: rise to `height` first, then move across, then descend.
-  [[nodiscard]] Eigen::Vector3d travel(const Eigen::Vector3d& tool, const Eigen::Vector3d& goal, double height) const {
+  [[nodiscard]] Eigen::Vector3d travel(const Eigen::Vector3d& tool, const Eigen::Vector3d& goal,
+                                       double height) const {
     const double horizontal = (tool.head<2>() - goal.head<2>()).norm();
     if (horizontal <= 2 * options_.tolerance) return goal;
     if (tool.z() < height - 0.02) return {tool.x(), tool.y(), height};
@@ -113,8 +124,9 @@ class Expert {
   static Eigen::Vector3d free_spot(const Scene& scene, int s, int t) {
     const Object& dst = scene.objects[static_cast<std::size_t>(t)];
     const double r = 0.5 * std::min(dst.half_extents.x(), dst.half_extents.y());
-    const std::array<Eigen::Vector2d, 5> offsets = {Eigen::Vector2d(0, 0), Eigen::Vector2d(0, r), Eigen::Vector2d(0, -r),
-                                                    Eigen::Vector2d(r, 0), Eigen::Vector2d(-r, 0)};
+    const std::array<Eigen::Vector2d, 5> offsets = {Eigen::Vector2d(0, 0), Eigen::Vector2d(0, r),
+                                                    Eigen::Vector2d(0, -r), Eigen::Vector2d(r, 0),
+                                                    Eigen::Vector2d(-r, 0)};
     Eigen::Vector3d best = dst.position;
     double best_gap = -1;
     for (const auto& offset : offsets) {
@@ -122,7 +134,9 @@ class Expert {
       double gap = 1e9;
       for (std::size_t i = 0; i < scene.objects.size(); ++i) {
         const Object& o = scene.objects[i];
-        if (static_cast<int>(i) == s || static_cast<int>(i) == t || !dst.footprint_contains(o.position)) continue;
+        if (static_cast<int>(i) == s || static_cast<int>(i) == t ||
+            !dst.footprint_contains(o.position))
+          continue;
         if (o.position.z() < dst.position.z()) continue;
         gap = std::min(gap, (o.position.head<2>() - p).norm());
       }
@@ -141,17 +155,20 @@ class Expert {
     const int s = scene.find(goal.source);
     const Object& src = scene.objects[static_cast<std::size_t>(s)];
     const bool holding = scene.held.kind == Held::Kind::object && scene.held.index == s;
-    if (scene.held.kind != Held::Kind::nothing && !holding) return {tool + Eigen::Vector3d(0, 0, 0.02), false};
+    if (scene.held.kind != Held::Kind::nothing && !holding)
+      return {tool + Eigen::Vector3d(0, 0, 0.02), false};
     const int t = goal.target.empty() ? -1 : scene.find(goal.target);
     const double height = clearance(scene, s, goal.kind == Goal::Kind::on ? t : -1, holding);
     if (goal.kind == Goal::Kind::lift && holding) return {tool + Eigen::Vector3d(0, 0, 0.05), true};
     if (!holding) {
       const Eigen::Vector3d grasp = grasp_point(src);
       const bool missed = env.arm().width < src.grasp_width() - 0.002;  // closed past it: retry
-      if (env.arm().closing && !missed && near(tool, grasp, 3)) return {grasp, true};  // keep closing
+      if (env.arm().closing && !missed && near(tool, grasp, 3))
+        return {grasp, true};                                                 // keep closing
       if (env.arm().width < src.grasp_width() + 0.005) return {tool, false};  // open first
       const Eigen::Vector3d above(grasp.x(), grasp.y(), height);
-      if ((tool.head<2>() - grasp.head<2>()).norm() > 2 * options_.tolerance) return {travel(tool, above, height), false};
+      if ((tool.head<2>() - grasp.head<2>()).norm() > 2 * options_.tolerance)
+        return {travel(tool, above, height), false};
       return {grasp, near(tool, grasp, 1.5)};
     }
     // Holding the source: where should the object go?
@@ -184,7 +201,8 @@ class Expert {
     std::size_t index = 0;
     while (scene.drawers[index].name != goal.target) ++index;
     const Drawer& d = scene.drawers[index];
-    const bool holding = scene.held.kind == Held::Kind::drawer && scene.held.index == static_cast<int>(index);
+    const bool holding =
+        scene.held.kind == Held::Kind::drawer && scene.held.index == static_cast<int>(index);
     const double aim = goal.kind == Goal::Kind::drawer_open ? goal.threshold + 0.07 : 0.0;
     if (holding) {
       const Eigen::Vector3d target = d.closed_handle + aim * d.axis;
@@ -221,11 +239,15 @@ class Expert {
       if (env.goal_holds(i)) continue;
       switch (goals[i].kind) {
         case Goal::Kind::on:
-        case Goal::Kind::near: return pick_and_place(env, goals[i]);
-        case Goal::Kind::lift: return pick_and_place(env, goals[i]);
+        case Goal::Kind::near:
+          return pick_and_place(env, goals[i]);
+        case Goal::Kind::lift:
+          return pick_and_place(env, goals[i]);
         case Goal::Kind::drawer_open:
-        case Goal::Kind::drawer_closed: return drawer(env, goals[i]);
-        case Goal::Kind::switch_on: return press(env, goals[i]);
+        case Goal::Kind::drawer_closed:
+          return drawer(env, goals[i]);
+        case Goal::Kind::switch_on:
+          return press(env, goals[i]);
       }
     }
     // Every goal holds: open the gripper and rise a little.

@@ -87,7 +87,8 @@ inline bool ik_converged(const Robot& robot, const Pose<double>& target, const J
 /// damped least squares from the seed; fails with Errc::unreachable when neither reaches the
 /// tolerance, and with Errc::invalid_argument / non_finite for a bad seed or target. The seed
 /// is never modified: a caller that keeps its configuration on failure "stays put".
-[[nodiscard]] inline core::Result<JointVector> solve_ik(const Robot& robot, const Pose<double>& target,
+[[nodiscard]] inline core::Result<JointVector> solve_ik(const Robot& robot,
+                                                        const Pose<double>& target,
                                                         std::span<const double> seed,
                                                         const IkOptions& options = {}) {
   if (seed.size() != static_cast<std::size_t>(robot.dof())) {
@@ -104,13 +105,18 @@ inline bool ik_converged(const Robot& robot, const Pose<double>& target, const J
   JointVector q(robot.dof());
   for (int j = 0; j < robot.dof(); ++j) {
     const double v = seed[static_cast<std::size_t>(j)];
-    if (!std::isfinite(v)) return core::fail(core::Errc::non_finite, "solve_ik: seed is not finite");
+    if (!std::isfinite(v))
+      return core::fail(core::Errc::non_finite, "solve_ik: seed is not finite");
     q[j] = std::clamp(v, robot.lower()[j], robot.upper()[j]);
   }
   const JointVector start = q;
   switch (robot.dof()) {
-    case 6: detail::ceres_solve<6>(robot, target, options, q.data()); break;
-    case 7: detail::ceres_solve<7>(robot, target, options, q.data()); break;
+    case 6:
+      detail::ceres_solve<6>(robot, target, options, q.data());
+      break;
+    case 7:
+      detail::ceres_solve<7>(robot, target, options, q.data());
+      break;
     default:
       return core::fail(core::Errc::invalid_argument, "solve_ik: unsupported joint count");
   }

@@ -146,8 +146,12 @@ template <typename Scalar>
   const Scalar angle = sqrt(w.squaredNorm());
   if (angle < Scalar(1e-12)) {
     Eigen::Matrix<Scalar, 3, 3> m = Eigen::Matrix<Scalar, 3, 3>::Identity();
-    m(0, 1) = -w.z(); m(0, 2) = w.y(); m(1, 0) = w.z();
-    m(1, 2) = -w.x(); m(2, 0) = -w.y(); m(2, 1) = w.x();
+    m(0, 1) = -w.z();
+    m(0, 2) = w.y();
+    m(1, 0) = w.z();
+    m(1, 2) = -w.x();
+    m(2, 0) = -w.y();
+    m(2, 1) = w.x();
     return m;
   }
   const Eigen::Vector3d axis(w.x() / angle, w.y() / angle, w.z() / angle);
@@ -201,7 +205,8 @@ inline DlsResult solve_dls(const Robot& robot, const Pose<double>& target, Joint
   const auto upper = robot.upper();
   DlsResult result;
   for (int it = 0; it <= options.max_iterations; ++it) {
-    const Pose<double> pose = tool_pose_and_jacobian(robot, {q.data(), static_cast<std::size_t>(q.size())}, &J);
+    const Pose<double> pose =
+        tool_pose_and_jacobian(robot, {q.data(), static_cast<std::size_t>(q.size())}, &J);
     Eigen::Matrix<double, 6, 1> e = pose_error(target, pose);
     result = {e.head<3>().norm(), e.tail<3>().norm()};
     const bool converged = result.position_error < options.position_tolerance &&

@@ -32,16 +32,16 @@ enum class JointType { revolute, prismatic, fixed };
 /// One joint of a serial chain, in URDF terms: child = parent * Trans(xyz) * RotZ(y)RotY(p)RotX(r),
 /// then the joint's motion about / along `axis` in the child frame.
 struct ChainJoint {
-  std::string_view name;       ///< The joint's name in the description file.
-  std::string_view parent;     ///< The parent link.
-  std::string_view child;      ///< The child link (the frame this joint produces).
+  std::string_view name;              ///< The joint's name in the description file.
+  std::string_view parent;            ///< The parent link.
+  std::string_view child;             ///< The child link (the frame this joint produces).
   JointType type = JointType::fixed;  ///< Revolute, prismatic or fixed.
-  std::array<double, 3> xyz{};   ///< Origin translation in the parent frame, m.
-  std::array<double, 3> rpy{};   ///< Origin rotation (roll, pitch, yaw), rad.
-  std::array<double, 3> axis{};  ///< Motion axis in the child frame (zero for fixed joints).
-  double lower = 0;     ///< Lower position limit (rad or m).
-  double upper = 0;     ///< Upper position limit (rad or m).
-  double velocity = 0;  ///< Velocity limit (rad/s or m/s).
+  std::array<double, 3> xyz{};        ///< Origin translation in the parent frame, m.
+  std::array<double, 3> rpy{};        ///< Origin rotation (roll, pitch, yaw), rad.
+  std::array<double, 3> axis{};       ///< Motion axis in the child frame (zero for fixed joints).
+  double lower = 0;                   ///< Lower position limit (rad or m).
+  double upper = 0;                   ///< Upper position limit (rad or m).
+  double velocity = 0;                ///< Velocity limit (rad/s or m/s).
 };
 
 /// The gripper of a robot, reduced to one opening width between the finger pads.
@@ -117,8 +117,10 @@ class Robot {
         velocity_.push_back(joint.velocity);
       }
     }
-    if (joint_names_.size() > static_cast<std::size_t>(kMaxDof) || home.size() != joint_names_.size()) {
-      throw core::InvalidArgument("Robot " + name_ + ": home pose or joint count does not fit the chain");
+    if (joint_names_.size() > static_cast<std::size_t>(kMaxDof) ||
+        home.size() != joint_names_.size()) {
+      throw core::InvalidArgument("Robot " + name_ +
+                                  ": home pose or joint count does not fit the chain");
     }
     home_ = Eigen::VectorXd::Map(home.data(), static_cast<Eigen::Index>(home.size()));
   }
@@ -138,7 +140,9 @@ class Robot {
   /// Number of link frames (base, every chain child); the last is the tool frame.
   [[nodiscard]] std::size_t frame_count() const noexcept { return chain_.size() + 1; }
   /// Names of the actuated joints, in order.
-  [[nodiscard]] const std::vector<std::string>& joint_names() const noexcept { return joint_names_; }
+  [[nodiscard]] const std::vector<std::string>& joint_names() const noexcept {
+    return joint_names_;
+  }
   /// Lower position limits of the actuated joints.
   [[nodiscard]] Eigen::Map<const Eigen::VectorXd> lower() const { return map(lower_); }
   /// Upper position limits of the actuated joints.
@@ -163,10 +167,10 @@ class Robot {
 
   /// Internal: one chain joint's origin, precomputed.
   struct Origin {
-    Pose<double> pose;       ///< Trans(xyz) * Rot(rpy).
-    Eigen::Vector3d axis;    ///< Motion axis in the child frame.
+    Pose<double> pose;                  ///< Trans(xyz) * Rot(rpy).
+    Eigen::Vector3d axis;               ///< Motion axis in the child frame.
     JointType type = JointType::fixed;  ///< Joint kind.
-    int coordinate_axis = -1;  ///< 0, 1, 2 when the axis is +x, +y, +z; -1 otherwise.
+    int coordinate_axis = -1;           ///< 0, 1, 2 when the axis is +x, +y, +z; -1 otherwise.
   };
   /// Internal: precomputed origins, one per chain joint.
   [[nodiscard]] std::span<const Origin> origins() const noexcept { return origins_; }
@@ -191,6 +195,7 @@ class Robot {
 inline constexpr std::array<std::string_view, 3> kRobotNames = {"widowx250", "google_robot",
                                                                 "franka_panda"};
 
+// clang-format off: one joint per line, in the order of the description files.
 /// WidowX 250 6-DoF (wx250s) as SimplerEnv loads it; tool frame ee_gripper_link.
 ///
 /// Source: wx250s.urdf of ManiSkill2_real2sim (SimplerEnv). Home: SimplerEnv's initial qpos
@@ -201,16 +206,106 @@ inline const Robot& widowx250() {
   static const Robot robot(
       "widowx250", "base_link",
       {
-          {"waist", "base_link", "shoulder_link", JointType::revolute, {0.0, 0.0, 0.072}, {0.0, 0.0, 0.0}, {0.0, 0.0, 1.0}, -3.141592653589793, 3.141592653589793, 3.141592653589793},
-          {"shoulder", "shoulder_link", "upper_arm_link", JointType::revolute, {0.0, 0.0, 0.03865}, {0.0, 0.0, 0.0}, {0.0, 1.0, 0.0}, -1.8849555921538759, 1.9896753472735358, 3.141592653589793},
-          {"elbow", "upper_arm_link", "upper_forearm_link", JointType::revolute, {0.04975, 0.0, 0.25}, {0.0, 0.0, 0.0}, {0.0, 1.0, 0.0}, -2.1467549799530254, 1.6057029118347832, 3.141592653589793},
-          {"forearm_roll", "upper_forearm_link", "lower_forearm_link", JointType::revolute, {0.175, 0.0, 0.0}, {0.0, 0.0, 0.0}, {1.0, 0.0, 0.0}, -3.141582653589793, 3.141582653589793, 3.141592653589793},
-          {"wrist_angle", "lower_forearm_link", "wrist_link", JointType::revolute, {0.075, 0.0, 0.0}, {0.0, 0.0, 0.0}, {0.0, 1.0, 0.0}, -1.7453292519943295, 2.1467549799530254, 3.141592653589793},
-          {"wrist_rotate", "wrist_link", "gripper_link", JointType::revolute, {0.065, 0.0, 0.0}, {0.0, 0.0, 0.0}, {1.0, 0.0, 0.0}, -3.141582653589793, 3.141582653589793, 3.141592653589793},
-          {"ee_arm", "gripper_link", "ee_arm_link", JointType::fixed, {0.043, 0.0, 0.0}, {0.0, 0.0, 0.0}, {0.0, 0.0, 0.0}, 0.0, 0.0, 0.0},
-          {"gripper_bar", "ee_arm_link", "gripper_bar_link", JointType::fixed, {0.0, 0.0, 0.0}, {0.0, 0.0, 0.0}, {0.0, 0.0, 0.0}, 0.0, 0.0, 0.0},
-          {"ee_bar", "gripper_bar_link", "fingers_link", JointType::fixed, {0.023, 0.0, 0.0}, {0.0, 0.0, 0.0}, {0.0, 0.0, 0.0}, 0.0, 0.0, 0.0},
-          {"ee_gripper", "fingers_link", "ee_gripper_link", JointType::fixed, {0.027575, 0.0, 0.0}, {0.0, 0.0, 0.0}, {0.0, 0.0, 0.0}, 0.0, 0.0, 0.0},
+          {"waist",
+           "base_link",
+           "shoulder_link",
+           JointType::revolute,
+           {0.0, 0.0, 0.072},
+           {0.0, 0.0, 0.0},
+           {0.0, 0.0, 1.0},
+           -3.141592653589793,
+           3.141592653589793,
+           3.141592653589793},
+          {"shoulder",
+           "shoulder_link",
+           "upper_arm_link",
+           JointType::revolute,
+           {0.0, 0.0, 0.03865},
+           {0.0, 0.0, 0.0},
+           {0.0, 1.0, 0.0},
+           -1.8849555921538759,
+           1.9896753472735358,
+           3.141592653589793},
+          {"elbow",
+           "upper_arm_link",
+           "upper_forearm_link",
+           JointType::revolute,
+           {0.04975, 0.0, 0.25},
+           {0.0, 0.0, 0.0},
+           {0.0, 1.0, 0.0},
+           -2.1467549799530254,
+           1.6057029118347832,
+           3.141592653589793},
+          {"forearm_roll",
+           "upper_forearm_link",
+           "lower_forearm_link",
+           JointType::revolute,
+           {0.175, 0.0, 0.0},
+           {0.0, 0.0, 0.0},
+           {1.0, 0.0, 0.0},
+           -3.141582653589793,
+           3.141582653589793,
+           3.141592653589793},
+          {"wrist_angle",
+           "lower_forearm_link",
+           "wrist_link",
+           JointType::revolute,
+           {0.075, 0.0, 0.0},
+           {0.0, 0.0, 0.0},
+           {0.0, 1.0, 0.0},
+           -1.7453292519943295,
+           2.1467549799530254,
+           3.141592653589793},
+          {"wrist_rotate",
+           "wrist_link",
+           "gripper_link",
+           JointType::revolute,
+           {0.065, 0.0, 0.0},
+           {0.0, 0.0, 0.0},
+           {1.0, 0.0, 0.0},
+           -3.141582653589793,
+           3.141582653589793,
+           3.141592653589793},
+          {"ee_arm",
+           "gripper_link",
+           "ee_arm_link",
+           JointType::fixed,
+           {0.043, 0.0, 0.0},
+           {0.0, 0.0, 0.0},
+           {0.0, 0.0, 0.0},
+           0.0,
+           0.0,
+           0.0},
+          {"gripper_bar",
+           "ee_arm_link",
+           "gripper_bar_link",
+           JointType::fixed,
+           {0.0, 0.0, 0.0},
+           {0.0, 0.0, 0.0},
+           {0.0, 0.0, 0.0},
+           0.0,
+           0.0,
+           0.0},
+          {"ee_bar",
+           "gripper_bar_link",
+           "fingers_link",
+           JointType::fixed,
+           {0.023, 0.0, 0.0},
+           {0.0, 0.0, 0.0},
+           {0.0, 0.0, 0.0},
+           0.0,
+           0.0,
+           0.0},
+          {"ee_gripper",
+           "fingers_link",
+           "ee_gripper_link",
+           JointType::fixed,
+           {0.027575, 0.0, 0.0},
+           {0.0, 0.0, 0.0},
+           {0.0, 0.0, 0.0},
+           0.0,
+           0.0,
+           0.0},
       },
       {-0.01840777, 0.0398835, 0.22242722, -0.00460194, 1.36524296, 0.00153398},
       GripperSpec{0.0, 0.044, 2.0}, 5.0, "ManiSkill2_real2sim wx250s.urdf");
@@ -220,23 +315,97 @@ inline const Robot& widowx250() {
 /// Google Robot (SimplerEnv google_robot_static); tool frame link_gripper_tcp.
 ///
 /// Source: google_robot_meta_sim_fix_wheel_fix_fingertip.urdf of ManiSkill2_real2sim (SimplerEnv).
-/// Home: SimplerEnv's initial qpos (envs/custom_scenes/base_env.py). The fingers are revolute (0 = open, 1.3 rad = closed); the
-/// opening width is modelled as linear in the closedness, 0.10 m open (a simulator constant,
-/// not from the URDF), at the fingers' 1.3 rad/s, i.e. a full close in one second.
+/// Home: SimplerEnv's initial qpos (envs/custom_scenes/base_env.py). The fingers are revolute (0 =
+/// open, 1.3 rad = closed); the opening width is modelled as linear in the closedness, 0.10 m open
+/// (a simulator constant, not from the URDF), at the fingers' 1.3 rad/s, i.e. a full close in one
+/// second.
 inline const Robot& google_robot() {
   static const Robot robot(
       "google_robot", "link_base",
       {
-          {"joint_torso", "link_base", "link_torso", JointType::revolute, {9.30157781734657e-16, -7.86343700838104e-17, 0.5945}, {0.0, 0.0, 0.0}, {0.0, 0.0, 1.0}, -4.49, 1.35, 2.0},
-          {"joint_shoulder", "link_torso", "link_shoulder", JointType::revolute, {-8.70514704970795e-16, -0.16728852885, 0.113}, {0.0, 0.0, 0.0}, {0.0, 1.0, 0.0}, -2.66, 3.18, 2.0},
-          {"joint_bicep", "link_shoulder", "link_bicep", JointType::revolute, {2.06492558283399e-16, 0.00228900000000007, 0.21502852885}, {0.0, 0.0, 0.0}, {0.0, 0.0, 1.0}, -2.13, 3.71, 2.0},
-          {"joint_elbow", "link_bicep", "link_elbow", JointType::revolute, {-2.21098558137003e-16, -0.064, 0.1849715}, {0.0, 0.0, 0.0}, {0.0, 1.0, 0.0}, -2.05, 3.79, 2.5},
-          {"joint_forearm", "link_elbow", "link_forearm", JointType::revolute, {-2.91747336683945e-16, -0.101, 0.0915000000000024}, {0.0, 0.0, 0.0}, {0.0, 0.0, 1.0}, -2.92, 2.92, 3.0},
-          {"joint_wrist", "link_forearm", "link_wrist", JointType::revolute, {3.44300437270003e-16, -0.00604000000000005, 0.2735}, {0.0, 0.0, 0.0}, {0.0, 1.0, 0.0}, -1.79, 1.79, 3.0},
-          {"joint_gripper", "link_wrist", "link_gripper", JointType::revolute, {1.38181343846767e-16, 0.00603839999999994, 0.10911}, {0.0, 0.0, 0.0}, {0.0, 0.0, 1.0}, -4.49, 1.35, 3.0},
-          {"gripper_tcp_joint", "link_gripper", "link_gripper_tcp", JointType::fixed, {0.0043374896, 0.0018852949, 0.16353297}, {-0.001328879239766479, -0.00443973089771006, -0.0008686511567993004}, {0.0, 0.0, 0.0}, 0.0, 0.0, 0.0},
+          {"joint_torso",
+           "link_base",
+           "link_torso",
+           JointType::revolute,
+           {9.30157781734657e-16, -7.86343700838104e-17, 0.5945},
+           {0.0, 0.0, 0.0},
+           {0.0, 0.0, 1.0},
+           -4.49,
+           1.35,
+           2.0},
+          {"joint_shoulder",
+           "link_torso",
+           "link_shoulder",
+           JointType::revolute,
+           {-8.70514704970795e-16, -0.16728852885, 0.113},
+           {0.0, 0.0, 0.0},
+           {0.0, 1.0, 0.0},
+           -2.66,
+           3.18,
+           2.0},
+          {"joint_bicep",
+           "link_shoulder",
+           "link_bicep",
+           JointType::revolute,
+           {2.06492558283399e-16, 0.00228900000000007, 0.21502852885},
+           {0.0, 0.0, 0.0},
+           {0.0, 0.0, 1.0},
+           -2.13,
+           3.71,
+           2.0},
+          {"joint_elbow",
+           "link_bicep",
+           "link_elbow",
+           JointType::revolute,
+           {-2.21098558137003e-16, -0.064, 0.1849715},
+           {0.0, 0.0, 0.0},
+           {0.0, 1.0, 0.0},
+           -2.05,
+           3.79,
+           2.5},
+          {"joint_forearm",
+           "link_elbow",
+           "link_forearm",
+           JointType::revolute,
+           {-2.91747336683945e-16, -0.101, 0.0915000000000024},
+           {0.0, 0.0, 0.0},
+           {0.0, 0.0, 1.0},
+           -2.92,
+           2.92,
+           3.0},
+          {"joint_wrist",
+           "link_forearm",
+           "link_wrist",
+           JointType::revolute,
+           {3.44300437270003e-16, -0.00604000000000005, 0.2735},
+           {0.0, 0.0, 0.0},
+           {0.0, 1.0, 0.0},
+           -1.79,
+           1.79,
+           3.0},
+          {"joint_gripper",
+           "link_wrist",
+           "link_gripper",
+           JointType::revolute,
+           {1.38181343846767e-16, 0.00603839999999994, 0.10911},
+           {0.0, 0.0, 0.0},
+           {0.0, 0.0, 1.0},
+           -4.49,
+           1.35,
+           3.0},
+          {"gripper_tcp_joint",
+           "link_gripper",
+           "link_gripper_tcp",
+           JointType::fixed,
+           {0.0043374896, 0.0018852949, 0.16353297},
+           {-0.001328879239766479, -0.00443973089771006, -0.0008686511567993004},
+           {0.0, 0.0, 0.0},
+           0.0,
+           0.0,
+           0.0},
       },
-      {-0.2639457174606611, 0.0831913360274175, 0.5017611504652179, 1.156859026208673, 0.028583671314766423, 1.592598203487462, -1.080652960128774},
+      {-0.2639457174606611, 0.0831913360274175, 0.5017611504652179, 1.156859026208673,
+       0.028583671314766423, 1.592598203487462, -1.080652960128774},
       GripperSpec{0.0, 0.10, 0.10}, 3.0,
       "ManiSkill2_real2sim google_robot_meta_sim_fix_wheel_fix_fingertip.urdf");
   return robot;
@@ -245,28 +414,119 @@ inline const Robot& google_robot() {
 /// Franka Panda as robosuite v1.4.0 models it for LIBERO; tool frame grip_site.
 ///
 /// Source: robosuite v1.4.0's robot.xml and panda_gripper.xml (velocity limits from franka_ros
-/// joint_limits.yaml). Home: LIBERO's MountedPanda.init_qpos. Gripper: two slides of 0.04 m each, so 0 .. 0.08 m,
-/// at franka_ros' 0.2 m/s per finger.
+/// joint_limits.yaml). Home: LIBERO's MountedPanda.init_qpos. Gripper: two slides of 0.04 m each,
+/// so 0 .. 0.08 m, at franka_ros' 0.2 m/s per finger.
 inline const Robot& franka_panda() {
   static const Robot robot(
       "franka_panda", "link0",
       {
-          {"joint1", "link0", "link1", JointType::revolute, {0.0, 0.0, 0.333}, {0.0, 0.0, 0.0}, {0.0, 0.0, 1.0}, -2.8973, 2.8973, 2.175},
-          {"joint2", "link1", "link2", JointType::revolute, {0.0, 0.0, 0.0}, {-1.5707963267948963, 0.0, 0.0}, {0.0, 0.0, 1.0}, -1.7628, 1.7628, 2.175},
-          {"joint3", "link2", "link3", JointType::revolute, {0.0, -0.316, 0.0}, {1.5707963267948963, 0.0, 0.0}, {0.0, 0.0, 1.0}, -2.8973, 2.8973, 2.175},
-          {"joint4", "link3", "link4", JointType::revolute, {0.0825, 0.0, 0.0}, {1.5707963267948963, 0.0, 0.0}, {0.0, 0.0, 1.0}, -3.0718, -0.0698, 2.175},
-          {"joint5", "link4", "link5", JointType::revolute, {-0.0825, 0.384, 0.0}, {-1.5707963267948963, 0.0, 0.0}, {0.0, 0.0, 1.0}, -2.8973, 2.8973, 2.61},
-          {"joint6", "link5", "link6", JointType::revolute, {0.0, 0.0, 0.0}, {1.5707963267948963, 0.0, 0.0}, {0.0, 0.0, 1.0}, -0.0175, 3.7525, 2.61},
-          {"joint7", "link6", "link7", JointType::revolute, {0.088, 0.0, 0.0}, {1.5707963267948963, 0.0, 0.0}, {0.0, 0.0, 1.0}, -2.8973, 2.8973, 2.61},
-          {"right_hand_fixed", "link7", "right_hand", JointType::fixed, {0.0, 0.0, 0.1065}, {0.0, 0.0, -0.7858907877735346}, {0.0, 0.0, 0.0}, 0.0, 0.0, 0.0},
-          {"right_gripper_fixed", "right_hand", "right_gripper", JointType::fixed, {0.0, 0.0, 0.0}, {0.0, 0.0, -1.5707963267948963}, {0.0, 0.0, 0.0}, 0.0, 0.0, 0.0},
-          {"eef_fixed", "right_gripper", "eef", JointType::fixed, {0.0, 0.0, 0.097}, {0.0, 0.0, 0.0}, {0.0, 0.0, 0.0}, 0.0, 0.0, 0.0},
+          {"joint1",
+           "link0",
+           "link1",
+           JointType::revolute,
+           {0.0, 0.0, 0.333},
+           {0.0, 0.0, 0.0},
+           {0.0, 0.0, 1.0},
+           -2.8973,
+           2.8973,
+           2.175},
+          {"joint2",
+           "link1",
+           "link2",
+           JointType::revolute,
+           {0.0, 0.0, 0.0},
+           {-1.5707963267948963, 0.0, 0.0},
+           {0.0, 0.0, 1.0},
+           -1.7628,
+           1.7628,
+           2.175},
+          {"joint3",
+           "link2",
+           "link3",
+           JointType::revolute,
+           {0.0, -0.316, 0.0},
+           {1.5707963267948963, 0.0, 0.0},
+           {0.0, 0.0, 1.0},
+           -2.8973,
+           2.8973,
+           2.175},
+          {"joint4",
+           "link3",
+           "link4",
+           JointType::revolute,
+           {0.0825, 0.0, 0.0},
+           {1.5707963267948963, 0.0, 0.0},
+           {0.0, 0.0, 1.0},
+           -3.0718,
+           -0.0698,
+           2.175},
+          {"joint5",
+           "link4",
+           "link5",
+           JointType::revolute,
+           {-0.0825, 0.384, 0.0},
+           {-1.5707963267948963, 0.0, 0.0},
+           {0.0, 0.0, 1.0},
+           -2.8973,
+           2.8973,
+           2.61},
+          {"joint6",
+           "link5",
+           "link6",
+           JointType::revolute,
+           {0.0, 0.0, 0.0},
+           {1.5707963267948963, 0.0, 0.0},
+           {0.0, 0.0, 1.0},
+           -0.0175,
+           3.7525,
+           2.61},
+          {"joint7",
+           "link6",
+           "link7",
+           JointType::revolute,
+           {0.088, 0.0, 0.0},
+           {1.5707963267948963, 0.0, 0.0},
+           {0.0, 0.0, 1.0},
+           -2.8973,
+           2.8973,
+           2.61},
+          {"right_hand_fixed",
+           "link7",
+           "right_hand",
+           JointType::fixed,
+           {0.0, 0.0, 0.1065},
+           {0.0, 0.0, -0.7858907877735346},
+           {0.0, 0.0, 0.0},
+           0.0,
+           0.0,
+           0.0},
+          {"right_gripper_fixed",
+           "right_hand",
+           "right_gripper",
+           JointType::fixed,
+           {0.0, 0.0, 0.0},
+           {0.0, 0.0, -1.5707963267948963},
+           {0.0, 0.0, 0.0},
+           0.0,
+           0.0,
+           0.0},
+          {"eef_fixed",
+           "right_gripper",
+           "eef",
+           JointType::fixed,
+           {0.0, 0.0, 0.097},
+           {0.0, 0.0, 0.0},
+           {0.0, 0.0, 0.0},
+           0.0,
+           0.0,
+           0.0},
       },
       {0.0, -0.161037389, 0.0, -2.44459747, 0.0, 2.2267522, 0.7853981633974483},
-      GripperSpec{0.0, 0.08, 0.4}, 20.0,
-      "robosuite v1.4.0 robot.xml, panda_gripper.xml");
+      GripperSpec{0.0, 0.08, 0.4}, 20.0, "robosuite v1.4.0 robot.xml, panda_gripper.xml");
   return robot;
 }
+
+// clang-format on
 
 /// The robot named `name` ("widowx250", "google_robot", "franka_panda"), or an invalid_argument
 /// error listing the names.
@@ -274,9 +534,9 @@ inline const Robot& franka_panda() {
   if (name == "widowx250") return &widowx250();
   if (name == "google_robot") return &google_robot();
   if (name == "franka_panda") return &franka_panda();
-  return core::fail(core::Errc::invalid_argument,
-                    "unknown robot '" + std::string(name) +
-                        "' (known: widowx250, google_robot, franka_panda)");
+  return core::fail(
+      core::Errc::invalid_argument,
+      "unknown robot '" + std::string(name) + "' (known: widowx250, google_robot, franka_panda)");
 }
 
 }  // namespace lrft::sim

@@ -31,15 +31,15 @@ enum class Shape {
 
 /// A rigid object or support region on the table.
 struct Object {
-  std::string name;                 ///< Unique name used by instructions and goals.
-  Shape shape = Shape::box;         ///< Geometry.
+  std::string name;                                ///< Unique name used by instructions and goals.
+  Shape shape = Shape::box;                        ///< Geometry.
   Eigen::Vector3d half_extents{0.02, 0.02, 0.02};  ///< Half sizes (see Shape).
   Eigen::Vector3d position = Eigen::Vector3d::Zero();  ///< Centre, base frame.
-  double yaw = 0;                   ///< Rotation about the vertical, rad.
-  bool graspable = true;            ///< Whether the gripper can pick it up.
-  bool support = false;             ///< Whether other objects can be placed on / in it.
-  double support_depth = 0;         ///< How far below its top placed objects rest (basket, slot).
-  double grip = 0;                  ///< Width the fingers close to (0: the footprint's smaller side).
+  double yaw = 0;                                      ///< Rotation about the vertical, rad.
+  bool graspable = true;                               ///< Whether the gripper can pick it up.
+  bool support = false;      ///< Whether other objects can be placed on / in it.
+  double support_depth = 0;  ///< How far below its top placed objects rest (basket, slot).
+  double grip = 0;           ///< Width the fingers close to (0: the footprint's smaller side).
   std::array<std::uint8_t, 3> color{128, 128, 128};  ///< For pictures.
 
   /// Height of the object's top surface.
@@ -66,13 +66,13 @@ struct Object {
 
 /// A drawer: a prismatic joint along `axis` (unit, the opening direction) with a handle.
 struct Drawer {
-  std::string name;                                    ///< "top", "middle", ...
+  std::string name;                                         ///< "top", "middle", ...
   Eigen::Vector3d closed_handle = Eigen::Vector3d::Zero();  ///< Handle position when closed.
-  Eigen::Vector3d axis = -Eigen::Vector3d::UnitX();    ///< Opening direction.
-  double opening = 0;                                  ///< Joint position, m.
-  double max_opening = 0.3;                            ///< Joint range upper end, m.
-  Eigen::Vector3d half_extents{0.2, 0.2, 0.06};        ///< For pictures: the drawer box.
-  std::string interior;  ///< Name of the support object inside it (empty: none).
+  Eigen::Vector3d axis = -Eigen::Vector3d::UnitX();         ///< Opening direction.
+  double opening = 0;                                       ///< Joint position, m.
+  double max_opening = 0.3;                                 ///< Joint range upper end, m.
+  Eigen::Vector3d half_extents{0.2, 0.2, 0.06};             ///< For pictures: the drawer box.
+  std::string interior;        ///< Name of the support object inside it (empty: none).
   bool interior_moves = true;  ///< Whether the interior slides with the joint (false: a door).
 
   /// Where the handle is now.
@@ -91,19 +91,20 @@ struct Held {
   enum class Kind { nothing, object, drawer };
   Kind kind = Kind::nothing;  ///< Nothing, an object or a drawer handle.
   int index = -1;             ///< Index into Scene::objects or Scene::drawers.
-  Eigen::Vector3d offset = Eigen::Vector3d::Zero();  ///< Object position minus tool position at grasp.
-  double yaw_offset = 0;      ///< Object yaw minus tool yaw at grasp.
-  double grasp_opening = 0;   ///< Drawer opening at grasp.
+  Eigen::Vector3d offset =
+      Eigen::Vector3d::Zero();  ///< Object position minus tool position at grasp.
+  double yaw_offset = 0;        ///< Object yaw minus tool yaw at grasp.
+  double grasp_opening = 0;     ///< Drawer opening at grasp.
   Eigen::Vector3d grasp_tool = Eigen::Vector3d::Zero();  ///< Tool position at grasp.
 };
 
 /// Objects, drawers, the table and what the gripper holds.
 struct Scene {
-  double table_height = 0;        ///< Table top, base frame z.
-  std::vector<Object> objects;    ///< Objects and support regions.
-  std::vector<Drawer> drawers;    ///< Drawers.
-  Held held;                      ///< What the gripper holds.
-  GraspRules rules;               ///< Grasp tolerances.
+  double table_height = 0;      ///< Table top, base frame z.
+  std::vector<Object> objects;  ///< Objects and support regions.
+  std::vector<Drawer> drawers;  ///< Drawers.
+  Held held;                    ///< What the gripper holds.
+  GraspRules rules;             ///< Grasp tolerances.
 
   /// Index of the object named `name`, -1 if none.
   [[nodiscard]] int find(std::string_view name) const {
@@ -160,8 +161,8 @@ struct Scene {
         return 0;
       }
       const double before = drawer.opening;
-      drawer.opening = std::clamp(held.grasp_opening + (tool - held.grasp_tool).dot(drawer.axis), 0.0,
-                                  drawer.max_opening);
+      drawer.opening = std::clamp(held.grasp_opening + (tool - held.grasp_tool).dot(drawer.axis),
+                                  0.0, drawer.max_opening);
       move_interior(drawer, drawer.opening - before);
       return kHandleWidth;
     }
@@ -185,8 +186,8 @@ struct Scene {
       }
     }
     for (std::size_t i = 0; i < drawers.size(); ++i) {
-      if ((drawers[i].handle() - tool).norm() <= rules.position_tolerance && width_before >= kHandleWidth &&
-          width_now <= kHandleWidth + 1e-3) {
+      if ((drawers[i].handle() - tool).norm() <= rules.position_tolerance &&
+          width_before >= kHandleWidth && width_now <= kHandleWidth + 1e-3) {
         held.kind = Held::Kind::drawer;
         held.index = static_cast<int>(i);
         held.grasp_opening = drawers[i].opening;
@@ -204,7 +205,9 @@ struct Scene {
     if (inside < 0) return;
     Object& region = objects[static_cast<std::size_t>(inside)];
     for (std::size_t i = 0; i < objects.size(); ++i) {
-      if (static_cast<int>(i) == inside || (held.kind == Held::Kind::object && held.index == static_cast<int>(i))) continue;
+      if (static_cast<int>(i) == inside ||
+          (held.kind == Held::Kind::object && held.index == static_cast<int>(i)))
+        continue;
       Object& o = objects[i];
       const double bottom = o.position.z() - o.half_extents.z();
       if (region.footprint_contains(o.position) && std::abs(bottom - region.rest_height()) < 0.01) {

@@ -84,7 +84,8 @@ class BpeTokenizer {
   /// Builds a tokenizer from tokenizer.json content; `source` names the file in errors.
   /// Throws core::FileError(source, field, message) for anything malformed or unsupported
   /// (what is supported: hf_tokenizer_json.hpp).
-  [[nodiscard]] static BpeTokenizer from_json(const nlohmann::json& tokenizer_json, const std::string& source) {
+  [[nodiscard]] static BpeTokenizer from_json(const nlohmann::json& tokenizer_json,
+                                              const std::string& source) {
     return BpeTokenizer(detail::read_tokenizer_json(tokenizer_json, source));
   }
 
@@ -106,7 +107,8 @@ class BpeTokenizer {
     t.tables_.options = options;
     t.tables_.index_vocab(error, "vocab");
     for (std::size_t i = 0; i < merges.size(); ++i) {
-      t.tables_.add_merge(merges[i].first, merges[i].second, error, "merges[" + std::to_string(i) + "]");
+      t.tables_.add_merge(merges[i].first, merges[i].second, error,
+                          "merges[" + std::to_string(i) + "]");
     }
     t.tables_.finish_options(error);
     t.tables_.finish();
@@ -131,7 +133,8 @@ class BpeTokenizer {
 
   /// The token of an id; precondition: id < vocab_size().
   [[nodiscard]] const std::string& id_to_token(core::TokenId id) const {
-    LRFT_ASSERT(id >= 0 && static_cast<std::size_t>(id) < tables_.tokens.size(), "id_to_token: id out of range");
+    LRFT_ASSERT(id >= 0 && static_cast<std::size_t>(id) < tables_.tokens.size(),
+                "id_to_token: id out of range");
     return tables_.tokens[static_cast<std::size_t>(id)];
   }
 
@@ -142,7 +145,8 @@ class BpeTokenizer {
   [[nodiscard]] std::vector<std::pair<std::string, std::string>> merges() const {
     std::vector<std::pair<std::string, std::string>> out;
     out.reserve(tables_.merges.size());
-    for (const detail::MergeRule& m : tables_.merges) out.emplace_back(tables_.tokens[m.left], tables_.tokens[m.right]);
+    for (const detail::MergeRule& m : tables_.merges)
+      out.emplace_back(tables_.tokens[m.left], tables_.tokens[m.right]);
     return out;
   }
 
@@ -171,7 +175,8 @@ class BpeTokenizer {
     auto& cps = scratch.code_points;
     cps.clear();
     if (utf8_text.empty()) return;
-    if (tables_.options.byte_level.add_prefix_space && utf8_text.front() != ' ') cps.push_back(U' ');
+    if (tables_.options.byte_level.add_prefix_space && utf8_text.front() != ' ')
+      cps.push_back(U' ');
     detail::decode_utf8(utf8_text, cps);
     encode_pieces(cps, out, scratch);
   }
@@ -179,7 +184,8 @@ class BpeTokenizer {
   /// Encodes a text given as code points: the same ids as encode() of their UTF-8 (a value that
   /// is not a Unicode scalar value takes that text path, where it reads as U+FFFD), without
   /// building the text. Clears `out` first; no allocation in the steady state.
-  void encode_code_points(std::span<const char32_t> code_points, core::TokenIds& out, Scratch& scratch) const {
+  void encode_code_points(std::span<const char32_t> code_points, core::TokenIds& out,
+                          Scratch& scratch) const {
     out.clear();
     if (code_points.empty()) return;
     // The largest code point first (a loop that vectorizes): below the surrogates, as FAST's
@@ -226,7 +232,8 @@ class BpeTokenizer {
                               " is outside the vocabulary [0, " + std::to_string(size) + ")");
       }
       const auto i = static_cast<std::size_t>(id);
-      bytes.append(tables_.decoded, tables_.decoded_offsets[i], tables_.decoded_offsets[i + 1] - tables_.decoded_offsets[i]);
+      bytes.append(tables_.decoded, tables_.decoded_offsets[i],
+                   tables_.decoded_offsets[i + 1] - tables_.decoded_offsets[i]);
     }
     return core::ok();
   }

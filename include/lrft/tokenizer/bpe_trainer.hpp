@@ -41,11 +41,11 @@ namespace lrft::tokenizer {
 
 /// Options of Hugging Face's BpeTrainer that lrft supports (its defaults).
 struct BpeTrainerOptions {
-  std::size_t vocab_size = 30000;                      ///< Stop when the vocabulary is this big.
-  std::uint64_t min_frequency = 0;                     ///< Stop when the best pair is rarer.
-  std::vector<char32_t> initial_alphabet = {};         ///< Characters always in the vocabulary.
+  std::size_t vocab_size = 30000;               ///< Stop when the vocabulary is this big.
+  std::uint64_t min_frequency = 0;              ///< Stop when the best pair is rarer.
+  std::vector<char32_t> initial_alphabet = {};  ///< Characters always in the vocabulary.
   std::optional<std::size_t> max_token_length = std::nullopt;  ///< Longest token (characters).
-  ByteLevelOptions byte_level = {};                    ///< The pre-tokenizer of the texts.
+  ByteLevelOptions byte_level = {};                            ///< The pre-tokenizer of the texts.
 };
 
 namespace detail {
@@ -78,7 +78,8 @@ constexpr std::uint64_t pair_key(std::uint32_t a, std::uint32_t b) noexcept {
 /// Trains as Hugging Face's BpeTrainer does on ByteLevel-pre-tokenized texts (each text one
 /// sequence), same vocabulary ids, same merges in the same order. Throws core::InvalidArgument
 /// for an initial_alphabet entry that is not a Unicode scalar value.
-[[nodiscard]] inline BpeTokenizer train_bpe(std::span<const std::string> texts, const BpeTrainerOptions& options) {
+[[nodiscard]] inline BpeTokenizer train_bpe(std::span<const std::string> texts,
+                                            const BpeTrainerOptions& options) {
   using detail::pair_key;
   for (char32_t c : options.initial_alphabet) {
     if (c > 0x10FFFF || (c >= 0xD800 && c <= 0xDFFF)) {
@@ -96,11 +97,12 @@ constexpr std::uint64_t pair_key(std::uint32_t a, std::uint32_t b) noexcept {
       if (text.empty()) continue;
       if (options.byte_level.add_prefix_space && text.front() != ' ') cps.push_back(U' ');
       detail::decode_utf8(text, cps);
-      split_gpt2(std::span<const char32_t>(cps), options.byte_level.use_regex, [&](std::size_t b, std::size_t e) {
-        piece.clear();
-        for (std::size_t i = b; i < e; ++i) detail::append_utf8(cps[i], piece);
-        ++word_counts[piece];
-      });
+      split_gpt2(std::span<const char32_t>(cps), options.byte_level.use_regex,
+                 [&](std::size_t b, std::size_t e) {
+                   piece.clear();
+                   for (std::size_t i = b; i < e; ++i) detail::append_utf8(cps[i], piece);
+                   ++word_counts[piece];
+                 });
     }
   }
 
@@ -111,7 +113,8 @@ constexpr std::uint64_t pair_key(std::uint32_t a, std::uint32_t b) noexcept {
   }
   std::vector<char32_t> alphabet(options.initial_alphabet);
   for (int b = 0; b < 256; ++b) {
-    if (byte_seen[static_cast<std::size_t>(b)]) alphabet.push_back(byte_to_char(static_cast<std::uint8_t>(b)));
+    if (byte_seen[static_cast<std::size_t>(b)])
+      alphabet.push_back(byte_to_char(static_cast<std::uint8_t>(b)));
   }
   std::sort(alphabet.begin(), alphabet.end());
   alphabet.erase(std::unique(alphabet.begin(), alphabet.end()), alphabet.end());
@@ -163,14 +166,16 @@ constexpr std::uint64_t pair_key(std::uint32_t a, std::uint32_t b) noexcept {
   const auto drain = [&] {
     for (auto& [pair, where] : where_to_update) {
       const std::int64_t count = pair_counts[pair];
-      if (count > 0) push(detail::TrainMerge{static_cast<std::uint64_t>(count), pair, std::move(where)});
+      if (count > 0)
+        push(detail::TrainMerge{static_cast<std::uint64_t>(count), pair, std::move(where)});
     }
     where_to_update.clear();
   };
   drain();
 
   // 4. Merges.
-  const std::size_t max_length = options.max_token_length.value_or(std::numeric_limits<std::size_t>::max());
+  const std::size_t max_length =
+      options.max_token_length.value_or(std::numeric_limits<std::size_t>::max());
   std::vector<std::pair<std::string, std::string>> merges;
   std::vector<std::uint32_t> out_ids;
   std::vector<std::uint32_t> out_lens;
@@ -220,11 +225,13 @@ constexpr std::uint64_t pair_key(std::uint32_t a, std::uint32_t b) noexcept {
           const std::uint32_t new_len = lens[r] + lens[r + 1];
           if (!out_ids.empty()) {
             change(out_ids.back(), a, -1, w);
-            if (static_cast<std::size_t>(out_lens.back()) + new_len < max_length) change(out_ids.back(), new_id, 1, w);
+            if (static_cast<std::size_t>(out_lens.back()) + new_len < max_length)
+              change(out_ids.back(), new_id, 1, w);
           }
           if (r + 2 < n) {
             change(b, ids[r + 2], -1, w);
-            if (static_cast<std::size_t>(lens[r + 2]) + new_len < max_length) change(new_id, ids[r + 2], 1, w);
+            if (static_cast<std::size_t>(lens[r + 2]) + new_len < max_length)
+              change(new_id, ids[r + 2], 1, w);
           }
           out_ids.push_back(new_id);
           out_lens.push_back(new_len);

@@ -63,7 +63,8 @@ inline constexpr std::array<char32_t, 256> kByteToChar = make_byte_to_char();
 inline constexpr std::array<std::int16_t, 0x144> make_char_to_byte() {
   std::array<std::int16_t, 0x144> table{};
   for (auto& v : table) v = -1;
-  for (int b = 0; b < 256; ++b) table[kByteToChar[static_cast<std::size_t>(b)]] = static_cast<std::int16_t>(b);
+  for (int b = 0; b < 256; ++b)
+    table[kByteToChar[static_cast<std::size_t>(b)]] = static_cast<std::int16_t>(b);
   return table;
 }
 
@@ -90,7 +91,9 @@ inline constexpr std::array<std::uint8_t, kDirectClassLimit> kDirectClasses = ma
 }  // namespace detail
 
 /// GPT-2's bytes_to_unicode: the printable character standing for byte `b`.
-[[nodiscard]] constexpr char32_t byte_to_char(std::uint8_t b) noexcept { return detail::kByteToChar[b]; }
+[[nodiscard]] constexpr char32_t byte_to_char(std::uint8_t b) noexcept {
+  return detail::kByteToChar[b];
+}
 
 /// The byte a byte-level character stands for, or nullopt when `c` is not one of the 256.
 [[nodiscard]] constexpr std::optional<std::uint8_t> char_to_byte(char32_t c) noexcept {
@@ -104,9 +107,8 @@ inline constexpr std::array<std::uint8_t, kDirectClassLimit> kDirectClasses = ma
   if (c < detail::kDirectClassLimit) return static_cast<CharClass>(detail::kDirectClasses[c]);
   const auto* begin = std::begin(detail::kClassRanges);
   const auto* end = std::end(detail::kClassRanges);
-  const auto* it = std::upper_bound(begin, end, c, [](char32_t v, const detail::ClassRange& r) {
-    return v < r.first;
-  });
+  const auto* it = std::upper_bound(
+      begin, end, c, [](char32_t v, const detail::ClassRange& r) { return v < r.first; });
   if (it == begin) return CharClass::other;
   --it;
   return c <= it->last ? static_cast<CharClass>(it->klass) : CharClass::other;
@@ -188,7 +190,8 @@ inline void append_byte_level(std::span<const char32_t> cps, std::string& out) {
 [[nodiscard]] inline std::vector<std::string> pre_tokenize(std::string_view utf8_text,
                                                            const ByteLevelOptions& options = {}) {
   std::vector<char32_t> cps;
-  if (options.add_prefix_space && !utf8_text.empty() && utf8_text.front() != ' ') cps.push_back(U' ');
+  if (options.add_prefix_space && !utf8_text.empty() && utf8_text.front() != ' ')
+    cps.push_back(U' ');
   detail::decode_utf8(utf8_text, cps);
   std::vector<std::string> pieces;
   split_gpt2(cps, options.use_regex, [&](std::size_t begin, std::size_t end) {

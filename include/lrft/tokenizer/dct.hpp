@@ -52,16 +52,18 @@ inline constexpr core::Index kDctSplitHorizon = detail::kDctSplitHorizon;
 namespace detail {
 
 template <typename S>
-void check_dct_shapes(const Eigen::Ref<const core::Chunk<S>>& in, const Eigen::Ref<core::Chunk<S>>& out,
-                      const char* what) {
+void check_dct_shapes(const Eigen::Ref<const core::Chunk<S>>& in,
+                      const Eigen::Ref<core::Chunk<S>>& out, const char* what) {
   if (in.rows() <= 0 || in.cols() <= 0) {
-    throw core::InvalidArgument(std::string(what) + ": chunk of shape " + std::to_string(in.rows()) +
-                                " x " + std::to_string(in.cols()) + " (H and D must be positive)");
+    throw core::InvalidArgument(std::string(what) + ": chunk of shape " +
+                                std::to_string(in.rows()) + " x " + std::to_string(in.cols()) +
+                                " (H and D must be positive)");
   }
   if (out.rows() != in.rows() || out.cols() != in.cols()) {
-    throw core::InvalidArgument(std::string(what) + ": output of shape " + std::to_string(out.rows()) +
-                                " x " + std::to_string(out.cols()) + " for input " +
-                                std::to_string(in.rows()) + " x " + std::to_string(in.cols()));
+    throw core::InvalidArgument(std::string(what) + ": output of shape " +
+                                std::to_string(out.rows()) + " x " + std::to_string(out.cols()) +
+                                " for input " + std::to_string(in.rows()) + " x " +
+                                std::to_string(in.cols()));
   }
   if (in.data() == out.data()) {
     throw core::InvalidArgument(std::string(what) + ": input and output must not alias");
@@ -72,8 +74,10 @@ void check_dct_shapes(const Eigen::Ref<const core::Chunk<S>>& in, const Eigen::R
 
 /// The orthonormal DCT-II basis for horizon `h` (row k = frequency k), cached; h must be > 0.
 template <typename Scalar = double>
-[[nodiscard]] const Eigen::Matrix<Scalar, Eigen::Dynamic, Eigen::Dynamic>& dct_basis(core::Index h) {
-  if (h <= 0) throw core::InvalidArgument("dct_basis: horizon must be positive, got " + std::to_string(h));
+[[nodiscard]] const Eigen::Matrix<Scalar, Eigen::Dynamic, Eigen::Dynamic>& dct_basis(
+    core::Index h) {
+  if (h <= 0)
+    throw core::InvalidArgument("dct_basis: horizon must be positive, got " + std::to_string(h));
   return detail::DctBasisCache<Scalar>::get(static_cast<std::int64_t>(h)).full;
 }
 

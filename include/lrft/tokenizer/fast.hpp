@@ -6,7 +6,8 @@
 ///
 ///     encode:  X = DCT-II_ortho(chunk) along time; q = rint(X * scale); c = max(q - min_token, 0)
 ///              flattened frequency-major; ids = BPE.encode(chr(c_0) chr(c_1) ...)
-///     decode:  text = BPE.decode(ids); q_i = ord(text_i) + min_token; X = reshape(q, H, D) / scale;
+///     decode:  text = BPE.decode(ids); q_i = ord(text_i) + min_token; X = reshape(q, H, D) /
+///     scale;
 ///              chunk = DCT-III_ortho(X)
 ///     fit:     min_token / max_token = min / max of rint(DCT(chunk) * scale) over all chunks;
 ///              BPE trained with BpeTrainer(vocab_size, min_frequency 2,
@@ -51,17 +52,17 @@ enum class InitialAlphabet {
 
 /// Options of FastTokenizer::fit, defaulting to UniversalActionProcessor.fit's.
 struct FastFitOptions {
-  std::size_t vocab_size = 1024;                           ///< BPE vocabulary size.
-  std::vector<double> scale = {10.0};                      ///< One scale, or one per dimension.
-  std::uint64_t min_frequency = 2;                         ///< Merges need at least this count.
+  std::size_t vocab_size = 1024;                              ///< BPE vocabulary size.
+  std::vector<double> scale = {10.0};                         ///< One scale, or one per dimension.
+  std::uint64_t min_frequency = 2;                            ///< Merges need at least this count.
   InitialAlphabet initial_alphabet = InitialAlphabet::range;  ///< The BPE's seed alphabet.
-  std::optional<std::size_t> max_token_length = 10000;     ///< Longest token, in characters.
+  std::optional<std::size_t> max_token_length = 10000;        ///< Longest token, in characters.
   /// Coefficients added below the smallest and above the largest of the fitting data (0, the
   /// reference's choice): min_token moves down by the margin and the initial alphabet covers
   /// the wider range, so chunks whose coefficients exceed the fitting data's by up to the
   /// margin still encode and decode exactly. Needs InitialAlphabet::range.
   std::int64_t alphabet_margin = 0;
-  int threads = 0;                                         ///< Workers for the DCT pass (0: all).
+  int threads = 0;  ///< Workers for the DCT pass (0: all).
 };
 
 /// How decode treats ids that are not exactly one valid H x D chunk.
@@ -93,13 +94,14 @@ class FastTokenizer {
  public:
   /// Reusable per-thread buffers; default-constructible, grown on first use and then reused.
   struct Scratch {
-    std::string text;                 ///< Unused (encode hands the code points to the BPE); kept for compatibility.
-    std::string bytes;                ///< The BPE decoder's bytes.
-    std::vector<char32_t> codes;      ///< Shifted coefficients.
-    core::TokenIds ids;               ///< Ids kept by the reference mode.
-    core::ActionChunk coeff;          ///< DCT coefficients.
-    BpeTokenizer::Scratch bpe;        ///< The BPE encoder's buffers.
-    std::vector<double> flat;         ///< Dequantized coefficients, frequency-major (decode).
+    std::string
+        text;  ///< Unused (encode hands the code points to the BPE); kept for compatibility.
+    std::string bytes;            ///< The BPE decoder's bytes.
+    std::vector<char32_t> codes;  ///< Shifted coefficients.
+    core::TokenIds ids;           ///< Ids kept by the reference mode.
+    core::ActionChunk coeff;      ///< DCT coefficients.
+    BpeTokenizer::Scratch bpe;    ///< The BPE encoder's buffers.
+    std::vector<double> flat;     ///< Dequantized coefficients, frequency-major (decode).
   };
 
   /// A tokenizer from its parts. `max_token` absent: derived from the vocabulary (see
@@ -125,7 +127,8 @@ class FastTokenizer {
   /// chr(max_token - min_token), so m is at least that; it can be larger only when the alphabet
   /// ends inside U+0100..U+0142, where byte-level characters continue the run (up to U+0143).
   /// std::nullopt when chr(0) is not a token (no alphabet bound beyond Unicode's).
-  [[nodiscard]] static std::optional<std::int64_t> derive_max_token(const BpeTokenizer& bpe, std::int64_t min_token) {
+  [[nodiscard]] static std::optional<std::int64_t> derive_max_token(const BpeTokenizer& bpe,
+                                                                    std::int64_t min_token) {
     std::string text;
     std::int64_t top = -1;
     for (std::int64_t c = 0; c <= kMaxCodePoint; ++c) {
@@ -144,7 +147,8 @@ class FastTokenizer {
     HfDirectory dir = read_hf_directory(hf_directory);
     const std::string source = (hf_directory / "processor_config.json").string();
     try {
-      return FastTokenizer(std::move(dir.tokenizer), std::move(dir.processor), dir.tokenizer_config);
+      return FastTokenizer(std::move(dir.tokenizer), std::move(dir.processor),
+                           dir.tokenizer_config);
     } catch (const core::InvalidArgument& e) {
       throw core::FileError(source, "scale", e.what());
     }
@@ -163,19 +167,22 @@ class FastTokenizer {
   /// finite, the scale does not fit D, the coefficient range (with the margin) exceeds
   /// vocab_size, the alphabet would reach the surrogates, or alphabet_margin is negative or
   /// given without the range alphabet.
-  [[nodiscard]] static FastTokenizer fit(std::span<const core::ActionChunk> chunks, const FastFitOptions& options = {}) {
+  [[nodiscard]] static FastTokenizer fit(std::span<const core::ActionChunk> chunks,
+                                         const FastFitOptions& options = {}) {
     if (chunks.empty()) throw core::InvalidArgument("FastTokenizer::fit: no chunks");
     const core::Index h = chunks.front().rows();
     const core::Index d = chunks.front().cols();
-    if (h <= 0 || d <= 0) throw core::InvalidArgument("FastTokenizer::fit: chunks of shape " + shape_text(h, d));
+    if (h <= 0 || d <= 0)
+      throw core::InvalidArgument("FastTokenizer::fit: chunks of shape " + shape_text(h, d));
     check_scale(options.scale, d);
     if (options.alphabet_margin < 0) {
-      throw core::InvalidArgument("FastTokenizer::fit: alphabet_margin " + std::to_string(options.alphabet_margin) +
-                                  " is negative");
+      throw core::InvalidArgument("FastTokenizer::fit: alphabet_margin " +
+                                  std::to_string(options.alphabet_margin) + " is negative");
     }
     if (options.alphabet_margin > 0 && options.initial_alphabet != InitialAlphabet::range) {
       throw core::InvalidArgument(
-          "FastTokenizer::fit: alphabet_margin needs the range initial alphabet (the margin's characters "
+          "FastTokenizer::fit: alphabet_margin needs the range initial alphabet (the margin's "
+          "characters "
           "would not be in the vocabulary)");
     }
     std::vector<core::Chunk<double>> quantized(chunks.size());
@@ -184,11 +191,13 @@ class FastTokenizer {
         [&](core::Index i, int) {
           const auto& chunk = chunks[static_cast<std::size_t>(i)];
           if (chunk.rows() != h || chunk.cols() != d) {
-            throw core::InvalidArgument("FastTokenizer::fit: chunk " + std::to_string(i) + " has shape " +
-                                        shape_text(chunk.rows(), chunk.cols()) + ", chunk 0 " + shape_text(h, d));
+            throw core::InvalidArgument("FastTokenizer::fit: chunk " + std::to_string(i) +
+                                        " has shape " + shape_text(chunk.rows(), chunk.cols()) +
+                                        ", chunk 0 " + shape_text(h, d));
           }
           if (!chunk.allFinite()) {
-            throw core::InvalidArgument("FastTokenizer::fit: chunk " + std::to_string(i) + " has a non-finite value");
+            throw core::InvalidArgument("FastTokenizer::fit: chunk " + std::to_string(i) +
+                                        " has a non-finite value");
           }
           core::Chunk<double> coeff(h, d);
           dct_ortho<double>(chunk, coeff);
@@ -206,9 +215,10 @@ class FastTokenizer {
     lo -= static_cast<double>(options.alphabet_margin);
     hi += static_cast<double>(options.alphabet_margin);
     if (hi - lo > static_cast<double>(options.vocab_size)) {
-      throw core::InvalidArgument("FastTokenizer::fit: vocab_size " + std::to_string(options.vocab_size) +
-                                  " is too small for the range of coefficients " + std::to_string(hi - lo) +
-                                  " (raise vocab_size or lower the scale)");
+      throw core::InvalidArgument(
+          "FastTokenizer::fit: vocab_size " + std::to_string(options.vocab_size) +
+          " is too small for the range of coefficients " + std::to_string(hi - lo) +
+          " (raise vocab_size or lower the scale)");
     }
     const auto min_token = static_cast<std::int64_t>(lo);
     const auto span = static_cast<std::int64_t>(hi - lo);
@@ -229,7 +239,8 @@ class FastTokenizer {
     trainer.max_token_length = options.max_token_length;
     if (options.initial_alphabet == InitialAlphabet::range) {
       trainer.initial_alphabet.reserve(static_cast<std::size_t>(span + 1));
-      for (std::int64_t c = 0; c <= span; ++c) trainer.initial_alphabet.push_back(static_cast<char32_t>(c));
+      for (std::int64_t c = 0; c <= span; ++c)
+        trainer.initial_alphabet.push_back(static_cast<char32_t>(c));
     }
     BpeTokenizer bpe = train_bpe(texts, trainer);
     ProcessorConfig config;
@@ -264,21 +275,26 @@ class FastTokenizer {
   /// whose shifted value is a surrogate or above U+10FFFF). Coefficients above max_token are
   /// encoded as the reference encodes them (their bytes may be missing from the vocabulary, in
   /// which case Hugging Face, and so lrft, drops them).
-  core::Result<void> encode_into(const core::ChunkRef<double>& chunk, core::TokenIds& out, Scratch& scratch) const {
+  core::Result<void> encode_into(const core::ChunkRef<double>& chunk, core::TokenIds& out,
+                                 Scratch& scratch) const {
     out.clear();
     if (chunk.rows() <= 0 || chunk.cols() <= 0) {
-      return core::fail(core::Errc::empty_input, "chunk of shape " + shape_text(chunk.rows(), chunk.cols()));
+      return core::fail(core::Errc::empty_input,
+                        "chunk of shape " + shape_text(chunk.rows(), chunk.cols()));
     }
-    if (config_.scale.size() != 1 && static_cast<core::Index>(config_.scale.size()) != chunk.cols()) {
-      return core::fail(core::Errc::shape_mismatch, "chunk has " + std::to_string(chunk.cols()) + " dimensions, the scale " +
+    if (config_.scale.size() != 1 &&
+        static_cast<core::Index>(config_.scale.size()) != chunk.cols()) {
+      return core::fail(core::Errc::shape_mismatch, "chunk has " + std::to_string(chunk.cols()) +
+                                                        " dimensions, the scale " +
                                                         std::to_string(config_.scale.size()));
     }
     if (!all_finite(chunk)) {  // in SIMD packets; the first bad value is looked for only then
       for (core::Index d = 0; d < chunk.cols(); ++d) {
         for (core::Index t = 0; t < chunk.rows(); ++t) {
           if (!std::isfinite(chunk(t, d))) {
-            return core::fail(core::Errc::non_finite,
-                              "action at step " + std::to_string(t) + ", dimension " + std::to_string(d) + " is not finite");
+            return core::fail(core::Errc::non_finite, "action at step " + std::to_string(t) +
+                                                          ", dimension " + std::to_string(d) +
+                                                          " is not finite");
           }
         }
       }
@@ -289,8 +305,10 @@ class FastTokenizer {
     dct_ortho<double>(chunk, scratch.coeff);
     // In one pass where it can (AVX-512, every code point below the surrogates); else in two,
     // which name the first bad coefficient.
-    if (!detail::quantize_to_code_points(scratch.coeff, config_.scale, config_.min_token, scratch.codes)) {
-      scale_and_round<double>(scratch.coeff, config_.scale, scratch.coeff);  // in place: element by element
+    if (!detail::quantize_to_code_points(scratch.coeff, config_.scale, config_.min_token,
+                                         scratch.codes)) {
+      scale_and_round<double>(scratch.coeff, config_.scale,
+                              scratch.coeff);  // in place: element by element
       if (auto r = to_code_points(scratch.coeff, config_.min_token, scratch.codes); !r) return r;
     }
     bpe_.encode_code_points(scratch.codes, out, scratch.bpe);  // = bpe_.encode(UTF-8 of the codes)
@@ -308,16 +326,20 @@ class FastTokenizer {
   /// Decodes ids into an H x D chunk `out` (resized only when its shape differs), per
   /// options.mode (see DecodeMode). Throws InvalidArgument when `shape` is not positive or a
   /// per-dimension scale has another size than shape.dim. On failure `out` holds zeros.
-  core::Result<void> decode_into(core::TokenSpan ids, core::ChunkShape shape, core::ActionChunk& out, Scratch& scratch,
+  core::Result<void> decode_into(core::TokenSpan ids, core::ChunkShape shape,
+                                 core::ActionChunk& out, Scratch& scratch,
                                  const DecodeOptions& options = {}) const {
     return decode_into(ids, shape, out, scratch, options, nullptr);
   }
 
   /// decode_into that also reports the count of coefficients the ids held (see decode_chunk).
-  core::Result<void> decode_into(core::TokenSpan ids, core::ChunkShape shape, core::ActionChunk& out, Scratch& scratch,
-                                 const DecodeOptions& options, std::int64_t* coefficient_count) const {
+  core::Result<void> decode_into(core::TokenSpan ids, core::ChunkShape shape,
+                                 core::ActionChunk& out, Scratch& scratch,
+                                 const DecodeOptions& options,
+                                 std::int64_t* coefficient_count) const {
     check_shape(shape);
-    if (out.rows() != shape.horizon || out.cols() != shape.dim) out.resize(shape.horizon, shape.dim);
+    if (out.rows() != shape.horizon || out.cols() != shape.dim)
+      out.resize(shape.horizon, shape.dim);
     auto r = coefficients(ids, shape, scratch, options, coefficient_count);
     if (!r) {
       out.setZero();
@@ -337,14 +359,16 @@ class FastTokenizer {
   /// the number of coefficients the ids held before any repair, or -1 when the ids did not get
   /// that far (an empty sequence, an id outside the vocabulary, invalid UTF-8). Throws
   /// InvalidArgument for lenient UTF-8 with a repaired count (no such mode) and as decode_into.
-  core::Result<void> decode_chunk(core::TokenSpan ids, core::ChunkShape shape, core::ActionChunk& out,
-                                  Scratch& scratch, const core::ChunkDecodeRequest& request,
+  core::Result<void> decode_chunk(core::TokenSpan ids, core::ChunkShape shape,
+                                  core::ActionChunk& out, Scratch& scratch,
+                                  const core::ChunkDecodeRequest& request,
                                   std::int64_t* coefficients = nullptr) const {
     if (!request.strict_utf8 && request.repair_count) {
-      throw core::InvalidArgument("FastTokenizer::decode_chunk: lenient UTF-8 with a repaired count is not a decode mode");
+      throw core::InvalidArgument(
+          "FastTokenizer::decode_chunk: lenient UTF-8 with a repaired count is not a decode mode");
     }
     DecodeOptions options;
-    options.mode = !request.strict_utf8 ? DecodeMode::reference
+    options.mode = !request.strict_utf8   ? DecodeMode::reference
                    : request.repair_count ? DecodeMode::pad_or_truncate
                                           : DecodeMode::strict;
     return decode_into(ids, shape, out, scratch, options, coefficients);
@@ -355,7 +379,8 @@ class FastTokenizer {
                                                        const DecodeOptions& options = {}) const {
     Scratch scratch;
     core::ActionChunk out;
-    if (auto r = decode_into(ids, shape, out, scratch, options); !r) return core::Failure{r.error()};
+    if (auto r = decode_into(ids, shape, out, scratch, options); !r)
+      return core::Failure{r.error()};
     return out;
   }
 
@@ -367,13 +392,14 @@ class FastTokenizer {
     check_shape(shape);
     auto r = coefficients(ids, shape, scratch, options);
     if (!r) return r;
-    if (!all_finite(scratch.coeff)) return core::fail(core::Errc::non_finite, "a coefficient divided by the scale is not finite");
+    if (!all_finite(scratch.coeff))
+      return core::fail(core::Errc::non_finite, "a coefficient divided by the scale is not finite");
     return core::ok();
   }
 
   /// Encodes many chunks in parallel (threads: 0 = all cores); one Result per chunk.
-  [[nodiscard]] std::vector<core::Result<core::TokenIds>> encode_batch(std::span<const core::ActionChunk> chunks,
-                                                                       int threads = 0) const {
+  [[nodiscard]] std::vector<core::Result<core::TokenIds>> encode_batch(
+      std::span<const core::ActionChunk> chunks, int threads = 0) const {
     std::vector<core::Result<core::TokenIds>> results(chunks.size(), core::TokenIds{});
     const int workers = threads > 0 ? threads : core::default_thread_count();
     std::vector<Scratch> scratch(static_cast<std::size_t>(workers));
@@ -381,19 +407,20 @@ class FastTokenizer {
         static_cast<core::Index>(chunks.size()),
         [&](core::Index i, int worker) {
           core::TokenIds ids;
-          auto r = encode_into(chunks[static_cast<std::size_t>(i)], ids, scratch[static_cast<std::size_t>(worker)]);
-          results[static_cast<std::size_t>(i)] = r ? core::Result<core::TokenIds>(std::move(ids))
-                                                   : core::Result<core::TokenIds>(core::Failure{r.error()});
+          auto r = encode_into(chunks[static_cast<std::size_t>(i)], ids,
+                               scratch[static_cast<std::size_t>(worker)]);
+          results[static_cast<std::size_t>(i)] =
+              r ? core::Result<core::TokenIds>(std::move(ids))
+                : core::Result<core::TokenIds>(core::Failure{r.error()});
         },
         workers);
     return results;
   }
 
   /// Decodes many id sequences, all of one shape, in parallel; one Result per sequence.
-  [[nodiscard]] std::vector<core::Result<core::ActionChunk>> decode_batch(std::span<const core::TokenIds> ids,
-                                                                          core::ChunkShape shape,
-                                                                          const DecodeOptions& options = {},
-                                                                          int threads = 0) const {
+  [[nodiscard]] std::vector<core::Result<core::ActionChunk>> decode_batch(
+      std::span<const core::TokenIds> ids, core::ChunkShape shape,
+      const DecodeOptions& options = {}, int threads = 0) const {
     check_shape(shape);
     std::vector<core::Result<core::ActionChunk>> results(ids.size(), core::ActionChunk{});
     const int workers = threads > 0 ? threads : core::default_thread_count();
@@ -402,10 +429,11 @@ class FastTokenizer {
         static_cast<core::Index>(ids.size()),
         [&](core::Index i, int worker) {
           core::ActionChunk out;
-          auto r = decode_into(ids[static_cast<std::size_t>(i)], shape, out, scratch[static_cast<std::size_t>(worker)],
-                               options);
-          results[static_cast<std::size_t>(i)] = r ? core::Result<core::ActionChunk>(std::move(out))
-                                                   : core::Result<core::ActionChunk>(core::Failure{r.error()});
+          auto r = decode_into(ids[static_cast<std::size_t>(i)], shape, out,
+                               scratch[static_cast<std::size_t>(worker)], options);
+          results[static_cast<std::size_t>(i)] =
+              r ? core::Result<core::ActionChunk>(std::move(out))
+                : core::Result<core::ActionChunk>(core::Failure{r.error()});
         },
         workers);
     return results;
@@ -419,13 +447,17 @@ class FastTokenizer {
     return (m.array() - m.array()).sum() == 0.0;
   }
 
-  static std::string shape_text(core::Index h, core::Index d) { return std::to_string(h) + " x " + std::to_string(d); }
+  static std::string shape_text(core::Index h, core::Index d) {
+    return std::to_string(h) + " x " + std::to_string(d);
+  }
 
   void check_shape(core::ChunkShape shape) const {
-    if (!shape.valid()) throw core::InvalidArgument("FastTokenizer: shape " + shape_text(shape.horizon, shape.dim) + " must be positive");
+    if (!shape.valid())
+      throw core::InvalidArgument("FastTokenizer: shape " + shape_text(shape.horizon, shape.dim) +
+                                  " must be positive");
     if (config_.scale.size() != 1 && static_cast<core::Index>(config_.scale.size()) != shape.dim) {
-      throw core::InvalidArgument("FastTokenizer: shape has " + std::to_string(shape.dim) + " dimensions, the scale " +
-                                  std::to_string(config_.scale.size()));
+      throw core::InvalidArgument("FastTokenizer: shape has " + std::to_string(shape.dim) +
+                                  " dimensions, the scale " + std::to_string(config_.scale.size()));
     }
   }
 
@@ -433,14 +465,15 @@ class FastTokenizer {
   /// right over the code points.
   static void clean_up_tokenization(std::vector<char32_t>& codes) {
     static constexpr std::pair<std::u32string_view, std::u32string_view> kRules[] = {
-        {U" .", U"."},  {U" ?", U"?"},     {U" !", U"!"},     {U" ,", U","},     {U" ' ", U"'"},
+        {U" .", U"."},     {U" ?", U"?"},   {U" !", U"!"},   {U" ,", U","},     {U" ' ", U"'"},
         {U" n't", U"n't"}, {U" 'm", U"'m"}, {U" 's", U"'s"}, {U" 've", U"'ve"}, {U" 're", U"'re"}};
     for (const auto& [from, to] : kRules) {
       std::size_t write = 0;
       std::size_t read = 0;
       while (read < codes.size()) {
         if (read + from.size() <= codes.size() &&
-            std::equal(from.begin(), from.end(), codes.begin() + static_cast<std::ptrdiff_t>(read))) {
+            std::equal(from.begin(), from.end(),
+                       codes.begin() + static_cast<std::ptrdiff_t>(read))) {
           for (char32_t c : to) codes[write++] = c;
           read += from.size();
         } else {
@@ -455,7 +488,8 @@ class FastTokenizer {
   /// When `count_out` is given it receives the number of decoded code points (before any
   /// repair), or -1 when decoding stopped before they were known.
   core::Result<void> coefficients(core::TokenSpan ids, core::ChunkShape shape, Scratch& scratch,
-                                  const DecodeOptions& options, std::int64_t* count_out = nullptr) const {
+                                  const DecodeOptions& options,
+                                  std::int64_t* count_out = nullptr) const {
     if (count_out != nullptr) *count_out = -1;
     const bool reference = options.mode == DecodeMode::reference;
     if (ids.empty()) return core::fail(core::Errc::empty_input, "no token ids");
@@ -463,8 +497,9 @@ class FastTokenizer {
     core::TokenSpan kept = ids;
     for (std::size_t i = 0; i < ids.size(); ++i) {
       if (ids[i] < 0 || (!reference && ids[i] >= vocab)) {
-        return core::fail(core::Errc::id_out_of_range, "token id " + std::to_string(ids[i]) + " at position " +
-                                                           std::to_string(i) + " is outside the vocabulary of " +
+        return core::fail(core::Errc::id_out_of_range, "token id " + std::to_string(ids[i]) +
+                                                           " at position " + std::to_string(i) +
+                                                           " is outside the vocabulary of " +
                                                            std::to_string(vocab));
       }
     }
@@ -477,23 +512,28 @@ class FastTokenizer {
     }
     if (!codes_of_tokens(kept, scratch.codes)) {
       if (auto r = bpe_.decode_bytes(kept, scratch.bytes); !r) return r;
-      if (auto r = decode_utf8(scratch.bytes, reference ? Utf8Errors::replace : Utf8Errors::reject, scratch.codes); !r) {
+      if (auto r = decode_utf8(scratch.bytes, reference ? Utf8Errors::replace : Utf8Errors::reject,
+                               scratch.codes);
+          !r) {
         return r;
       }
     }
-    if (reference && tokenizer_config_.clean_up_tokenization_spaces) clean_up_tokenization(scratch.codes);
+    if (reference && tokenizer_config_.clean_up_tokenization_spaces)
+      clean_up_tokenization(scratch.codes);
     if (count_out != nullptr) *count_out = static_cast<std::int64_t>(scratch.codes.size());
     const auto want = static_cast<std::size_t>(shape.size());
     const auto dim = static_cast<std::size_t>(shape.dim);
     std::size_t count = scratch.codes.size();
     if (count != want) {
-      const bool prefix_ok = options.mode == DecodeMode::prefix_rows && count > 0 && count < want && count % dim == 0;
+      const bool prefix_ok =
+          options.mode == DecodeMode::prefix_rows && count > 0 && count < want && count % dim == 0;
       if (options.mode == DecodeMode::pad_or_truncate) {
         count = std::min(count, want);
       } else if (!prefix_ok) {
-        return core::fail(core::Errc::wrong_count, "decoded " + std::to_string(scratch.codes.size()) +
-                                                       " coefficients, expected " + std::to_string(want) + " (" +
-                                                       shape_text(shape.horizon, shape.dim) + ")");
+        return core::fail(core::Errc::wrong_count,
+                          "decoded " + std::to_string(scratch.codes.size()) +
+                              " coefficients, expected " + std::to_string(want) + " (" +
+                              shape_text(shape.horizon, shape.dim) + ")");
       }
     }
     // The largest code first (a loop the compiler vectorizes); the first one outside the
@@ -504,16 +544,19 @@ class FastTokenizer {
     if (!reference && static_cast<std::int64_t>(largest) > alphabet_top_) {
       for (std::size_t i = 0; i < count; ++i) {
         if (static_cast<std::int64_t>(scratch.codes[i]) > alphabet_top_) {
-          return core::fail(core::Errc::out_of_alphabet,
-                            "coefficient " + std::to_string(static_cast<std::int64_t>(scratch.codes[i]) + config_.min_token) +
-                                " at position " + std::to_string(i) + " is outside the alphabet [" +
-                                std::to_string(config_.min_token) + ", " +
-                                std::to_string(config_.min_token + alphabet_top_) + "]");
+          return core::fail(
+              core::Errc::out_of_alphabet,
+              "coefficient " +
+                  std::to_string(static_cast<std::int64_t>(scratch.codes[i]) + config_.min_token) +
+                  " at position " + std::to_string(i) + " is outside the alphabet [" +
+                  std::to_string(config_.min_token) + ", " +
+                  std::to_string(config_.min_token + alphabet_top_) + "]");
         }
       }
     }
     auto& coeff = scratch.coeff;
-    if (coeff.rows() != shape.horizon || coeff.cols() != shape.dim) coeff.resize(shape.horizon, shape.dim);
+    if (coeff.rows() != shape.horizon || coeff.cols() != shape.dim)
+      coeff.resize(shape.horizon, shape.dim);
     // q_i = (c_i + min_token) / scale_d, frequency-major, in a loop the compiler vectorizes
     // (the same divisions as one at a time), then transposed into the H x D matrix.
     const double shift = static_cast<double>(config_.min_token);
@@ -536,7 +579,8 @@ class FastTokenizer {
     std::fill(q + count, q + want, 0.0);
     for (core::Index d = 0; d < shape.dim; ++d) {
       double* column = coeff.col(d).data();
-      for (core::Index k = 0; k < shape.horizon; ++k) column[k] = q[static_cast<std::size_t>(k) * dim + static_cast<std::size_t>(d)];
+      for (core::Index k = 0; k < shape.horizon; ++k)
+        column[k] = q[static_cast<std::size_t>(k) * dim + static_cast<std::size_t>(d)];
     }
     return core::ok();
   }
@@ -552,7 +596,8 @@ class FastTokenizer {
     std::vector<char32_t> codes;
     for (std::size_t i = 0; i < bpe_.vocab_size(); ++i) {
       const core::TokenId id = static_cast<core::TokenId>(i);
-      if (bpe_.decode_bytes(core::TokenSpan(&id, 1), bytes) && decode_utf8(bytes, Utf8Errors::reject, codes)) {
+      if (bpe_.decode_bytes(core::TokenSpan(&id, 1), bytes) &&
+          decode_utf8(bytes, Utf8Errors::reject, codes)) {
         token_whole_[i] = 1;
         token_codes_.insert(token_codes_.end(), codes.begin(), codes.end());
       }
@@ -594,9 +639,10 @@ class FastTokenizer {
   TokenizerConfig tokenizer_config_;
   std::int64_t alphabet_top_ = kMaxCodePoint;
   static constexpr std::uint32_t kCopyBlock = 8;  // code points copied per token in one block
-  std::vector<char32_t> token_codes_;            // decoded code points of the tokens, concatenated
-  std::vector<std::uint32_t> token_code_offsets_;  // token i: token_codes_[offsets[i], offsets[i + 1])
-  std::vector<std::uint8_t> token_whole_;        // 1: token i's bytes are valid UTF-8 on their own
+  std::vector<char32_t> token_codes_;             // decoded code points of the tokens, concatenated
+  std::vector<std::uint32_t>
+      token_code_offsets_;                 // token i: token_codes_[offsets[i], offsets[i + 1])
+  std::vector<std::uint8_t> token_whole_;  // 1: token i's bytes are valid UTF-8 on their own
 };
 
 }  // namespace lrft::tokenizer

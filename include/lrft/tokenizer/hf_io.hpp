@@ -33,12 +33,12 @@ namespace lrft::tokenizer {
 
 /// The fields of processor_config.json that FAST's processor is constructed from.
 struct ProcessorConfig {
-  std::vector<double> scale = {10.0};          ///< One scale, or one per dimension.
-  std::int64_t min_token = 0;                  ///< The smallest quantized coefficient (the shift).
-  std::optional<std::int64_t> max_token;       ///< The largest coefficient, when the file says it.
-  std::size_t vocab_size = 1024;               ///< The vocabulary size the processor was fit with.
-  std::optional<core::Index> time_horizon;     ///< H, or null (FAST+ is shape-agnostic).
-  std::optional<core::Index> action_dim;       ///< D, or null.
+  std::vector<double> scale = {10.0};       ///< One scale, or one per dimension.
+  std::int64_t min_token = 0;               ///< The smallest quantized coefficient (the shift).
+  std::optional<std::int64_t> max_token;    ///< The largest coefficient, when the file says it.
+  std::size_t vocab_size = 1024;            ///< The vocabulary size the processor was fit with.
+  std::optional<core::Index> time_horizon;  ///< H, or null (FAST+ is shape-agnostic).
+  std::optional<core::Index> action_dim;    ///< D, or null.
 };
 
 /// The fields of tokenizer_config.json that change what decoding returns.
@@ -49,7 +49,8 @@ struct TokenizerConfig {
 };
 
 /// Parses processor_config.json; `source` names the file in errors.
-[[nodiscard]] inline ProcessorConfig parse_processor_config(const nlohmann::json& json, const std::string& source) {
+[[nodiscard]] inline ProcessorConfig parse_processor_config(const nlohmann::json& json,
+                                                            const std::string& source) {
   core::JsonObjectReader r(json, source);
   ProcessorConfig config;
   const nlohmann::json& scale = r.at("scale");
@@ -61,7 +62,8 @@ struct TokenizerConfig {
   }
   for (std::size_t d = 0; d < config.scale.size(); ++d) {
     if (config.scale[d] == 0.0) {
-      throw core::FileError(source, scale.is_array() ? "scale[" + std::to_string(d) + "]" : "scale", "must be non-zero");
+      throw core::FileError(source, scale.is_array() ? "scale[" + std::to_string(d) + "]" : "scale",
+                            "must be non-zero");
     }
   }
   config.min_token = r.get<std::int64_t>("min_token", 0);
@@ -70,29 +72,35 @@ struct TokenizerConfig {
     throw core::FileError(source, "min_token", "out of range: " + std::to_string(config.min_token));
   }
   config.max_token = r.maybe<std::int64_t>("max_token");
-  if (config.max_token && (*config.max_token < config.min_token || *config.max_token - config.min_token > 0x10FFFF)) {
-    throw core::FileError(source, "max_token", "must lie in [min_token, min_token + 0x10FFFF], got " +
-                                                   std::to_string(*config.max_token));
+  if (config.max_token &&
+      (*config.max_token < config.min_token || *config.max_token - config.min_token > 0x10FFFF)) {
+    throw core::FileError(
+        source, "max_token",
+        "must lie in [min_token, min_token + 0x10FFFF], got " + std::to_string(*config.max_token));
   }
   const auto vocab = r.get<std::int64_t>("vocab_size", 1024);
-  if (vocab <= 0) throw core::FileError(source, "vocab_size", "must be positive, got " + std::to_string(vocab));
+  if (vocab <= 0)
+    throw core::FileError(source, "vocab_size", "must be positive, got " + std::to_string(vocab));
   config.vocab_size = static_cast<std::size_t>(vocab);
   for (const char* key : {"time_horizon", "action_dim"}) {
     const auto v = r.maybe<std::int64_t>(key);
-    if (v && *v <= 0) throw core::FileError(source, key, "must be positive or null, got " + std::to_string(*v));
+    if (v && *v <= 0)
+      throw core::FileError(source, key, "must be positive or null, got " + std::to_string(*v));
     auto& field = std::string_view(key) == "time_horizon" ? config.time_horizon : config.action_dim;
     if (v) field = static_cast<core::Index>(*v);
   }
   if (r.contains("processor_class")) {
     const auto cls = r.required<std::string>("processor_class");
     if (cls != "UniversalActionProcessor") {
-      throw core::FileError(source, "processor_class", "expected \"UniversalActionProcessor\", got \"" + cls + "\"");
+      throw core::FileError(source, "processor_class",
+                            "expected \"UniversalActionProcessor\", got \"" + cls + "\"");
     }
   }
   if (scale.is_array() && config.action_dim && config.scale.size() != 1 &&
       static_cast<core::Index>(config.scale.size()) != *config.action_dim) {
-    throw core::FileError(source, "scale", "has " + std::to_string(config.scale.size()) + " entries for action_dim " +
-                                               std::to_string(*config.action_dim));
+    throw core::FileError(source, "scale",
+                          "has " + std::to_string(config.scale.size()) +
+                              " entries for action_dim " + std::to_string(*config.action_dim));
   }
   return config;
 }
@@ -101,7 +109,8 @@ struct TokenizerConfig {
 /// `auto_map` that names code the directory does not hold.
 [[nodiscard]] inline nlohmann::json processor_config_to_json(const ProcessorConfig& config) {
   nlohmann::json json = nlohmann::json::object();
-  json["action_dim"] = config.action_dim ? nlohmann::json(*config.action_dim) : nlohmann::json(nullptr);
+  json["action_dim"] =
+      config.action_dim ? nlohmann::json(*config.action_dim) : nlohmann::json(nullptr);
   json["min_token"] = config.min_token;
   json["processor_class"] = "UniversalActionProcessor";
   if (config.scale.size() == 1) {
@@ -109,13 +118,15 @@ struct TokenizerConfig {
   } else {
     json["scale"] = config.scale;
   }
-  json["time_horizon"] = config.time_horizon ? nlohmann::json(*config.time_horizon) : nlohmann::json(nullptr);
+  json["time_horizon"] =
+      config.time_horizon ? nlohmann::json(*config.time_horizon) : nlohmann::json(nullptr);
   json["vocab_size"] = config.vocab_size;
   return json;
 }
 
 /// Parses tokenizer_config.json (every field optional); `source` names the file in errors.
-[[nodiscard]] inline TokenizerConfig parse_tokenizer_config(const nlohmann::json& json, const std::string& source) {
+[[nodiscard]] inline TokenizerConfig parse_tokenizer_config(const nlohmann::json& json,
+                                                            const std::string& source) {
   core::JsonObjectReader r(json, source);
   TokenizerConfig config;
   config.clean_up_tokenization_spaces = r.get<bool>("clean_up_tokenization_spaces", false);
@@ -132,9 +143,9 @@ struct TokenizerConfig {
 
 /// The contents of a FAST tokenizer directory.
 struct HfDirectory {
-  ProcessorConfig processor;   ///< processor_config.json.
+  ProcessorConfig processor;         ///< processor_config.json.
   TokenizerConfig tokenizer_config;  ///< tokenizer_config.json (defaults when absent).
-  BpeTokenizer tokenizer;      ///< tokenizer.json.
+  BpeTokenizer tokenizer;            ///< tokenizer.json.
 };
 
 /// Reads a FAST tokenizer directory. tokenizer.json and processor_config.json are required;
@@ -144,31 +155,39 @@ struct HfDirectory {
     throw core::FileError(directory.string(), "", "not a directory");
   }
   const auto processor_path = directory / "processor_config.json";
-  ProcessorConfig processor = parse_processor_config(core::read_json_file(processor_path), processor_path.string());
+  ProcessorConfig processor =
+      parse_processor_config(core::read_json_file(processor_path), processor_path.string());
   TokenizerConfig tokenizer_config;
   const auto config_path = directory / "tokenizer_config.json";
   if (std::filesystem::exists(config_path)) {
-    tokenizer_config = parse_tokenizer_config(core::read_json_file(config_path), config_path.string());
+    tokenizer_config =
+        parse_tokenizer_config(core::read_json_file(config_path), config_path.string());
   }
   const auto special_path = directory / "special_tokens_map.json";
   if (std::filesystem::exists(special_path)) {
     const auto special = core::read_json_file(special_path);
-    if (!special.is_object()) throw core::FileError(special_path.string(), "", "expected a JSON object");
+    if (!special.is_object())
+      throw core::FileError(special_path.string(), "", "expected a JSON object");
   }
   const auto tokenizer_path = directory / "tokenizer.json";
-  BpeTokenizer tokenizer = BpeTokenizer::from_json(core::read_json_file(tokenizer_path), tokenizer_path.string());
+  BpeTokenizer tokenizer =
+      BpeTokenizer::from_json(core::read_json_file(tokenizer_path), tokenizer_path.string());
   return HfDirectory{std::move(processor), tokenizer_config, std::move(tokenizer)};
 }
 
 /// Writes a FAST tokenizer directory (created if needed), each file atomically.
-inline void write_hf_directory(const std::filesystem::path& directory, const ProcessorConfig& processor,
-                               const TokenizerConfig& tokenizer_config, const BpeTokenizer& tokenizer) {
+inline void write_hf_directory(const std::filesystem::path& directory,
+                               const ProcessorConfig& processor,
+                               const TokenizerConfig& tokenizer_config,
+                               const BpeTokenizer& tokenizer) {
   std::error_code ec;
   std::filesystem::create_directories(directory, ec);
-  if (ec) throw core::FileError(directory.string(), "", "cannot create the directory: " + ec.message());
+  if (ec)
+    throw core::FileError(directory.string(), "", "cannot create the directory: " + ec.message());
   core::write_json_file(directory / "tokenizer.json", tokenizer.to_json());
   core::write_json_file(directory / "processor_config.json", processor_config_to_json(processor));
-  core::write_json_file(directory / "tokenizer_config.json", tokenizer_config_to_json(tokenizer_config));
+  core::write_json_file(directory / "tokenizer_config.json",
+                        tokenizer_config_to_json(tokenizer_config));
   core::write_json_file(directory / "special_tokens_map.json", nlohmann::json::object());
 }
 

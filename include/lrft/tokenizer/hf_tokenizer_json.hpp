@@ -31,15 +31,19 @@
 namespace lrft::tokenizer::detail {
 
 // Throws unless `key` is absent or null (`what` names it in the message).
-inline void expect_null_or_absent(core::JsonObjectReader& r, std::string_view key, std::string_view what) {
+inline void expect_null_or_absent(core::JsonObjectReader& r, std::string_view key,
+                                  std::string_view what) {
   if (r.contains(key) && !r.at(key).is_null()) {
-    throw core::FileError(r.file(), r.field_path(key), std::string(what) + " is not supported (expected null)");
+    throw core::FileError(r.file(), r.field_path(key),
+                          std::string(what) + " is not supported (expected null)");
   }
   r.ignore({key});
 }
 
 // The object's "type".
-inline std::string type_of(core::JsonObjectReader& r) { return r.required<std::string>("type"); }
+inline std::string type_of(core::JsonObjectReader& r) {
+  return r.required<std::string>("type");
+}
 
 // A ByteLevel pre-tokenizer's options.
 inline ByteLevelOptions parse_byte_level(core::JsonObjectReader& r) {
@@ -52,7 +56,8 @@ inline ByteLevelOptions parse_byte_level(core::JsonObjectReader& r) {
 
 // The "pre_tokenizer": ByteLevel, or a Sequence of exactly one ByteLevel.
 inline ByteLevelOptions parse_pre_tokenizer(const nlohmann::json& value, const std::string& file) {
-  if (value.is_null()) throw core::FileError(file, "pre_tokenizer", "missing: a ByteLevel pre-tokenizer is required");
+  if (value.is_null())
+    throw core::FileError(file, "pre_tokenizer", "missing: a ByteLevel pre-tokenizer is required");
   core::JsonObjectReader r(value, file, "pre_tokenizer");
   const std::string type = type_of(r);
   if (type == "ByteLevel") return parse_byte_level(r);
@@ -70,13 +75,15 @@ inline ByteLevelOptions parse_pre_tokenizer(const nlohmann::json& value, const s
     }
     return parse_byte_level(inner);
   }
-  throw core::FileError(file, "pre_tokenizer.type", "unsupported pre-tokenizer \"" + type + "\" (only ByteLevel)");
+  throw core::FileError(file, "pre_tokenizer.type",
+                        "unsupported pre-tokenizer \"" + type + "\" (only ByteLevel)");
 }
 
 /// A BpeTokenizer's tables from tokenizer.json content (`doc`), finished; `file` names the
 /// file in errors. Throws core::FileError(file, field, message) for anything malformed or
 /// unsupported (see the file comment).
-[[nodiscard]] inline BpeTables read_tokenizer_json(const nlohmann::json& doc, const std::string& file) {
+[[nodiscard]] inline BpeTables read_tokenizer_json(const nlohmann::json& doc,
+                                                   const std::string& file) {
   core::JsonObjectReader top(doc, file);
   BpeTables t;
   const auto error = [&file](const std::string& field, const std::string& message) {
@@ -88,7 +95,8 @@ inline ByteLevelOptions parse_pre_tokenizer(const nlohmann::json& value, const s
   expect_null_or_absent(top, "normalizer", "a normalizer");
   if (top.contains("added_tokens")) {
     const auto& added = top.at("added_tokens");
-    if (!added.is_array()) error("added_tokens", "expected an array, got " + core::describe_json(added));
+    if (!added.is_array())
+      error("added_tokens", "expected an array, got " + core::describe_json(added));
     if (!added.empty()) error("added_tokens", "added tokens are not supported (expected [])");
   }
   if (!top.contains("pre_tokenizer")) error("pre_tokenizer", "missing");
@@ -96,20 +104,25 @@ inline ByteLevelOptions parse_pre_tokenizer(const nlohmann::json& value, const s
   if (top.contains("post_processor") && !top.at("post_processor").is_null()) {
     core::JsonObjectReader post(top.at("post_processor"), file, "post_processor");
     const std::string type = type_of(post);
-    if (type != "ByteLevel") error("post_processor.type", "unsupported post-processor \"" + type + "\" (only ByteLevel or null)");
+    if (type != "ByteLevel")
+      error("post_processor.type",
+            "unsupported post-processor \"" + type + "\" (only ByteLevel or null)");
     t.options.byte_level_post_processor = true;
   }
-  if (!top.contains("decoder") || top.at("decoder").is_null()) error("decoder", "missing: a ByteLevel decoder is required");
+  if (!top.contains("decoder") || top.at("decoder").is_null())
+    error("decoder", "missing: a ByteLevel decoder is required");
   {
     core::JsonObjectReader dec(top.at("decoder"), file, "decoder");
     const std::string type = type_of(dec);
-    if (type != "ByteLevel") error("decoder.type", "unsupported decoder \"" + type + "\" (only ByteLevel)");
+    if (type != "ByteLevel")
+      error("decoder.type", "unsupported decoder \"" + type + "\" (only ByteLevel)");
   }
   core::JsonObjectReader model(top.at("model"), file, "model");
   const std::string type = type_of(model);
   if (type != "BPE") error("model.type", "unsupported model \"" + type + "\" (only BPE)");
   if (const auto dropout = model.maybe<double>("dropout"); dropout && *dropout != 0.0) {
-    error("model.dropout", "dropout " + std::to_string(*dropout) + " makes encoding random; only null or 0 is supported");
+    error("model.dropout", "dropout " + std::to_string(*dropout) +
+                               " makes encoding random; only null or 0 is supported");
   }
   t.options.unk_token = model.maybe<std::string>("unk_token");
   for (const char* key : {"continuing_subword_prefix", "end_of_word_suffix"}) {
@@ -122,7 +135,8 @@ inline ByteLevelOptions parse_pre_tokenizer(const nlohmann::json& value, const s
   t.options.ignore_merges = model.get<bool>("ignore_merges", false);
 
   const auto& vocab = model.at("vocab");
-  if (!vocab.is_object()) error("model.vocab", "expected an object, got " + core::describe_json(vocab));
+  if (!vocab.is_object())
+    error("model.vocab", "expected an object, got " + core::describe_json(vocab));
   t.tokens.assign(vocab.size(), std::string());
   std::vector<bool> seen(vocab.size(), false);
   for (const auto& item : vocab.items()) {
@@ -133,14 +147,16 @@ inline ByteLevelOptions parse_pre_tokenizer(const nlohmann::json& value, const s
                        "): ids must be dense");
     }
     const auto i = static_cast<std::size_t>(id);
-    if (seen[i]) error(field, "id " + std::to_string(id) + " is used twice (by \"" + t.tokens[i] + "\")");
+    if (seen[i])
+      error(field, "id " + std::to_string(id) + " is used twice (by \"" + t.tokens[i] + "\")");
     seen[i] = true;
     t.tokens[i] = item.key();
   }
   t.index_vocab(error, "model.vocab");
 
   const auto& merges = model.at("merges");
-  if (!merges.is_array()) error("model.merges", "expected an array, got " + core::describe_json(merges));
+  if (!merges.is_array())
+    error("model.merges", "expected an array, got " + core::describe_json(merges));
   for (std::size_t i = 0; i < merges.size(); ++i) {
     const std::string field = "model.merges[" + std::to_string(i) + "]";
     const auto& m = merges[i];
@@ -155,7 +171,8 @@ inline ByteLevelOptions parse_pre_tokenizer(const nlohmann::json& value, const s
     } else if (m.is_array() && m.size() == 2 && m[0].is_string() && m[1].is_string()) {
       t.add_merge(m[0].get<std::string>(), m[1].get<std::string>(), error, field);
     } else {
-      error(field, "expected \"left right\" or [\"left\", \"right\"], got " + core::describe_json(m));
+      error(field,
+            "expected \"left right\" or [\"left\", \"right\"], got " + core::describe_json(m));
     }
   }
   t.finish_options(error);
@@ -176,7 +193,8 @@ inline ByteLevelOptions parse_pre_tokenizer(const nlohmann::json& value, const s
   json vocab = json::object();
   for (std::size_t i = 0; i < t.tokens.size(); ++i) vocab[t.tokens[i]] = i;
   json merges = json::array();
-  for (const MergeRule& m : t.merges) merges.push_back(json::array({t.tokens[m.left], t.tokens[m.right]}));
+  for (const MergeRule& m : t.merges)
+    merges.push_back(json::array({t.tokens[m.left], t.tokens[m.right]}));
   json model{{"type", "BPE"},
              {"dropout", nullptr},
              {"unk_token", t.options.unk_token ? json(*t.options.unk_token) : json(nullptr)},
@@ -187,15 +205,16 @@ inline ByteLevelOptions parse_pre_tokenizer(const nlohmann::json& value, const s
              {"ignore_merges", t.options.ignore_merges},
              {"vocab", std::move(vocab)},
              {"merges", std::move(merges)}};
-  return json{{"version", "1.0"},
-              {"truncation", nullptr},
-              {"padding", nullptr},
-              {"added_tokens", json::array()},
-              {"normalizer", nullptr},
-              {"pre_tokenizer", byte_level()},
-              {"post_processor", t.options.byte_level_post_processor ? byte_level() : json(nullptr)},
-              {"decoder", byte_level()},
-              {"model", std::move(model)}};
+  return json{
+      {"version", "1.0"},
+      {"truncation", nullptr},
+      {"padding", nullptr},
+      {"added_tokens", json::array()},
+      {"normalizer", nullptr},
+      {"pre_tokenizer", byte_level()},
+      {"post_processor", t.options.byte_level_post_processor ? byte_level() : json(nullptr)},
+      {"decoder", byte_level()},
+      {"model", std::move(model)}};
 }
 
 }  // namespace lrft::tokenizer::detail

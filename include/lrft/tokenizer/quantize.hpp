@@ -48,12 +48,13 @@ inline constexpr std::int64_t kFirstSurrogate = 0xD800;
 inline void check_scale(std::span<const double> scale, core::Index dim) {
   if (scale.size() != 1 && static_cast<core::Index>(scale.size()) != dim) {
     throw core::InvalidArgument("scale has " + std::to_string(scale.size()) +
-                                " entries; expected 1 or one per dimension (" + std::to_string(dim) + ")");
+                                " entries; expected 1 or one per dimension (" +
+                                std::to_string(dim) + ")");
   }
   for (std::size_t d = 0; d < scale.size(); ++d) {
     if (!std::isfinite(scale[d]) || scale[d] == 0.0) {
-      throw core::InvalidArgument("scale[" + std::to_string(d) + "] must be finite and non-zero, got " +
-                                  std::to_string(scale[d]));
+      throw core::InvalidArgument("scale[" + std::to_string(d) +
+                                  "] must be finite and non-zero, got " + std::to_string(scale[d]));
     }
   }
 }
@@ -89,8 +90,8 @@ void scale_and_round(const Eigen::Ref<const core::Chunk<S>>& coeff, std::span<co
 /// frequency-major into `out` (resized to H * D). Fails with Errc::non_finite on a NaN or
 /// infinite q and Errc::not_scalar_value when a c_i is a surrogate or above U+10FFFF, naming
 /// the frequency and the dimension.
-inline core::Result<void> to_code_points(const Eigen::Ref<const core::Chunk<double>>& q, std::int64_t min_token,
-                                         std::vector<char32_t>& out) {
+inline core::Result<void> to_code_points(const Eigen::Ref<const core::Chunk<double>>& q,
+                                         std::int64_t min_token, std::vector<char32_t>& out) {
   out.resize(static_cast<std::size_t>(q.size()));
   if (q.size() == 0) return core::ok();
   // Where every value is finite and shifts below the surrogates (a FAST chunk's, as a rule),
@@ -122,19 +123,22 @@ inline core::Result<void> to_code_points(const Eigen::Ref<const core::Chunk<doub
       const double v = q(k, d);
       if (!std::isfinite(v)) {
         return core::fail(core::Errc::non_finite, "coefficient at frequency " + std::to_string(k) +
-                                                      ", dimension " + std::to_string(d) + " is not finite");
+                                                      ", dimension " + std::to_string(d) +
+                                                      " is not finite");
       }
       const double shifted = v - shift;
       if (shifted > static_cast<double>(kMaxCodePoint)) {
-        return core::fail(core::Errc::not_scalar_value,
-                          "coefficient " + std::to_string(v) + " at frequency " + std::to_string(k) + ", dimension " +
-                              std::to_string(d) + " shifts above U+10FFFF");
+        return core::fail(core::Errc::not_scalar_value, "coefficient " + std::to_string(v) +
+                                                            " at frequency " + std::to_string(k) +
+                                                            ", dimension " + std::to_string(d) +
+                                                            " shifts above U+10FFFF");
       }
       const auto c = shifted <= 0.0 ? std::int64_t{0} : static_cast<std::int64_t>(shifted);
       if (!is_scalar_value(c)) {
         return core::fail(core::Errc::not_scalar_value,
-                          "coefficient " + std::to_string(v) + " at frequency " + std::to_string(k) + ", dimension " +
-                              std::to_string(d) + " shifts to the surrogate code point " + std::to_string(c));
+                          "coefficient " + std::to_string(v) + " at frequency " +
+                              std::to_string(k) + ", dimension " + std::to_string(d) +
+                              " shifts to the surrogate code point " + std::to_string(c));
       }
       out[i] = static_cast<char32_t>(c);
     }
@@ -152,13 +156,15 @@ namespace detail {
 /// register (lane d scaled by scale_d), rounded in the current rounding mode as nearbyint,
 /// shifted, clamped at 0 and stored as 32-bit code points in output order: no pass over an
 /// intermediate matrix, and no strided scalar reads (3 to 4 % of a FAST encode).
-inline bool quantize_to_code_points(const Eigen::Ref<const core::Chunk<double>>& coeff, std::span<const double> scale,
-                                    std::int64_t min_token, std::vector<char32_t>& out) {
+inline bool quantize_to_code_points(const Eigen::Ref<const core::Chunk<double>>& coeff,
+                                    std::span<const double> scale, std::int64_t min_token,
+                                    std::vector<char32_t>& out) {
 #if defined(__AVX512F__)
   const core::Index h = coeff.rows();
   const core::Index dim = coeff.cols();
   const core::Index stride = coeff.outerStride();
-  if (h <= 0 || dim <= 0 || stride * dim > 0x7FFFFFFF || min_token <= -kFirstSurrogate || min_token >= kFirstSurrogate) {
+  if (h <= 0 || dim <= 0 || stride * dim > 0x7FFFFFFF || min_token <= -kFirstSurrogate ||
+      min_token >= kFirstSurrogate) {
     return false;
   }
   out.resize(static_cast<std::size_t>(h * dim));
@@ -185,9 +191,11 @@ inline bool quantize_to_code_points(const Eigen::Ref<const core::Chunk<double>>&
     for (core::Index k = 0; k < h; ++k, ++row, o += dim) {
       const __m512d x = _mm512_mask_i32gather_pd(zero, valid, index, row, 8);
       const __m512d q = _mm512_roundscale_pd(_mm512_mul_pd(x, s), _MM_FROUND_CUR_DIRECTION);
-      const __mmask8 good = _mm512_cmp_pd_mask(q, top, _CMP_LE_OQ) & _mm512_cmp_pd_mask(q, lowest, _CMP_GE_OQ);
+      const __mmask8 good =
+          _mm512_cmp_pd_mask(q, top, _CMP_LE_OQ) & _mm512_cmp_pd_mask(q, lowest, _CMP_GE_OQ);
       bad |= static_cast<__mmask8>(~good & valid);
-      _mm256_mask_storeu_epi32(o, valid, _mm512_cvttpd_epi32(_mm512_max_pd(_mm512_sub_pd(q, shift), zero)));
+      _mm256_mask_storeu_epi32(o, valid,
+                               _mm512_cvttpd_epi32(_mm512_max_pd(_mm512_sub_pd(q, shift), zero)));
     }
   }
   return bad == 0;
@@ -202,18 +210,19 @@ inline bool quantize_to_code_points(const Eigen::Ref<const core::Chunk<double>>&
 /// The inverse of quantization: coeff[k][d] = (c_{k*D+d} + min_token) / scale_d for the
 /// frequency-major code points `codes` (exactly coeff.size() of them; InvalidArgument otherwise).
 template <typename S>
-void dequantize(std::span<const char32_t> codes, std::int64_t min_token, std::span<const double> scale,
-                Eigen::Ref<core::Chunk<S>> coeff) {
+void dequantize(std::span<const char32_t> codes, std::int64_t min_token,
+                std::span<const double> scale, Eigen::Ref<core::Chunk<S>> coeff) {
   check_scale(scale, coeff.cols());
   if (static_cast<core::Index>(codes.size()) != coeff.size()) {
-    throw core::InvalidArgument("dequantize: " + std::to_string(codes.size()) + " code points for a " +
-                                std::to_string(coeff.rows()) + " x " + std::to_string(coeff.cols()) + " chunk");
+    throw core::InvalidArgument("dequantize: " + std::to_string(codes.size()) +
+                                " code points for a " + std::to_string(coeff.rows()) + " x " +
+                                std::to_string(coeff.cols()) + " chunk");
   }
   const core::Index dim = coeff.cols();
   for (core::Index k = 0; k < coeff.rows(); ++k) {
     for (core::Index d = 0; d < dim; ++d) {
-      const auto q = static_cast<double>(static_cast<std::int64_t>(codes[static_cast<std::size_t>(k * dim + d)]) +
-                                         min_token);
+      const auto q = static_cast<double>(
+          static_cast<std::int64_t>(codes[static_cast<std::size_t>(k * dim + d)]) + min_token);
       coeff(k, d) = S(q / scale_of(scale, d));
     }
   }
@@ -239,7 +248,8 @@ enum class Utf8Errors {
 /// follows Rust's from_utf8_lossy (the Unicode "maximal subpart" practice): each maximal
 /// prefix of a valid sequence that is cut short, and each byte that cannot start one, becomes
 /// one U+FFFD. Overlong forms, surrogates and values above U+10FFFF are invalid.
-inline core::Result<void> decode_utf8(std::string_view bytes, Utf8Errors errors, std::vector<char32_t>& out) {
+inline core::Result<void> decode_utf8(std::string_view bytes, Utf8Errors errors,
+                                      std::vector<char32_t>& out) {
   out.clear();
   std::size_t pos = 0;
   while (pos < bytes.size()) {
@@ -248,7 +258,8 @@ inline core::Result<void> decode_utf8(std::string_view bytes, Utf8Errors errors,
     // U+FFFD is also what an ill-formed sequence decodes to; only its own three bytes are valid.
     if (cp == detail::kReplacementChar && errors == Utf8Errors::reject &&
         bytes.substr(start, pos - start) != "\xEF\xBF\xBD") {
-      return core::fail(core::Errc::invalid_utf8, "decoded bytes are not valid UTF-8 at byte " + std::to_string(start));
+      return core::fail(core::Errc::invalid_utf8,
+                        "decoded bytes are not valid UTF-8 at byte " + std::to_string(start));
     }
     out.push_back(cp);
   }

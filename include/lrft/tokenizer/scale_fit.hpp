@@ -16,8 +16,8 @@
 #include "lrft/core/errors.hpp"
 #include "lrft/core/result.hpp"
 #include "lrft/core/types.hpp"
-#include "lrft/tokenizer/dct.hpp"
 #include "lrft/tokenizer/byte_level.hpp"
+#include "lrft/tokenizer/dct.hpp"
 #include "lrft/tokenizer/detail/scale_fit_model.hpp"
 #include "lrft/tokenizer/fast.hpp"
 #include "lrft/tokenizer/quantize.hpp"
@@ -88,9 +88,9 @@ struct ScaleFitOptions {
 
 /// The true quantization error of one dimension (exact rounding half to even, no clamping).
 struct DimensionError {
-  double rmse = 0.0;                  ///< Root mean square error over all steps.
-  double max_abs = 0.0;               ///< Largest absolute error over all steps.
-  std::size_t state_mismatches = 0;   ///< Steps whose state (side of the threshold) flips.
+  double rmse = 0.0;                 ///< Root mean square error over all steps.
+  double max_abs = 0.0;              ///< Largest absolute error over all steps.
+  std::size_t state_mismatches = 0;  ///< Steps whose state (side of the threshold) flips.
 };
 
 /// The outcome for one dimension.
@@ -105,14 +105,15 @@ struct DimensionFit {
 
 /// The result of tune_scales.
 struct ScaleFit {
-  std::vector<double> scales;         ///< One scale per dimension.
-  std::vector<DimensionFit> dims;     ///< Per-dimension outcome.
-  double mean_tokens = std::numeric_limits<double>::quiet_NaN();  ///< True tokens per chunk (NaN without a counter).
-  double model_bits = 0.0;            ///< The model's bits per chunk at `scales`.
-  int token_evaluations = 0;          ///< Token counts (BPE fits) spent.
-  int solver_runs = 0;                ///< Ceres solves run.
-  double seconds = 0.0;               ///< Wall-clock time of the tuning.
-  std::vector<std::string> notes;     ///< Remarks for people (constant dimensions, ...).
+  std::vector<double> scales;      ///< One scale per dimension.
+  std::vector<DimensionFit> dims;  ///< Per-dimension outcome.
+  double mean_tokens =
+      std::numeric_limits<double>::quiet_NaN();  ///< True tokens per chunk (NaN without a counter).
+  double model_bits = 0.0;                       ///< The model's bits per chunk at `scales`.
+  int token_evaluations = 0;                     ///< Token counts (BPE fits) spent.
+  int solver_runs = 0;                           ///< Ceres solves run.
+  double seconds = 0.0;                          ///< Wall-clock time of the tuning.
+  std::vector<std::string> notes;                ///< Remarks for people (constant dimensions, ...).
 };
 
 /// Mean tokens per chunk of the fitting chunks with the true BPE at `scales` (one per dimension).
@@ -133,8 +134,8 @@ inline std::vector<DimensionData> split_dimensions(std::span<const core::ActionC
   const core::Index h = chunks.front().rows();
   const core::Index dim = chunks.front().cols();
   if (h <= 0 || dim <= 0) {
-    throw core::InvalidArgument(std::string(what) + ": chunk 0 has shape " + std::to_string(h) + " x " +
-                                std::to_string(dim));
+    throw core::InvalidArgument(std::string(what) + ": chunk 0 has shape " + std::to_string(h) +
+                                " x " + std::to_string(dim));
   }
   const auto n = static_cast<core::Index>(chunks.size());
   std::vector<DimensionData> data(static_cast<std::size_t>(dim));
@@ -142,17 +143,18 @@ inline std::vector<DimensionData> split_dimensions(std::span<const core::ActionC
   for (core::Index i = 0; i < n; ++i) {
     const auto& chunk = chunks[static_cast<std::size_t>(i)];
     if (chunk.rows() != h || chunk.cols() != dim) {
-      throw core::InvalidArgument(std::string(what) + ": chunk " + std::to_string(i) + " has shape " +
-                                  std::to_string(chunk.rows()) + " x " + std::to_string(chunk.cols()) +
-                                  ", chunk 0 has " + std::to_string(h) + " x " + std::to_string(dim));
+      throw core::InvalidArgument(std::string(what) + ": chunk " + std::to_string(i) +
+                                  " has shape " + std::to_string(chunk.rows()) + " x " +
+                                  std::to_string(chunk.cols()) + ", chunk 0 has " +
+                                  std::to_string(h) + " x " + std::to_string(dim));
     }
     for (core::Index d = 0; d < dim; ++d) {
       for (core::Index t = 0; t < h; ++t) {
         const double v = chunk(t, d);
         if (!std::isfinite(v)) {
-          throw core::InvalidArgument(std::string(what) + ": chunk " + std::to_string(i) + ", step " +
-                                      std::to_string(t) + ", dimension " + std::to_string(d) +
-                                      " is not finite");
+          throw core::InvalidArgument(std::string(what) + ": chunk " + std::to_string(i) +
+                                      ", step " + std::to_string(t) + ", dimension " +
+                                      std::to_string(d) + " is not finite");
         }
         data[static_cast<std::size_t>(d)].values(t, i) = v;
       }
@@ -165,8 +167,8 @@ inline std::vector<DimensionData> split_dimensions(std::span<const core::ActionC
 
 /// The true error of one dimension at scale s: coefficients rounded half to even, divided back,
 /// and (for max-abs and states) transformed back to time steps.
-inline DimensionError true_error(const DimensionData& data, double s, bool time_domain,
-                                 bool state, double threshold) {
+inline DimensionError true_error(const DimensionData& data, double s, bool time_domain, bool state,
+                                 double threshold) {
   const core::Index h = data.coefficients.rows();
   const core::Index n = data.coefficients.cols();
   const auto& basis = dct_basis<double>(h);
@@ -199,7 +201,8 @@ inline DimensionError true_error(const DimensionData& data, double s, bool time_
 /// found by bracketing from s0 and bisecting in log s; the returned s always satisfies
 /// holds. std::nullopt when not even hi_bound does.
 template <typename Holds>
-std::optional<double> smallest_scale(double s0, double lo_bound, double hi_bound, double tol, Holds&& holds) {
+std::optional<double> smallest_scale(double s0, double lo_bound, double hi_bound, double tol,
+                                     Holds&& holds) {
   constexpr double kStep = 1.5;
   double s = std::clamp(s0, lo_bound, hi_bound);
   double lo = 0.0;
@@ -318,8 +321,8 @@ inline std::vector<DimensionError> quantization_errors(std::span<const core::Act
   std::vector<DimensionError> out;
   for (core::Index d = 0; d < dim; ++d) {
     const bool state = std::find(state_dims.begin(), state_dims.end(), d) != state_dims.end();
-    out.push_back(detail::true_error(data[static_cast<std::size_t>(d)], std::abs(scale_of(scales, d)), true,
-                                     state, state_threshold));
+    out.push_back(detail::true_error(data[static_cast<std::size_t>(d)],
+                                     std::abs(scale_of(scales, d)), true, state, state_threshold));
   }
   return out;
 }
@@ -353,7 +356,8 @@ inline core::Result<ScaleFit> tune_scales(std::span<const core::ActionChunk> chu
   if (budget_mode == !options.max_error.empty()) {
     throw core::InvalidArgument("tune_scales: give exactly one target: max_error or token_budget");
   }
-  if (!(options.min_scale > 0.0) || !(options.max_scale > options.min_scale) || !std::isfinite(options.max_scale)) {
+  if (!(options.min_scale > 0.0) || !(options.max_scale > options.min_scale) ||
+      !std::isfinite(options.max_scale)) {
     throw core::InvalidArgument("tune_scales: need 0 < min_scale < max_scale < infinity, got " +
                                 number(options.min_scale) + " and " + number(options.max_scale));
   }
@@ -361,16 +365,18 @@ inline core::Result<ScaleFit> tune_scales(std::span<const core::ActionChunk> chu
     throw core::InvalidArgument("tune_scales: max_coefficient must be positive, got " +
                                 number(options.max_coefficient));
   }
-  if (!(options.sharpness > 0.0) || !std::isfinite(options.sharpness) || !(options.tolerance > 0.0) ||
-      !std::isfinite(options.state_threshold)) {
-    throw core::InvalidArgument("tune_scales: sharpness and tolerance must be positive, state_threshold finite");
+  if (!(options.sharpness > 0.0) || !std::isfinite(options.sharpness) ||
+      !(options.tolerance > 0.0) || !std::isfinite(options.state_threshold)) {
+    throw core::InvalidArgument(
+        "tune_scales: sharpness and tolerance must be positive, state_threshold finite");
   }
   if (budget_mode && !count_tokens) {
     throw core::InvalidArgument("tune_scales: a token budget needs a token counter (the true BPE)");
   }
   if (chunks.size() < std::max<std::size_t>(options.min_chunks, 1)) {
     return core::fail(core::Errc::invalid_argument,
-                      std::to_string(chunks.size()) + " chunks are too few to tune scales (at least " +
+                      std::to_string(chunks.size()) +
+                          " chunks are too few to tune scales (at least " +
                           std::to_string(std::max<std::size_t>(options.min_chunks, 1)) + ")");
   }
   const auto data = detail::split_dimensions(chunks, "tune_scales");
@@ -380,16 +386,17 @@ inline core::Result<ScaleFit> tune_scales(std::span<const core::ActionChunk> chu
   std::vector<bool> is_state(udim, false);
   for (const core::Index d : options.state_dims) {
     if (d < 0 || d >= dim) {
-      throw core::InvalidArgument("tune_scales: state dimension " + std::to_string(d) + " is out of range (D = " +
-                                  std::to_string(dim) + ")");
+      throw core::InvalidArgument("tune_scales: state dimension " + std::to_string(d) +
+                                  " is out of range (D = " + std::to_string(dim) + ")");
     }
     is_state[static_cast<std::size_t>(d)] = true;
   }
   std::vector<double> targets(udim, 0.0);
   if (!budget_mode) {
     if (options.max_error.size() != 1 && options.max_error.size() != udim) {
-      throw core::InvalidArgument("tune_scales: max_error has " + std::to_string(options.max_error.size()) +
-                                  " values; expected 1 or one per dimension (" + std::to_string(dim) + ")");
+      throw core::InvalidArgument(
+          "tune_scales: max_error has " + std::to_string(options.max_error.size()) +
+          " values; expected 1 or one per dimension (" + std::to_string(dim) + ")");
     }
     for (std::size_t d = 0; d < udim; ++d) {
       const double e = options.max_error.size() == 1 ? options.max_error[0] : options.max_error[d];
@@ -402,11 +409,13 @@ inline core::Result<ScaleFit> tune_scales(std::span<const core::ActionChunk> chu
   } else {
     const double budget = *options.token_budget;
     if (!(budget > 0.0) || !std::isfinite(budget)) {
-      throw core::InvalidArgument("tune_scales: token_budget must be positive and finite, got " + number(budget));
+      throw core::InvalidArgument("tune_scales: token_budget must be positive and finite, got " +
+                                  number(budget));
     }
     if (budget < static_cast<double>(dim)) {
       return core::fail(core::Errc::unreachable,
-                        "a budget of " + number(budget) + " tokens per chunk is under one token per dimension (D = " +
+                        "a budget of " + number(budget) +
+                            " tokens per chunk is under one token per dimension (D = " +
                             std::to_string(dim) + ")");
     }
   }
@@ -440,9 +449,9 @@ inline core::Result<ScaleFit> tune_scales(std::span<const core::ActionChunk> chu
     if (largest > 0.0) hi_of[d] = std::min(options.max_scale, options.max_coefficient / largest);
     if (hi_of[d] <= lo) {
       return core::fail(core::Errc::unreachable,
-                        "dimension " + std::to_string(d) + ": the coefficient cap " + number(options.max_coefficient) +
-                            " allows no scale above min_scale " + number(lo) + " (largest |coefficient| " +
-                            number(largest) + ")");
+                        "dimension " + std::to_string(d) + ": the coefficient cap " +
+                            number(options.max_coefficient) + " allows no scale above min_scale " +
+                            number(lo) + " (largest |coefficient| " + number(largest) + ")");
     }
   }
   const double kappa = options.sharpness;
@@ -452,16 +461,19 @@ inline core::Result<ScaleFit> tune_scales(std::span<const core::ActionChunk> chu
   for (std::size_t d = 0; d < udim; ++d) {
     if (!is_state[d]) continue;
     auto holds = [&](double s) {
-      return detail::true_error(data[d], s, true, true, options.state_threshold).state_mismatches == 0;
+      return detail::true_error(data[d], s, true, true, options.state_threshold).state_mismatches ==
+             0;
     };
     const double hi = hi_of[d];
     const auto s = detail::smallest_scale(1.0, lo, hi, options.tolerance, holds);
     if (!s) {
       const auto at_max = detail::true_error(data[d], hi, true, true, options.state_threshold);
-      return core::fail(core::Errc::unreachable,
-                        "state dimension " + std::to_string(d) + ": even the largest scale " + number(hi) +
-                            " flips the state at " + std::to_string(at_max.state_mismatches) +
-                            " steps (values at or next to the threshold " + number(options.state_threshold) + ")");
+      return core::fail(core::Errc::unreachable, "state dimension " + std::to_string(d) +
+                                                     ": even the largest scale " + number(hi) +
+                                                     " flips the state at " +
+                                                     std::to_string(at_max.state_mismatches) +
+                                                     " steps (values at or next to the threshold " +
+                                                     number(options.state_threshold) + ")");
     }
     fit.scales[d] = *s;
   }
@@ -488,10 +500,9 @@ inline core::Result<ScaleFit> tune_scales(std::span<const core::ActionChunk> chu
         }
         u[d] = std::log(std::clamp(1.0 / (std::sqrt(12.0) * rmse_target), lo, hi_of[d]));
         log_target[d] = 2.0 * std::log(rmse_target);
-        problem.AddResidualBlock(
-            new ceres::AutoDiffCostFunction<detail::ErrorResidual, 1, 1>(
-                new detail::ErrorResidual{&bins[d], kappa, log_target[d]}),
-            nullptr, &u[d]);
+        problem.AddResidualBlock(new ceres::AutoDiffCostFunction<detail::ErrorResidual, 1, 1>(
+                                     new detail::ErrorResidual{&bins[d], kappa, log_target[d]}),
+                                 nullptr, &u[d]);
         problem.SetParameterLowerBound(&u[d], 0, std::log(lo));
         problem.SetParameterUpperBound(&u[d], 0, std::log(hi_of[d]));
         any = true;
@@ -513,11 +524,12 @@ inline core::Result<ScaleFit> tune_scales(std::span<const core::ActionChunk> chu
       const double hi = hi_of[d];
       const auto s = detail::smallest_scale(start[d], lo, hi, options.tolerance, holds);
       if (!s) {
-        return core::fail(core::Errc::unreachable,
-                          "dimension " + std::to_string(d) + ": a max " +
-                              (time_domain ? "absolute error" : "RMSE") + " of " + number(targets[d]) +
-                              " is below the rounding floor; the largest scale " + number(hi) + " still leaves " +
-                              number(error_of(hi)) + " (about 1/(sqrt(12) scale) for RMSE)");
+        return core::fail(
+            core::Errc::unreachable,
+            "dimension " + std::to_string(d) + ": a max " +
+                (time_domain ? "absolute error" : "RMSE") + " of " + number(targets[d]) +
+                " is below the rounding floor; the largest scale " + number(hi) + " still leaves " +
+                number(error_of(hi)) + " (about 1/(sqrt(12) scale) for RMSE)");
       }
       fit.scales[d] = *s;
     }
@@ -570,8 +582,9 @@ inline core::Result<ScaleFit> tune_scales(std::span<const core::ActionChunk> chu
     const double coarsest = tokens(best);
     if (coarsest > budget) {
       return core::fail(core::Errc::unreachable,
-                        "a budget of " + number(budget) + " tokens per chunk is below the " + number(coarsest) +
-                            " that the smallest scale " + number(lo) + " (with the state dimensions held) needs");
+                        "a budget of " + number(budget) + " tokens per chunk is below the " +
+                            number(coarsest) + " that the smallest scale " + number(lo) +
+                            " (with the state dimensions held) needs");
     }
     double feasible = kLogLambdaHigh;
     double infeasible = kLogLambdaLow;
@@ -613,7 +626,8 @@ inline core::Result<ScaleFit> tune_scales(std::span<const core::ActionChunk> chu
     auto& out = fit.dims[d];
     out.scale = fit.scales[d];
     out.error = detail::true_error(data[d], out.scale, true, is_state[d], options.state_threshold);
-    out.model_rmse = bins[d].empty() ? 0.0 : std::sqrt(detail::model_mse(bins[d], std::log(out.scale), kappa));
+    out.model_rmse =
+        bins[d].empty() ? 0.0 : std::sqrt(detail::model_mse(bins[d], std::log(out.scale), kappa));
     if (!bins[d].empty()) fit.model_bits += detail::model_bits(bins[d], std::log(out.scale), kappa);
   }
   if (!budget_mode && count_tokens) {
@@ -644,7 +658,8 @@ inline TokenizerMeasurement measure_tokenizer(const FastTokenizer& tokenizer,
   const core::ChunkShape shape{chunks.front().rows(), chunks.front().cols()};
   for (std::size_t i = 0; i < chunks.size(); ++i) {
     if (chunks[i].rows() != shape.horizon || chunks[i].cols() != shape.dim) {
-      throw core::InvalidArgument("measure_tokenizer: chunk " + std::to_string(i) + " has another shape than chunk 0");
+      throw core::InvalidArgument("measure_tokenizer: chunk " + std::to_string(i) +
+                                  " has another shape than chunk 0");
     }
   }
   const auto ids = tokenizer.encode_batch(chunks, threads);
@@ -654,7 +669,8 @@ inline TokenizerMeasurement measure_tokenizer(const FastTokenizer& tokenizer,
   double tokens = 0.0;
   for (std::size_t i = 0; i < ids.size(); ++i) {
     if (!ids[i]) {
-      if (out.failures++ == 0) out.first_failure = "chunk " + std::to_string(i) + ": " + ids[i].error().message;
+      if (out.failures++ == 0)
+        out.first_failure = "chunk " + std::to_string(i) + ": " + ids[i].error().message;
       continue;
     }
     tokens += static_cast<double>(ids[i]->size());
@@ -668,7 +684,8 @@ inline TokenizerMeasurement measure_tokenizer(const FastTokenizer& tokenizer,
   double steps = 0.0;
   for (std::size_t j = 0; j < decoded.size(); ++j) {
     if (!decoded[j]) {
-      if (out.failures++ == 0) out.first_failure = "chunk " + std::to_string(which[j]) + ": " + decoded[j].error().message;
+      if (out.failures++ == 0)
+        out.first_failure = "chunk " + std::to_string(which[j]) + ": " + decoded[j].error().message;
       continue;
     }
     const auto& original = chunks[which[j]];
@@ -680,12 +697,14 @@ inline TokenizerMeasurement measure_tokenizer(const FastTokenizer& tokenizer,
         const double err = original(t, d) - back(t, d);
         sum_sq[static_cast<std::size_t>(d)] += err * err;
         e.max_abs = std::max(e.max_abs, std::abs(err));
-        if (state && ((original(t, d) > state_threshold) != (back(t, d) > state_threshold))) ++e.state_mismatches;
+        if (state && ((original(t, d) > state_threshold) != (back(t, d) > state_threshold)))
+          ++e.state_mismatches;
       }
     }
     steps += static_cast<double>(shape.horizon);
   }
-  for (std::size_t d = 0; d < udim; ++d) out.dims[d].rmse = steps > 0.0 ? std::sqrt(sum_sq[d] / steps) : 0.0;
+  for (std::size_t d = 0; d < udim; ++d)
+    out.dims[d].rmse = steps > 0.0 ? std::sqrt(sum_sq[d] / steps) : 0.0;
   out.mean_tokens = encoded.empty() ? 0.0 : tokens / static_cast<double>(encoded.size());
   return out;
 }
@@ -695,7 +714,8 @@ namespace detail {
 /// Mean number of GPT-2 pre-tokenizer pieces per chunk of the chr() strings FAST would build
 /// at `scales` (min_token the smallest rounded coefficient): a lower bound on, and a cheap
 /// proxy for, the BPE's tokens per chunk.
-inline double pre_token_pieces(const std::vector<DimensionData>& data, const std::vector<double>& scales) {
+inline double pre_token_pieces(const std::vector<DimensionData>& data,
+                               const std::vector<double>& scales) {
   const core::Index h = data.front().coefficients.rows();
   const core::Index n = data.front().coefficients.cols();
   const auto dim = static_cast<core::Index>(data.size());
@@ -711,7 +731,8 @@ inline double pre_token_pieces(const std::vector<DimensionData>& data, const std
   std::vector<char32_t> codes(static_cast<std::size_t>(h * dim));
   double pieces = 0.0;
   for (core::Index i = 0; i < n; ++i) {
-    for (core::Index j = 0; j < h * dim; ++j) codes[static_cast<std::size_t>(j)] = static_cast<char32_t>(q(j, i) - low);
+    for (core::Index j = 0; j < h * dim; ++j)
+      codes[static_cast<std::size_t>(j)] = static_cast<char32_t>(q(j, i) - low);
     split_gpt2(codes, true, [&](std::size_t, std::size_t) { pieces += 1.0; });
   }
   return pieces / static_cast<double>(n);
@@ -721,9 +742,9 @@ inline double pre_token_pieces(const std::vector<DimensionData>& data, const std
 
 /// A FastTokenizer fitted with tuned scales, and what it achieves on the fitting chunks.
 struct TunedTokenizer {
-  FastTokenizer tokenizer;           ///< Fitted with FastFitOptions whose scale is fit.scales.
-  ScaleFit fit;                      ///< The tuning (fit.mean_tokens from `measured`).
-  TokenizerMeasurement measured;     ///< The true pipeline on the fitting chunks.
+  FastTokenizer tokenizer;        ///< Fitted with FastFitOptions whose scale is fit.scales.
+  ScaleFit fit;                   ///< The tuning (fit.mean_tokens from `measured`).
+  TokenizerMeasurement measured;  ///< The true pipeline on the fitting chunks.
 };
 
 /// tune_scales with the true BPE: every token count fits a FastTokenizer with `fast` (its
@@ -734,13 +755,16 @@ struct TunedTokenizer {
 /// so that on return every target holds on `chunks` with the true pipeline, or the Result fails
 /// with Errc::unreachable. Errors as tune_scales.
 inline core::Result<TunedTokenizer> tune_fast_tokenizer(std::span<const core::ActionChunk> chunks,
-                                                        ScaleFitOptions options, FastFitOptions fast = {}) {
+                                                        ScaleFitOptions options,
+                                                        FastFitOptions fast = {}) {
   const auto started = std::chrono::steady_clock::now();
-  options.max_coefficient = std::min(options.max_coefficient, static_cast<double>(fast.vocab_size) / 2.0 - 1.0);
+  options.max_coefficient =
+      std::min(options.max_coefficient, static_cast<double>(fast.vocab_size) / 2.0 - 1.0);
   std::optional<FastTokenizer> last;
   std::vector<double> last_scales;
   auto fit_with = [&](std::span<const double> scales) -> const FastTokenizer& {
-    if (!last || !std::equal(scales.begin(), scales.end(), last_scales.begin(), last_scales.end())) {
+    if (!last ||
+        !std::equal(scales.begin(), scales.end(), last_scales.begin(), last_scales.end())) {
       fast.scale.assign(scales.begin(), scales.end());
       last.emplace(FastTokenizer::fit(chunks, fast));
       last_scales = fast.scale;
@@ -752,7 +776,9 @@ inline core::Result<TunedTokenizer> tune_fast_tokenizer(std::span<const core::Ac
     const auto ids = tokenizer.encode_batch(chunks, fast.threads);
     double total = 0.0;
     for (std::size_t i = 0; i < ids.size(); ++i) {
-      if (!ids[i]) throw core::InvalidArgument("tune_fast_tokenizer: chunk " + std::to_string(i) + ": " + ids[i].error().message);
+      if (!ids[i])
+        throw core::InvalidArgument("tune_fast_tokenizer: chunk " + std::to_string(i) + ": " +
+                                    ids[i].error().message);
       total += static_cast<double>(ids[i]->size());
     }
     return total / static_cast<double>(ids.size());
@@ -777,17 +803,19 @@ inline core::Result<TunedTokenizer> tune_fast_tokenizer(std::span<const core::Ac
     std::vector<double> cap(udim);
     for (std::size_t d = 0; d < udim; ++d) {
       const double largest = data[d].coefficients.cwiseAbs().maxCoeff();
-      cap[d] = largest > 0.0 ? std::min(options.max_scale, options.max_coefficient / largest) : options.max_scale;
+      cap[d] = largest > 0.0 ? std::min(options.max_scale, options.max_coefficient / largest)
+                             : options.max_scale;
     }
     auto keeps_targets = [&](const std::vector<double>& scales) {
       for (std::size_t d = 0; d < udim; ++d) {
         if (scales[d] == base[d]) continue;
         if (scales[d] > cap[d]) return false;
         const bool state = fit.dims[d].state;
-        const auto e = detail::true_error(data[d], scales[d], state || options.metric == ErrorMetric::max_abs, state,
-                                          threshold);
-        if (state ? e.state_mismatches > 0
-                  : (options.metric == ErrorMetric::rmse ? e.rmse : e.max_abs) > fit.dims[d].target) {
+        const auto e = detail::true_error(
+            data[d], scales[d], state || options.metric == ErrorMetric::max_abs, state, threshold);
+        if (state
+                ? e.state_mismatches > 0
+                : (options.metric == ErrorMetric::rmse ? e.rmse : e.max_abs) > fit.dims[d].target) {
           return false;
         }
       }
@@ -797,7 +825,8 @@ inline core::Result<TunedTokenizer> tune_fast_tokenizer(std::span<const core::Ac
     for (int k = 1; k <= 24; ++k) {
       auto scales = base;
       for (std::size_t d = 0; d < udim; ++d) {
-        if (!fit.dims[d].state && fit.dims[d].target > 0.0) scales[d] *= 1.0 + options.refinement_step * k;
+        if (!fit.dims[d].state && fit.dims[d].target > 0.0)
+          scales[d] *= 1.0 + options.refinement_step * k;
       }
       candidates.push_back(std::move(scales));
     }
@@ -824,14 +853,16 @@ inline core::Result<TunedTokenizer> tune_fast_tokenizer(std::span<const core::Ac
     }
     std::vector<std::pair<double, std::size_t>> ranked;
     for (std::size_t c = 0; c < candidates.size(); ++c) {
-      if (keeps_targets(candidates[c])) ranked.emplace_back(detail::pre_token_pieces(data, candidates[c]), c);
+      if (keeps_targets(candidates[c]))
+        ranked.emplace_back(detail::pre_token_pieces(data, candidates[c]), c);
     }
     std::stable_sort(ranked.begin(), ranked.end(),
                      [](const auto& a, const auto& b) { return a.first < b.first; });
     double best_tokens = counter(base);
     ++fit.token_evaluations;
     std::vector<double> best = base;
-    const auto tries = std::min<std::size_t>(ranked.size(), static_cast<std::size_t>(options.token_refinements - 1));
+    const auto tries = std::min<std::size_t>(
+        ranked.size(), static_cast<std::size_t>(options.token_refinements - 1));
     for (std::size_t r = 0; r < tries; ++r) {
       const auto& scales = candidates[ranked[r].second];
       ++fit.token_evaluations;
@@ -846,17 +877,21 @@ inline core::Result<TunedTokenizer> tune_fast_tokenizer(std::span<const core::Ac
   constexpr int kNudges = 8;
   for (int attempt = 0;; ++attempt) {
     const auto& tokenizer = fit_with(fit.scales);
-    auto measured = measure_tokenizer(tokenizer, chunks, options.state_dims, threshold, fast.threads);
+    auto measured =
+        measure_tokenizer(tokenizer, chunks, options.state_dims, threshold, fast.threads);
     if (measured.failures > 0) {
-      return core::fail(core::Errc::unreachable, "the tuned tokenizer does not round-trip its own fitting data: " +
-                                                     measured.first_failure);
+      return core::fail(core::Errc::unreachable,
+                        "the tuned tokenizer does not round-trip its own fitting data: " +
+                            measured.first_failure);
     }
     bool missed = false;
     for (std::size_t d = 0; d < fit.dims.size(); ++d) {
       const auto& e = measured.dims[d];
-      const bool bad = fit.dims[d].state ? e.state_mismatches > 0
-                       : options.token_budget ? false
-                       : (options.metric == ErrorMetric::rmse ? e.rmse : e.max_abs) > fit.dims[d].target;
+      const bool bad =
+          fit.dims[d].state ? e.state_mismatches > 0
+          : options.token_budget
+              ? false
+              : (options.metric == ErrorMetric::rmse ? e.rmse : e.max_abs) > fit.dims[d].target;
       if (bad) {
         missed = true;
         fit.scales[d] *= 1.0 + std::max(options.tolerance, 1e-3);
@@ -864,7 +899,8 @@ inline core::Result<TunedTokenizer> tune_fast_tokenizer(std::span<const core::Ac
     }
     if (!missed || attempt == kNudges) {
       if (missed) {
-        return core::fail(core::Errc::unreachable, "the tuned scales miss a target through the true pipeline");
+        return core::fail(core::Errc::unreachable,
+                          "the tuned scales miss a target through the true pipeline");
       }
       for (std::size_t d = 0; d < fit.dims.size(); ++d) {
         fit.dims[d].scale = fit.scales[d];
@@ -872,7 +908,8 @@ inline core::Result<TunedTokenizer> tune_fast_tokenizer(std::span<const core::Ac
       }
       fit.mean_tokens = measured.mean_tokens;
       ++fit.token_evaluations;
-      fit.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count();
+      fit.seconds =
+          std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count();
       FastTokenizer out = *last;
       return TunedTokenizer{std::move(out), std::move(fit), std::move(measured)};
     }

@@ -24,8 +24,8 @@ namespace lrft::reward {
 ///    This success is the format check: FCR = 1 iff it succeeds.
 ///  - `d.vocab_size()` is the number of action-token ids: valid ids are [0, vocab_size).
 template <class T>
-concept ChunkDecoder = requires(const T& d, core::TokenSpan ids, core::ChunkShape s, core::ActionChunk& out,
-                                typename T::Scratch& scratch) {
+concept ChunkDecoder = requires(const T& d, core::TokenSpan ids, core::ChunkShape s,
+                                core::ActionChunk& out, typename T::Scratch& scratch) {
   typename T::Scratch;
   requires std::default_initializable<typename T::Scratch>;
   { d.decode_into(ids, s, out, scratch) } -> std::same_as<core::Result<void>>;
@@ -39,12 +39,12 @@ concept ChunkDecoder = requires(const T& d, core::TokenSpan ids, core::ChunkShap
 /// FastTokenizer models it; the process reward needs it for `strict_utf8 = false` and for
 /// `decode = pad_or_truncate`.
 template <class T>
-concept RequestChunkDecoder =
-    ChunkDecoder<T> && requires(const T& d, core::TokenSpan ids, core::ChunkShape s, core::ActionChunk& out,
-                                typename T::Scratch& scratch, const core::ChunkDecodeRequest& request,
-                                std::int64_t* count) {
-      { d.decode_chunk(ids, s, out, scratch, request, count) } -> std::same_as<core::Result<void>>;
-    };
+concept RequestChunkDecoder = ChunkDecoder<T> &&
+    requires(const T& d, core::TokenSpan ids, core::ChunkShape s, core::ActionChunk& out,
+             typename T::Scratch& scratch, const core::ChunkDecodeRequest& request,
+             std::int64_t* count) {
+  { d.decode_chunk(ids, s, out, scratch, request, count) } -> std::same_as<core::Result<void>>;
+};
 
 /// How the process reward calls a decoder. The primary template calls decode_chunk where the
 /// decoder models RequestChunkDecoder and decode_into otherwise; an outside type whose decode
@@ -56,9 +56,11 @@ struct ChunkDecoderTraits {
 
   /// Decodes `ids` into `out` (the ChunkDecoder contract) per `request`; `coefficients`, when
   /// given, receives the count of coefficients found before any repair (-1: unknown).
-  static core::Result<void> decode(const Decoder& decoder, core::TokenSpan ids, core::ChunkShape shape,
-                                   core::ActionChunk& out, typename Decoder::Scratch& scratch,
-                                   const core::ChunkDecodeRequest& request, std::int64_t* coefficients) {
+  static core::Result<void> decode(const Decoder& decoder, core::TokenSpan ids,
+                                   core::ChunkShape shape, core::ActionChunk& out,
+                                   typename Decoder::Scratch& scratch,
+                                   const core::ChunkDecodeRequest& request,
+                                   std::int64_t* coefficients) {
     if constexpr (takes_requests) {
       return decoder.decode_chunk(ids, shape, out, scratch, request, coefficients);
     } else {

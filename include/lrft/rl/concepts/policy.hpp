@@ -15,8 +15,9 @@ namespace lrft::rl {
 
 /// One sampled completion: token ids and the log-probability of each under the sampling policy.
 struct Completion {
-  core::TokenIds ids;        ///< The sampled ids, eos included if the policy emits one.
-  std::vector<double> logp;  ///< logp[t] = log pi(ids[t] | prompt, ids[< t]) at the sampling temperature.
+  core::TokenIds ids;  ///< The sampled ids, eos included if the policy emits one.
+  std::vector<double>
+      logp;  ///< logp[t] = log pi(ids[t] | prompt, ids[< t]) at the sampling temperature.
 };
 
 /// A trainable token policy (an autoregressive model, a table, libtorch behind an adapter).
@@ -38,9 +39,9 @@ struct Completion {
 ///  - `p.snapshot()` (const): an independent frozen copy (the reference policy): later steps of
 ///    `p` do not change it.
 template <class P>
-concept Policy = requires(P& p, const P& cp, const typename P::Prompt& prompt, core::Rng& rng, double temperature,
-                          core::TokenSpan ids, std::span<double> logp, std::span<const double> J_loss_logp,
-                          Completion& completion) {
+concept Policy = requires(P& p, const P& cp, const typename P::Prompt& prompt, core::Rng& rng,
+                          double temperature, core::TokenSpan ids, std::span<double> logp,
+                          std::span<const double> J_loss_logp, Completion& completion) {
   typename P::Prompt;
   { cp.sample(prompt, temperature, rng, completion) } -> std::same_as<void>;
   { cp.log_probs(prompt, ids, temperature, logp) } -> std::same_as<void>;
@@ -72,12 +73,12 @@ concept Policy = requires(P& p, const P& cp, const typename P::Prompt& prompt, c
 ///    policy.
 /// Both throw core::InvalidArgument when the sizes disagree.
 template <class P>
-concept BatchPolicy =
-    Policy<P> && requires(const P& cp, std::span<const typename P::Prompt> prompts, std::size_t group,
-                          double temperature, std::span<core::Rng> rngs, std::span<Completion> completions,
-                          std::span<const core::TokenIds> ids, std::span<const std::span<double>> logp) {
-      { cp.sample_batch(prompts, group, temperature, rngs, completions) } -> std::same_as<void>;
-      { cp.log_probs_batch(prompts, group, ids, temperature, logp) } -> std::same_as<void>;
-    };
+concept BatchPolicy = Policy<P> &&
+    requires(const P& cp, std::span<const typename P::Prompt> prompts, std::size_t group,
+             double temperature, std::span<core::Rng> rngs, std::span<Completion> completions,
+             std::span<const core::TokenIds> ids, std::span<const std::span<double>> logp) {
+  { cp.sample_batch(prompts, group, temperature, rngs, completions) } -> std::same_as<void>;
+  { cp.log_probs_batch(prompts, group, ids, temperature, logp) } -> std::same_as<void>;
+};
 
 }  // namespace lrft::rl

@@ -23,7 +23,8 @@ namespace lrft::rl {
 ///    completions.size(); on exit out[i] scores completions[i]. It must not depend on the order
 ///    or number of completions scored together (no hidden state between calls).
 template <class R>
-concept Reward = requires(const R& r, const typename R::Target& target, std::span<const core::TokenIds> completions,
+concept Reward = requires(const R& r, const typename R::Target& target,
+                          std::span<const core::TokenIds> completions,
                           std::span<typename R::Breakdown> out, const typename R::Breakdown& b) {
   typename R::Target;
   typename R::Breakdown;

@@ -25,7 +25,6 @@
 
 namespace lrft::rl::detail {
 
-
 enum class KlKind { none, k1, k2, k3, low_var_kl, abs };
 
 inline constexpr core::Index kLossTile = 128;
@@ -39,7 +38,8 @@ using Segment = Eigen::Map<Eigen::Array<Scalar, Eigen::Dynamic, 1>>;
 
 /// The KL estimator k and its derivative dk / dlogp on one tile; diff = ref - logp.
 template <KlKind Kind, typename Scalar>
-void kl_tile(const LossTileArray<Scalar>& diff, LossTileArray<Scalar>& k, LossTileArray<Scalar>& dk) {
+void kl_tile(const LossTileArray<Scalar>& diff, LossTileArray<Scalar>& k,
+             LossTileArray<Scalar>& dk) {
   if constexpr (Kind == KlKind::k1) {
     k = -diff;
     dk.setOnes(diff.size());
@@ -111,13 +111,13 @@ EIGEN_STRONG_INLINE Packet token_exp(const Packet& x) {
 /// The per-row constants of the token kernel, as packets.
 template <typename Packet>
 struct TokenRowConsts {
-  Packet sgn_bound;    ///< s * (1 + clip_high) for A > 0, s * (1 - clip_low) for A < 0; s = sign(A).
-  Packet sgn;          ///< s = +1 or -1 (+1 for A = 0).
+  Packet sgn_bound;  ///< s * (1 + clip_high) for A > 0, s * (1 - clip_low) for A < 0; s = sign(A).
+  Packet sgn;        ///< s = +1 or -1 (+1 for A = 0).
   Packet neg_abs_adv;  ///< -|A|.
   Packet w;            ///< The token weight of the row in the aggregation.
   Packet w_beta;       ///< w * kl_coef.
-  Packet cap;          ///< The dual clip's bound of the surrogate, -A * c for A < 0; +inf otherwise.
-  Packet clamp;        ///< log_ratio_clamp L; +inf when unset.
+  Packet cap;    ///< The dual clip's bound of the surrogate, -A * c for A < 0; +inf otherwise.
+  Packet clamp;  ///< log_ratio_clamp L; +inf when unset.
 };
 
 /// What the token kernel computes of the surrogate: nothing (A = 0), the clipped surrogate, or
@@ -140,8 +140,8 @@ struct TokenSums {
 /// Whether the KL estimator's value is non-finite whenever ref - logp is (k1, k2, k3, abs: NaN
 /// or infinite in, NaN or infinite out), so that the sum of k also checks ref and logp.
 template <KlKind Kind>
-inline constexpr bool kKlCarriesCheck = Kind == KlKind::k1 || Kind == KlKind::k2 || Kind == KlKind::k3 ||
-                                        Kind == KlKind::abs;
+inline constexpr bool kKlCarriesCheck =
+    Kind == KlKind::k1 || Kind == KlKind::k2 || Kind == KlKind::k3 || Kind == KlKind::abs;
 
 /// One packet of tokens of the fused token-ratio kernel: everything in registers (no
 /// division: packet_exp), the gradient returned in `grad`, the sums accumulated. kPolicy: the
@@ -157,8 +157,9 @@ inline constexpr bool kKlCarriesCheck = Kind == KlKind::k1 || Kind == KlKind::k2
 /// (the unclipped term is the minimum) exactly where s ratio <= s b; it is then -A ratio, which
 /// is the surrogate's value itself. So one branch-free kernel serves both signs.
 template <KlKind Kind, Surrogate kPolicy, bool kAllOn, typename Scalar, typename Packet>
-EIGEN_STRONG_INLINE void token_packet(const Packet& lp, const Packet& old, const Packet& ref, const Packet& on,
-                                      const TokenRowConsts<Packet>& c, TokenSums<Packet>& s, Packet& grad) {
+EIGEN_STRONG_INLINE void token_packet(const Packet& lp, const Packet& old, const Packet& ref,
+                                      const Packet& on, const TokenRowConsts<Packet>& c,
+                                      TokenSums<Packet>& s, Packet& grad) {
   namespace ei = Eigen::internal;
   const Packet zero = ei::pzero(lp);
   const Packet one = ei::pset1<Packet>(Scalar(1));
@@ -191,8 +192,9 @@ EIGEN_STRONG_INLINE void token_packet(const Packet& lp, const Packet& old, const
     const Packet pg = ei::pmin(unbounded, c.cap);
     // d pg / d log-ratio = pg (= -A ratio) where the unclipped term is the minimum, the
     // log-ratio is inside the clamp and the surrogate is below the dual clip's cap; else 0.
-    const Packet flow = ei::pand(ei::pand(ei::pcmp_le(signed_ratio, c.sgn_bound), ei::pcmp_le(unbounded, c.cap)),
-                                 ei::pcmp_le(ei::pabs(log_ratio), c.clamp));
+    const Packet flow =
+        ei::pand(ei::pand(ei::pcmp_le(signed_ratio, c.sgn_bound), ei::pcmp_le(unbounded, c.cap)),
+                 ei::pcmp_le(ei::pabs(log_ratio), c.clamp));
     s.pg = ei::padd(s.pg, keep(pg));
     // flow is all bits set or all clear per lane: the ands are selects by it.
     s.clipped = ei::padd(s.clipped, keep(ei::pandnot(one, flow)));
@@ -214,7 +216,8 @@ EIGEN_STRONG_INLINE void token_packet(const Packet& lp, const Packet& old, const
       dk = ei::psub(one, e);
     } else if constexpr (Kind == KlKind::low_var_kl) {
       s.check = ei::padd(s.check, keep(diff));
-      const Packet cl = ei::pmin(ei::pmax(diff, ei::pset1<Packet>(Scalar(-20))), ei::pset1<Packet>(Scalar(20)));
+      const Packet cl =
+          ei::pmin(ei::pmax(diff, ei::pset1<Packet>(Scalar(-20))), ei::pset1<Packet>(Scalar(20)));
       const Packet e = token_exp<Scalar>(cl);
       const Packet raw = ei::psub(ei::psub(e, cl), one);
       k = ei::pmin(ei::pmax(raw, ei::pset1<Packet>(Scalar(-10))), ei::pset1<Packet>(Scalar(10)));
@@ -240,8 +243,9 @@ EIGEN_STRONG_INLINE void token_packet(const Packet& lp, const Packet& old, const
 /// every sum and gradient is exactly what the general kernel computes (adding +0 changes no
 /// sum, as the sums start at +0 and so are never -0).
 template <KlKind Kind, Surrogate kPolicy, typename Scalar, typename Packet>
-EIGEN_STRONG_INLINE void token_row(const GrpoBatch<Scalar>& b, core::Index i, const TokenRowConsts<Packet>& c,
-                                   Scalar* grad, TokenSums<Packet>& sums, core::Index count, bool prefix) {
+EIGEN_STRONG_INLINE void token_row(const GrpoBatch<Scalar>& b, core::Index i,
+                                   const TokenRowConsts<Packet>& c, Scalar* grad,
+                                   TokenSums<Packet>& sums, core::Index count, bool prefix) {
   namespace ei = Eigen::internal;
   constexpr core::Index kLanes = ei::unpacket_traits<Packet>::size;
   const core::Index t_count = b.logp.cols();
@@ -267,8 +271,8 @@ EIGEN_STRONG_INLINE void token_row(const GrpoBatch<Scalar>& b, core::Index i, co
     }
     for (; t + kLanes <= count; t += kLanes) {
       if constexpr (Kind != KlKind::none) ref = ei::ploadu<Packet>(ref_row + t);
-      token_packet<Kind, kPolicy, true, Scalar>(ei::ploadu<Packet>(lp_row + t), ei::ploadu<Packet>(old_row + t), ref,
-                                                one, c, s, g);
+      token_packet<Kind, kPolicy, true, Scalar>(ei::ploadu<Packet>(lp_row + t),
+                                                ei::ploadu<Packet>(old_row + t), ref, one, c, s, g);
       if (grad != nullptr) ei::pstoreu(grad + t, g);
     }
     general_end = count;
@@ -276,12 +280,13 @@ EIGEN_STRONG_INLINE void token_row(const GrpoBatch<Scalar>& b, core::Index i, co
   for (; t < general_end; t += kLanes) {
     if (t + kLanes <= t_count) {
       if constexpr (Kind != KlKind::none) ref = ei::ploadu<Packet>(ref_row + t);
-      token_packet<Kind, kPolicy, false, Scalar>(ei::ploadu<Packet>(lp_row + t), ei::ploadu<Packet>(old_row + t), ref,
-                                                 ei::pcmp_eq(ei::ploadu<Packet>(m_row + t), one), c, s, g);
+      token_packet<Kind, kPolicy, false, Scalar>(
+          ei::ploadu<Packet>(lp_row + t), ei::ploadu<Packet>(old_row + t), ref,
+          ei::pcmp_eq(ei::ploadu<Packet>(m_row + t), one), c, s, g);
       if (grad != nullptr) ei::pstoreu(grad + t, g);
     } else {  // the tail, padded with masked-out lanes
-      alignas(64) Scalar lp_tail[kLanes] = {}, old_tail[kLanes] = {}, ref_tail[kLanes] = {}, m_tail[kLanes] = {},
-                         g_tail[kLanes] = {};
+      alignas(64) Scalar lp_tail[kLanes] = {}, old_tail[kLanes] = {}, ref_tail[kLanes] = {},
+                         m_tail[kLanes] = {}, g_tail[kLanes] = {};
       const core::Index n = t_count - t;
       for (core::Index k = 0; k < n; ++k) {
         lp_tail[k] = lp_row[t + k];
@@ -289,9 +294,9 @@ EIGEN_STRONG_INLINE void token_row(const GrpoBatch<Scalar>& b, core::Index i, co
         if constexpr (Kind != KlKind::none) ref_tail[k] = ref_row[t + k];
         m_tail[k] = m_row[t + k];
       }
-      token_packet<Kind, kPolicy, false, Scalar>(ei::pload<Packet>(lp_tail), ei::pload<Packet>(old_tail),
-                                                 ei::pload<Packet>(ref_tail),
-                                                 ei::pcmp_eq(ei::pload<Packet>(m_tail), one), c, s, g);
+      token_packet<Kind, kPolicy, false, Scalar>(
+          ei::pload<Packet>(lp_tail), ei::pload<Packet>(old_tail), ei::pload<Packet>(ref_tail),
+          ei::pcmp_eq(ei::pload<Packet>(m_tail), one), c, s, g);
       ei::pstore(g_tail, g);
       if (grad != nullptr) {
         for (core::Index k = 0; k < n; ++k) grad[t + k] = g_tail[k];
@@ -304,13 +309,13 @@ EIGEN_STRONG_INLINE void token_row(const GrpoBatch<Scalar>& b, core::Index i, co
   sums = s;
 }
 
-
 /// One completion (row i) of the loss with one ratio per completion (importance "sequence_sum"
 /// or "sequence_mean"): adds to `sums`, writes the row of the gradient when `grad` is not null.
 /// `w` is the weight of each of its tokens in the aggregation, `len` its token count.
 template <KlKind Kind, typename Scalar>
 core::Result<void> sequence_row(const GrpoBatch<Scalar>& b, core::Index i, Scalar w, Scalar len,
-                                const GrpoOptions& o, bool mean_ratio, Scalar* grad, LossSums& sums) {
+                                const GrpoOptions& o, bool mean_ratio, Scalar* grad,
+                                LossSums& sums) {
   const core::Index t_count = b.logp.cols();
   const Scalar adv = b.advantages[static_cast<std::size_t>(i)];
   const Scalar lo = Scalar(1) - static_cast<Scalar>(o.clip_low);
@@ -340,7 +345,8 @@ core::Result<void> sequence_row(const GrpoBatch<Scalar>& b, core::Index i, Scala
   }
   const Scalar per_token = mean_ratio ? Scalar(1) / std::max(Scalar(1), len) : Scalar(1);
   log_ratio *= per_token;
-  const Scalar bound = o.log_ratio_clamp ? static_cast<Scalar>(*o.log_ratio_clamp) : std::numeric_limits<Scalar>::infinity();
+  const Scalar bound = o.log_ratio_clamp ? static_cast<Scalar>(*o.log_ratio_clamp)
+                                         : std::numeric_limits<Scalar>::infinity();
   const bool inside = std::abs(log_ratio) <= bound;
   const Scalar ratio = std::exp(std::clamp(log_ratio, -bound, bound));
   Scalar pg = 0;
@@ -396,8 +402,9 @@ void throw_bad_mask_value(const GrpoBatch<Scalar>& b, core::Index i) {
   for (core::Index t = 0; t < b.mask.cols(); ++t) {
     const Scalar v = b.mask(i, t);
     if (v != Scalar(0) && v != Scalar(1)) {
-      throw core::InvalidArgument("grpo_loss: mask[" + std::to_string(i) + "][" + std::to_string(t) + "] = " +
-                                  std::to_string(v) + " is neither 0 nor 1");
+      throw core::InvalidArgument("grpo_loss: mask[" + std::to_string(i) + "][" +
+                                  std::to_string(t) + "] = " + std::to_string(v) +
+                                  " is neither 0 nor 1");
     }
   }
 }
@@ -406,21 +413,26 @@ void throw_bad_mask_value(const GrpoBatch<Scalar>& b, core::Index i) {
 /// bnpo 1 / max(1, tokens), dr_grpo 1 / (rows * max_len), dapo 1 / num_items_in_batch (default
 /// the token count); 0 for grpo, whose weight is 1 / (rows * row length).
 template <typename Scalar>
-Scalar constant_token_weight(const GrpoBatch<Scalar>& b, const GrpoOptions& o, Scalar total, Scalar n_rows,
-                             core::Index max_len) {
+Scalar constant_token_weight(const GrpoBatch<Scalar>& b, const GrpoOptions& o, Scalar total,
+                             Scalar n_rows, core::Index max_len) {
   switch (o.loss_type) {
-    case LossType::grpo: return Scalar(0);
-    case LossType::bnpo: return Scalar(1) / std::max(Scalar(1), total);
-    case LossType::dr_grpo: return Scalar(1) / (n_rows * static_cast<Scalar>(max_len));
-    case LossType::dapo: return Scalar(1) / b.num_items_in_batch.value_or(std::max(Scalar(1), total));
+    case LossType::grpo:
+      return Scalar(0);
+    case LossType::bnpo:
+      return Scalar(1) / std::max(Scalar(1), total);
+    case LossType::dr_grpo:
+      return Scalar(1) / (n_rows * static_cast<Scalar>(max_len));
+    case LossType::dapo:
+      return Scalar(1) / b.num_items_in_batch.value_or(std::max(Scalar(1), total));
   }
   return Scalar(0);
 }
 
 /// The rows of the loss with one ratio per completion (sequence_row), in order.
 template <KlKind Kind, typename Scalar>
-core::Result<GrpoLoss<Scalar>> sequence_rows(const GrpoBatch<Scalar>& b, const GrpoOptions& o, Scalar* grad,
-                                             core::Index grad_stride, Scalar total, core::Index max_len) {
+core::Result<GrpoLoss<Scalar>> sequence_rows(const GrpoBatch<Scalar>& b, const GrpoOptions& o,
+                                             Scalar* grad, core::Index grad_stride, Scalar total,
+                                             core::Index max_len) {
   const core::Index rows = b.logp.rows();
   const auto n_rows = static_cast<Scalar>(rows);
   const Scalar constant_weight = constant_token_weight(b, o, total, n_rows, max_len);
@@ -430,8 +442,8 @@ core::Result<GrpoLoss<Scalar>> sequence_rows(const GrpoBatch<Scalar>& b, const G
     const Scalar w = o.loss_type == LossType::grpo ? Scalar(1) / (n_rows * std::max(Scalar(1), len))
                                                    : constant_weight;
     Scalar* grad_row = grad == nullptr ? nullptr : grad + i * grad_stride;
-    const core::Result<void> done =
-        sequence_row<Kind>(b, i, w, len, o, o.importance == ImportanceLevel::sequence_mean, grad_row, sums);
+    const core::Result<void> done = sequence_row<Kind>(
+        b, i, w, len, o, o.importance == ImportanceLevel::sequence_mean, grad_row, sums);
     if (!done) return core::fail(done.error().code, done.error().message);
   }
   GrpoLoss<Scalar> out;
@@ -484,7 +496,8 @@ MaskRow analyze_mask_row(const GrpoBatch<Scalar>& b, core::Index i) {
   if (!(bad_sum == Scalar(0))) throw_bad_mask_value(b, i);
   constexpr auto kExact = static_cast<double>(1ULL << std::numeric_limits<Scalar>::digits);
   const bool exact = static_cast<double>(t_count) * static_cast<double>(t_count) < kExact;
-  return MaskRow{static_cast<core::Index>(count), exact && indices == count * (count - Scalar(1)) / Scalar(2)};
+  return MaskRow{static_cast<core::Index>(count),
+                 exact && indices == count * (count - Scalar(1)) / Scalar(2)};
 }
 
 /// The batch check of every mask row from `first` on (used before reporting a failure of an
@@ -500,8 +513,9 @@ void check_mask_rows(const GrpoBatch<Scalar>& b, core::Index first) {
 /// front and `total` is the sum of the rows' counts (the same sum of exact integers). A
 /// non-finite input is located once all rows are done, so a bad mask anywhere is reported first.
 template <KlKind Kind, typename Scalar>
-core::Result<GrpoLoss<Scalar>> token_rows(const GrpoBatch<Scalar>& b, const GrpoOptions& o, Scalar* grad,
-                                          core::Index grad_stride, Scalar total, core::Index max_len, bool fused) {
+core::Result<GrpoLoss<Scalar>> token_rows(const GrpoBatch<Scalar>& b, const GrpoOptions& o,
+                                          Scalar* grad, core::Index grad_stride, Scalar total,
+                                          core::Index max_len, bool fused) {
   namespace ei = Eigen::internal;
   using Packet = typename ei::packet_traits<Scalar>::type;
   const core::Index rows = b.logp.rows();
@@ -513,7 +527,8 @@ core::Result<GrpoLoss<Scalar>> token_rows(const GrpoBatch<Scalar>& b, const Grpo
   const Packet zero = ei::pset1<Packet>(Scalar(0));
   const bool extras = o.clip_ratio_c.has_value() || o.log_ratio_clamp.has_value();
   constexpr Scalar kInf = std::numeric_limits<Scalar>::infinity();
-  const Packet clamp = ei::pset1<Packet>(o.log_ratio_clamp ? static_cast<Scalar>(*o.log_ratio_clamp) : kInf);
+  const Packet clamp =
+      ei::pset1<Packet>(o.log_ratio_clamp ? static_cast<Scalar>(*o.log_ratio_clamp) : kInf);
   TokenSums<Packet> s{zero, zero, zero, zero, zero, zero, zero};
   Scalar counted = 0;
   for (core::Index i = 0; i < rows; ++i) {
@@ -524,8 +539,10 @@ core::Result<GrpoLoss<Scalar>> token_rows(const GrpoBatch<Scalar>& b, const Grpo
                                                    : constant_weight;
     const Scalar adv = b.advantages[static_cast<std::size_t>(i)];
     const Scalar sgn = adv < Scalar(0) ? Scalar(-1) : Scalar(1);
-    const Scalar cap = adv < Scalar(0) && o.clip_ratio_c ? -adv * static_cast<Scalar>(*o.clip_ratio_c) : kInf;
-    const TokenRowConsts<Packet> c{ei::pset1<Packet>(sgn * (adv < Scalar(0) ? lo : hi)), ei::pset1<Packet>(sgn),
+    const Scalar cap =
+        adv < Scalar(0) && o.clip_ratio_c ? -adv * static_cast<Scalar>(*o.clip_ratio_c) : kInf;
+    const TokenRowConsts<Packet> c{ei::pset1<Packet>(sgn * (adv < Scalar(0) ? lo : hi)),
+                                   ei::pset1<Packet>(sgn),
                                    ei::pset1<Packet>(-std::abs(adv)),
                                    ei::pset1<Packet>(w),
                                    ei::pset1<Packet>(w * beta),
@@ -535,7 +552,8 @@ core::Result<GrpoLoss<Scalar>> token_rows(const GrpoBatch<Scalar>& b, const Grpo
     if (adv == Scalar(0)) {
       token_row<Kind, Surrogate::none>(b, i, c, grad_row, s, mask_row.count, mask_row.prefix);
     } else if (extras) {
-      token_row<Kind, Surrogate::clipped_extras>(b, i, c, grad_row, s, mask_row.count, mask_row.prefix);
+      token_row<Kind, Surrogate::clipped_extras>(b, i, c, grad_row, s, mask_row.count,
+                                                 mask_row.prefix);
     } else {
       token_row<Kind, Surrogate::clipped>(b, i, c, grad_row, s, mask_row.count, mask_row.prefix);
     }
@@ -545,7 +563,8 @@ core::Result<GrpoLoss<Scalar>> token_rows(const GrpoBatch<Scalar>& b, const Grpo
   if constexpr (kKlCarriesCheck<Kind>) check += kl_sum;
   if (!std::isfinite(check)) {  // (huge finite values can overflow: locate decides)
     for (core::Index i = 0; i < rows; ++i) {
-      if (auto r = locate_non_finite(b, i, Kind != KlKind::none); !r) return core::fail(r.error().code, r.error().message);
+      if (auto r = locate_non_finite(b, i, Kind != KlKind::none); !r)
+        return core::fail(r.error().code, r.error().message);
     }
   }
   if (fused) total = counted;
@@ -564,10 +583,12 @@ core::Result<GrpoLoss<Scalar>> token_rows(const GrpoBatch<Scalar>& b, const Grpo
 #endif
 
 template <KlKind Kind, typename Scalar>
-core::Result<GrpoLoss<Scalar>> loss_dispatch_importance(const GrpoBatch<Scalar>& b, const GrpoOptions& o,
-                                                        Scalar* grad, core::Index stride, Scalar total,
+core::Result<GrpoLoss<Scalar>> loss_dispatch_importance(const GrpoBatch<Scalar>& b,
+                                                        const GrpoOptions& o, Scalar* grad,
+                                                        core::Index stride, Scalar total,
                                                         core::Index max_len, bool fused) {
-  if (o.importance == ImportanceLevel::token) return token_rows<Kind>(b, o, grad, stride, total, max_len, fused);
+  if (o.importance == ImportanceLevel::token)
+    return token_rows<Kind>(b, o, grad, stride, total, max_len, fused);
   return sequence_rows<Kind>(b, o, grad, stride, total, max_len);
 }
 
@@ -583,12 +604,19 @@ core::Result<GrpoLoss<Scalar>> grpo_loss_impl(const GrpoBatch<Scalar>& b, const 
   if (rows == 0 || cols == 0) {
     throw core::InvalidArgument("grpo_loss: empty batch (" + shape("logp", b.logp) + ")");
   }
-  const auto same = [&](const TokenMatrixRef<Scalar>& m) { return m.rows() == rows && m.cols() == cols; };
-  if (!same(b.old_logp)) throw core::InvalidArgument("grpo_loss: " + shape("old_logp", b.old_logp) + ", " + shape("logp", b.logp));
-  if (!same(b.mask)) throw core::InvalidArgument("grpo_loss: " + shape("mask", b.mask) + ", " + shape("logp", b.logp));
+  const auto same = [&](const TokenMatrixRef<Scalar>& m) {
+    return m.rows() == rows && m.cols() == cols;
+  };
+  if (!same(b.old_logp))
+    throw core::InvalidArgument("grpo_loss: " + shape("old_logp", b.old_logp) + ", " +
+                                shape("logp", b.logp));
+  if (!same(b.mask))
+    throw core::InvalidArgument("grpo_loss: " + shape("mask", b.mask) + ", " +
+                                shape("logp", b.logp));
   const bool has_ref = b.ref_logp.size() != 0;
   if (has_ref && !same(b.ref_logp)) {
-    throw core::InvalidArgument("grpo_loss: " + shape("ref_logp", b.ref_logp) + ", " + shape("logp", b.logp));
+    throw core::InvalidArgument("grpo_loss: " + shape("ref_logp", b.ref_logp) + ", " +
+                                shape("logp", b.logp));
   }
   if (!has_ref && o.kl_coef != 0.0) {
     throw core::InvalidArgument("grpo_loss: kl_coef is " + std::to_string(o.kl_coef) +
@@ -600,8 +628,9 @@ core::Result<GrpoLoss<Scalar>> grpo_loss_impl(const GrpoBatch<Scalar>& b, const 
   }
   for (std::size_t i = 0; i < b.advantages.size(); ++i) {
     if (!std::isfinite(b.advantages[i])) {
-      return core::fail(core::Errc::non_finite, "advantages[" + std::to_string(i) + "] = " +
-                                                    std::to_string(b.advantages[i]) + " is not finite");
+      return core::fail(core::Errc::non_finite, "advantages[" + std::to_string(i) +
+                                                    "] = " + std::to_string(b.advantages[i]) +
+                                                    " is not finite");
     }
   }
   // The mask: 0 or 1 everywhere; its total and longest row. The grpo loss with token ratios
@@ -623,18 +652,25 @@ core::Result<GrpoLoss<Scalar>> grpo_loss_impl(const GrpoBatch<Scalar>& b, const 
                                 " is shorter than the longest completion (" +
                                 std::to_string(static_cast<long long>(longest)) + " tokens)");
   }
-  if (b.num_items_in_batch && !(*b.num_items_in_batch > Scalar(0) && std::isfinite(*b.num_items_in_batch))) {
+  if (b.num_items_in_batch &&
+      !(*b.num_items_in_batch > Scalar(0) && std::isfinite(*b.num_items_in_batch))) {
     if (fused) check_mask_rows(b, 0);
     throw core::InvalidArgument("grpo_loss: num_items_in_batch must be positive and finite");
   }
-  if (!has_ref) return loss_dispatch_importance<KlKind::none>(b, o, grad, grad_stride, total, max_len, fused);
+  if (!has_ref)
+    return loss_dispatch_importance<KlKind::none>(b, o, grad, grad_stride, total, max_len, fused);
   switch (o.kl) {
-    case KlEstimator::k1: return loss_dispatch_importance<KlKind::k1>(b, o, grad, grad_stride, total, max_len, fused);
-    case KlEstimator::k2: return loss_dispatch_importance<KlKind::k2>(b, o, grad, grad_stride, total, max_len, fused);
-    case KlEstimator::k3: return loss_dispatch_importance<KlKind::k3>(b, o, grad, grad_stride, total, max_len, fused);
+    case KlEstimator::k1:
+      return loss_dispatch_importance<KlKind::k1>(b, o, grad, grad_stride, total, max_len, fused);
+    case KlEstimator::k2:
+      return loss_dispatch_importance<KlKind::k2>(b, o, grad, grad_stride, total, max_len, fused);
+    case KlEstimator::k3:
+      return loss_dispatch_importance<KlKind::k3>(b, o, grad, grad_stride, total, max_len, fused);
     case KlEstimator::low_var_kl:
-      return loss_dispatch_importance<KlKind::low_var_kl>(b, o, grad, grad_stride, total, max_len, fused);
-    case KlEstimator::abs: return loss_dispatch_importance<KlKind::abs>(b, o, grad, grad_stride, total, max_len, fused);
+      return loss_dispatch_importance<KlKind::low_var_kl>(b, o, grad, grad_stride, total, max_len,
+                                                          fused);
+    case KlEstimator::abs:
+      return loss_dispatch_importance<KlKind::abs>(b, o, grad, grad_stride, total, max_len, fused);
   }
   return loss_dispatch_importance<KlKind::k3>(b, o, grad, grad_stride, total, max_len, fused);
 }

@@ -5,8 +5,9 @@
 /// rational approximation (one division per packet) and scales by 2^n in four factors; this one
 /// evaluates a polynomial and scales in one step where the instruction set has one:
 ///
-///     n = round(x / ln 2),  r = x - n ln 2 (Cody-Waite: ln 2 = C1 + C2, n C1 exact),  |r| <= ln 2 / 2
-///     exp(x) = 2^n * p(r),  p the degree-11 Chebyshev interpolant of exp on [-ln 2 / 2, ln 2 / 2]
+///     n = round(x / ln 2),  r = x - n ln 2 (Cody-Waite: ln 2 = C1 + C2, n C1 exact),  |r| <= ln 2
+///     / 2 exp(x) = 2^n * p(r),  p the degree-11 Chebyshev interpolant of exp on [-ln 2 / 2, ln 2 /
+///     2]
 ///
 /// p's relative error is 4.2e-18 (0.02 ulp); with the rounding of its Horner evaluation the
 /// result is within 1 ulp of exp(x) for every finite x, as accurate as Eigen's pexp. x is
@@ -87,7 +88,8 @@ EIGEN_STRONG_INLINE Packet packet_exp(const Packet& x) {
   const Packet xc = ei::pmin(ei::pmax(x, ei::pset1<Packet>(-746.0)), ei::pset1<Packet>(710.0));
   // Round to nearest: adding 1.5 * 2^52 leaves no fraction bits (|x / ln 2| < 1077).
   const Packet shifter = ei::pset1<Packet>(kRoundShifter);
-  const Packet n = ei::psub(ei::pmadd(xc, ei::pset1<Packet>(1.4426950408889634074), shifter), shifter);
+  const Packet n =
+      ei::psub(ei::pmadd(xc, ei::pset1<Packet>(1.4426950408889634074), shifter), shifter);
   // C1 has 15 significant bits, so n * C1 is exact with or without a fused multiply-add.
   Packet r = ei::pmadd(n, ei::pset1<Packet>(-0.693145751953125), xc);
   r = ei::pmadd(n, ei::pset1<Packet>(-1.42860682030941723212e-6), r);

@@ -27,10 +27,10 @@ namespace lrft::tokenizer::detail {
 
 /// One symbol of the word being merged (word.rs's Symbol).
 struct MergeSymbol {
-  std::uint32_t id;    ///< Token id.
-  std::int32_t prev;   ///< Index of the previous live symbol, -1 at the start.
-  std::int32_t next;   ///< Index of the next live symbol, -1 at the end.
-  std::uint32_t len;   ///< Initial symbols covered; 0 marks a symbol merged into its left neighbour.
+  std::uint32_t id;   ///< Token id.
+  std::int32_t prev;  ///< Index of the previous live symbol, -1 at the start.
+  std::int32_t next;  ///< Index of the next live symbol, -1 at the end.
+  std::uint32_t len;  ///< Initial symbols covered; 0 marks a symbol merged into its left neighbour.
 };
 
 /// One queued merge (word.rs's Merge): the queue pops the lowest (rank, pos) first.
@@ -61,12 +61,14 @@ inline void to_symbols(std::span<const std::uint32_t> ids, std::vector<MergeSymb
   symbols.resize(ids.size());
   const auto n = static_cast<std::int32_t>(ids.size());
   for (std::int32_t i = 0; i < n; ++i) {
-    symbols[static_cast<std::size_t>(i)] = MergeSymbol{ids[static_cast<std::size_t>(i)], i - 1, i + 1 < n ? i + 1 : -1, 1};
+    symbols[static_cast<std::size_t>(i)] =
+        MergeSymbol{ids[static_cast<std::size_t>(i)], i - 1, i + 1 < n ? i + 1 : -1, 1};
   }
 }
 
 // word.rs merge_all without dropout: a min-queue on (rank, pos).
-inline void merge_all(const BpeTables& t, std::vector<MergeSymbol>& symbols, std::vector<QueuedMerge>& queue) {
+inline void merge_all(const BpeTables& t, std::vector<MergeSymbol>& symbols,
+                      std::vector<QueuedMerge>& queue) {
   const auto later = [](const QueuedMerge& a, const QueuedMerge& b) {
     return a.rank != b.rank ? a.rank > b.rank : a.pos > b.pos;
   };
@@ -95,7 +97,8 @@ inline void merge_all(const BpeTables& t, std::vector<MergeSymbol>& symbols, std
     left.len += right.len;
     left.next = right.next;
     symbols[right_pos].len = 0;
-    if (right.next >= 0) symbols[static_cast<std::size_t>(right.next)].prev = static_cast<std::int32_t>(top.pos);
+    if (right.next >= 0)
+      symbols[static_cast<std::size_t>(right.next)].prev = static_cast<std::int32_t>(top.pos);
     const MergeSymbol merged = symbols[top.pos];
     if (merged.prev >= 0) {
       const auto prev = static_cast<std::size_t>(merged.prev);
@@ -104,7 +107,8 @@ inline void merge_all(const BpeTables& t, std::vector<MergeSymbol>& symbols, std
       }
     }
     if (merged.next >= 0) {
-      if (const auto* m = t.pairs.find(merged.id, symbols[static_cast<std::size_t>(merged.next)].id)) {
+      if (const auto* m =
+              t.pairs.find(merged.id, symbols[static_cast<std::size_t>(merged.next)].id)) {
         push(QueuedMerge{m->rank, top.pos, m->id});
       }
     }
@@ -148,15 +152,16 @@ std::size_t run_passes(const BpeTables& t, std::vector<Id>& ids, std::size_t n, 
 // first), which make up most of a long word's merges, and a pass over a compact array costs
 // far less per merge than the min-tree. Stops once the passes merge too few pairs on average;
 // leaves `ids` as the merged word.
-inline void merge_lowest_ranks(const BpeTables& t, std::vector<std::uint32_t>& ids, std::vector<std::uint16_t>& narrow,
-                               bool lone_lead) {
+inline void merge_lowest_ranks(const BpeTables& t, std::vector<std::uint32_t>& ids,
+                               std::vector<std::uint16_t>& narrow, bool lone_lead) {
   if (ids.size() < kPassWordLength) return;
 #if defined(LRFT_DETAIL_MERGE_PASS16)
   // Ids below 0xFFFF fit 16 bits, with 0xFFFF left for the sentinel: twice as many per
   // instruction.
   if (t.tokens.size() < 0xFFFF) {
     narrow.resize(ids.size() + 1);
-    std::transform(ids.begin(), ids.end(), narrow.begin(), [](std::uint32_t id) { return static_cast<std::uint16_t>(id); });
+    std::transform(ids.begin(), ids.end(), narrow.begin(),
+                   [](std::uint32_t id) { return static_cast<std::uint16_t>(id); });
     const std::size_t n = run_passes(t, narrow, ids.size(), lone_lead);
     std::copy(narrow.begin(), narrow.begin() + static_cast<std::ptrdiff_t>(n), ids.begin());
     ids.resize(n);
@@ -247,7 +252,7 @@ inline void merge_word(const BpeTables& t, std::span<const char32_t> cps, core::
   // A pending unknown (model.rs's `unk`), flushed before the next known character or at the
   // end; with fuse_unk, consecutive unknowns stay one.
   bool pending = false;
-  bool all_bytes = true;  // every symbol is a byte-level character's token (no unk, no fallback)
+  bool all_bytes = true;   // every symbol is a byte-level character's token (no unk, no fallback)
   bool lone_lead = false;  // a symbol is the lead byte of a two-byte character on its own
   char buf[4];
   // The last byte of the previous character while it is a known byte (kNoByte at the start,
@@ -258,7 +263,9 @@ inline void merge_word(const BpeTables& t, std::span<const char32_t> cps, core::
     const char32_t cp = cps[i];
     // A character whose bytes merge into one token here starts as that token (see
     // build_char_ids): the merges it skips are the ones its bytes would take anyway.
-    if (const auto id = t.starting_token(cp, last_byte, i + 1 < cps.size() ? cps[i + 1] : BpeTables::kNoNext); id >= 0) {
+    if (const auto id =
+            t.starting_token(cp, last_byte, i + 1 < cps.size() ? cps[i + 1] : BpeTables::kNoNext);
+        id >= 0) {
       if (pending) ids.push_back(static_cast<std::uint32_t>(*t.unk_id));
       pending = false;
       ids.push_back(static_cast<std::uint32_t>(id));
@@ -267,7 +274,8 @@ inline void merge_word(const BpeTables& t, std::span<const char32_t> cps, core::
     }
     const std::size_t n = encode_utf8(cp, buf);
     const auto final_byte = static_cast<std::uint8_t>(buf[n - 1]);
-    last_byte = t.byte_ids[final_byte] >= 0 ? static_cast<std::int32_t>(final_byte) : BpeTables::kUnknownByte;
+    last_byte = t.byte_ids[final_byte] >= 0 ? static_cast<std::int32_t>(final_byte)
+                                            : BpeTables::kUnknownByte;
     for (std::size_t k = 0; k < n; ++k) {
       const auto b = static_cast<std::uint8_t>(buf[k]);
       const core::TokenId id = t.byte_ids[b];

@@ -40,7 +40,9 @@ struct MergeRule {
 /// A transparent string hash: the vocabulary is searched with string_views.
 struct StringHash {
   using is_transparent = void;
-  std::size_t operator()(std::string_view s) const noexcept { return std::hash<std::string_view>{}(s); }
+  std::size_t operator()(std::string_view s) const noexcept {
+    return std::hash<std::string_view>{}(s);
+  }
 };
 
 /// A BpeTokenizer's content. Built in this order: tokens and options filled, index_vocab(),
@@ -50,9 +52,10 @@ struct BpeTables {
   /// Reports a malformed vocabulary, merge or option; must throw.
   using ErrorFn = std::function<void(const std::string& field, const std::string& message)>;
 
-  static constexpr std::int32_t kNoByte = -1;       // starting_token's last_byte: no previous character
-  static constexpr std::int32_t kUnknownByte = -2;  // ... a previous character whose last byte has no token
-  static constexpr char32_t kNoNext = 0x110000;  // past the last code point: no next character
+  static constexpr std::int32_t kNoByte = -1;  // starting_token's last_byte: no previous character
+  static constexpr std::int32_t kUnknownByte =
+      -2;  // ... a previous character whose last byte has no token
+  static constexpr char32_t kNoNext = 0x110000;       // past the last code point: no next character
   static constexpr char32_t kCharTableEnd = 0x10000;  // the basic multilingual plane
 
   /// The id of a token, or nullopt.
@@ -86,14 +89,15 @@ struct BpeTables {
     const auto c = token_to_id(left + right);
     if (!c) error(field, "merge result \"" + left + right + "\" is not in the vocabulary");
     raw_merges.push_back(MergeRule{static_cast<std::uint32_t>(*a), static_cast<std::uint32_t>(*b),
-                                    static_cast<std::uint32_t>(*c)});
+                                   static_cast<std::uint32_t>(*c)});
   }
 
   void finish_options(const ErrorFn& error) {
     unk_id.reset();
     if (options.unk_token) {
       unk_id = token_to_id(*options.unk_token);
-      if (!unk_id) error("model.unk_token", "\"" + *options.unk_token + "\" is not in the vocabulary");
+      if (!unk_id)
+        error("model.unk_token", "\"" + *options.unk_token + "\" is not in the vocabulary");
     }
   }
 
@@ -103,7 +107,8 @@ struct BpeTables {
     pairs.reset(raw_merges.size());
     for (std::size_t i = 0; i < raw_merges.size(); ++i) {
       const MergeRule& m = raw_merges[i];
-      pairs.insert_or_assign(m.left, m.right, detail::MergeValue{static_cast<std::uint32_t>(i), m.result});
+      pairs.insert_or_assign(m.left, m.right,
+                             detail::MergeValue{static_cast<std::uint32_t>(i), m.result});
     }
     merges.clear();
     for (std::size_t i = 0; i < raw_merges.size(); ++i) {
@@ -114,7 +119,7 @@ struct BpeTables {
     pairs.reset(merges.size());
     for (std::size_t i = 0; i < merges.size(); ++i) {
       pairs.insert_or_assign(merges[i].left, merges[i].right,
-                              detail::MergeValue{static_cast<std::uint32_t>(i), merges[i].result});
+                             detail::MergeValue{static_cast<std::uint32_t>(i), merges[i].result});
     }
     raw_merges = merges;
     // Monotone: every merge's parts are produced only by merges of lower rank (or by none).
@@ -179,7 +184,8 @@ struct BpeTables {
   // byte to the lead byte, or the trailing byte to a right part starting with the next
   // character's first byte (outward_left, outward_right; an unknown neighbouring byte counts
   // as a possible taker, the start or end of the word as none).
-  [[nodiscard]] core::TokenId starting_token(char32_t cp, std::int32_t last_byte, char32_t next) const noexcept {
+  [[nodiscard]] core::TokenId starting_token(char32_t cp, std::int32_t last_byte,
+                                             char32_t next) const noexcept {
     if (cp < char_ids.size() && char_ids[cp] >= 0) return char_ids[cp];
     if (cp < 0x80 || cp >= pair_chars.size()) return -1;
     const PairChar& pc = pair_chars[cp];
@@ -187,7 +193,9 @@ struct BpeTables {
     const auto lead = static_cast<std::uint32_t>(0xC0 | (cp >> 6));
     const auto trail = static_cast<std::uint32_t>(0x80 | (cp & 0x3F));
     if (last_byte != kNoByte) {
-      if (const auto* m = outward_left.find(lead, static_cast<std::uint32_t>(last_byte)); m && m->rank <= pc.rank) return -1;
+      if (const auto* m = outward_left.find(lead, static_cast<std::uint32_t>(last_byte));
+          m && m->rank <= pc.rank)
+        return -1;
     }
     if (next != kNoNext) {
       char buf[4];
@@ -242,12 +250,14 @@ struct BpeTables {
             at = j;
           }
         }
-        if (at == count || first_as_right[sym[0]] <= best.rank || first_as_left[sym[count - 1]] <= best.rank) {
+        if (at == count || first_as_right[sym[0]] <= best.rank ||
+            first_as_left[sym[count - 1]] <= best.rank) {
           context_free = false;
           break;
         }
         sym[at] = best.id;
-        std::copy(sym.begin() + static_cast<std::ptrdiff_t>(at) + 2, sym.begin() + static_cast<std::ptrdiff_t>(count),
+        std::copy(sym.begin() + static_cast<std::ptrdiff_t>(at) + 2,
+                  sym.begin() + static_cast<std::ptrdiff_t>(count),
                   sym.begin() + static_cast<std::ptrdiff_t>(at) + 1);
         --count;
       }
@@ -269,7 +279,8 @@ struct BpeTables {
     pair_chars.clear();
     std::vector<std::int32_t> byte_of_token(tokens.size(), -1);
     for (int b = 0; b < 256; ++b) {
-      if (byte_ids[static_cast<std::size_t>(b)] >= 0) byte_of_token[static_cast<std::size_t>(byte_ids[static_cast<std::size_t>(b)])] = b;
+      if (byte_ids[static_cast<std::size_t>(b)] >= 0)
+        byte_of_token[static_cast<std::size_t>(byte_ids[static_cast<std::size_t>(b)])] = b;
     }
     std::vector<PairChar> table(0x800);
     bool any = false;
@@ -278,7 +289,8 @@ struct BpeTables {
       const core::TokenId lead = byte_ids[0xC0 | (cp >> 6)];
       const core::TokenId trail = byte_ids[0x80 | (cp & 0x3F)];
       if (lead < 0 || trail < 0) continue;
-      if (const auto* m = pairs.find(static_cast<std::uint32_t>(lead), static_cast<std::uint32_t>(trail))) {
+      if (const auto* m =
+              pairs.find(static_cast<std::uint32_t>(lead), static_cast<std::uint32_t>(trail))) {
         // Only the neighbours can stop it: nothing inside the character merges first.
         table[cp] = PairChar{static_cast<core::TokenId>(m->id), m->rank};
         any = true;
@@ -287,9 +299,11 @@ struct BpeTables {
     if (!any) return;
     pair_chars = std::move(table);
     const auto token_bytes = [&](std::uint32_t id) {
-      return std::string_view(decoded).substr(decoded_offsets[id], decoded_offsets[id + 1] - decoded_offsets[id]);
+      return std::string_view(decoded).substr(decoded_offsets[id],
+                                              decoded_offsets[id + 1] - decoded_offsets[id]);
     };
-    const auto lower = [](detail::PairMap& map, std::uint32_t a, std::uint32_t b, std::uint32_t rank) {
+    const auto lower = [](detail::PairMap& map, std::uint32_t a, std::uint32_t b,
+                          std::uint32_t rank) {
       if (const auto* m = map.find(a, b); m && m->rank <= rank) return;
       map.insert_or_assign(a, b, detail::MergeValue{rank, 0});
     };
@@ -300,11 +314,15 @@ struct BpeTables {
       const auto rank = static_cast<std::uint32_t>(i);
       if (const std::int32_t b = byte_of_token[m.right]; b >= 0) {
         const std::string_view left = token_bytes(m.left);
-        if (!left.empty()) lower(outward_left, static_cast<std::uint32_t>(b), static_cast<std::uint8_t>(left.back()), rank);
+        if (!left.empty())
+          lower(outward_left, static_cast<std::uint32_t>(b), static_cast<std::uint8_t>(left.back()),
+                rank);
       }
       if (const std::int32_t b = byte_of_token[m.left]; b >= 0) {
         const std::string_view right = token_bytes(m.right);
-        if (!right.empty()) lower(outward_right, static_cast<std::uint32_t>(b), static_cast<std::uint8_t>(right.front()), rank);
+        if (!right.empty())
+          lower(outward_right, static_cast<std::uint32_t>(b),
+                static_cast<std::uint8_t>(right.front()), rank);
       }
     }
   }
@@ -318,9 +336,11 @@ struct BpeTables {
   std::array<core::TokenId, 256> byte_ids{};
   std::array<std::array<core::TokenId, 2>, 256> fallback_ids{};
   std::array<std::uint8_t, 256> fallback_count{};
-  std::string decoded;                       // every token's decoded bytes, one after another
-  std::vector<std::size_t> decoded_offsets;  // token i's bytes: [decoded_offsets[i], decoded_offsets[i + 1])
-  std::vector<core::TokenId> char_ids;  // per code point: its context-free token or -1 (build_char_ids)
+  std::string decoded;  // every token's decoded bytes, one after another
+  std::vector<std::size_t>
+      decoded_offsets;  // token i's bytes: [decoded_offsets[i], decoded_offsets[i + 1])
+  std::vector<core::TokenId>
+      char_ids;  // per code point: its context-free token or -1 (build_char_ids)
   struct PairChar {
     core::TokenId id = -1;   // the token of the merge of the character's two bytes, or -1
     std::uint32_t rank = 0;  // that merge's rank
@@ -329,7 +349,8 @@ struct BpeTables {
   detail::PairMap outward_left;      // (lead byte, previous byte) -> lowest rank taking the lead
   detail::PairMap outward_right;     // (trailing byte, next byte) -> lowest rank taking the trail
   bool monotone = true;
-  std::vector<std::uint8_t> needs_lead_byte;  // per rank: a part is a two-byte character's lead byte alone
+  std::vector<std::uint8_t>
+      needs_lead_byte;  // per rank: a part is a two-byte character's lead byte alone
   detail::InstanceId instance;
 };
 

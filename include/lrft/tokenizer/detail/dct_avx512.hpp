@@ -29,8 +29,10 @@ inline __mmask8 first_lanes(Eigen::Index n) noexcept {
 /// odd_value(j, m), each column P registers of 8 rows (the padded layouts of DctBases).
 /// Always inlined, so that the accumulators stay in registers (docs/tokenizer.md).
 template <int P, int C, typename EvenValue, typename OddValue>
-[[gnu::always_inline]] inline void accumulate_halves(const double* even_basis, const double* odd_basis, Eigen::Index terms, EvenValue even_value,
-                       OddValue odd_value, __m512d (&even)[P][C], __m512d (&odd)[P][C]) {
+[[gnu::always_inline]] inline void accumulate_halves(const double* even_basis,
+                                                     const double* odd_basis, Eigen::Index terms,
+                                                     EvenValue even_value, OddValue odd_value,
+                                                     __m512d (&even)[P][C], __m512d (&odd)[P][C]) {
   for (int q = 0; q < P; ++q) {
     for (int j = 0; j < C; ++j) even[q][j] = odd[q][j] = _mm512_setzero_pd();
   }
@@ -60,7 +62,8 @@ template <int P, int C, typename EvenValue, typename OddValue>
 /// x[n] + x[h-1-n], the odd ones b.padded_odd's times x[n] - x[h-1-n]; then each output column
 /// is the two interleaved, stored under a mask past row h.
 template <int P, int C>
-void dct_split_kernel(const DctBases<double>& b, Eigen::Index h, const double* const* x, double* const* y) {
+void dct_split_kernel(const DctBases<double>& b, Eigen::Index h, const double* const* x,
+                      double* const* y) {
   const Eigen::Index half = h / 2;
   const Eigen::Index terms = h - half;
   alignas(64) double sums[C][8 * P];
@@ -78,7 +81,8 @@ void dct_split_kernel(const DctBases<double>& b, Eigen::Index h, const double* c
   __m512d even[P][C];
   __m512d odd[P][C];
   accumulate_halves<P, C>(
-      b.padded_even.data(), b.padded_odd.data(), terms, [&](int j, Eigen::Index n) { return sums[j][n]; },
+      b.padded_even.data(), b.padded_odd.data(), terms,
+      [&](int j, Eigen::Index n) { return sums[j][n]; },
       [&](int j, Eigen::Index n) { return differences[j][n]; }, even, odd);
   // Rows 16q .. 16q+15 of a column are even[q] and odd[q] interleaved.
   const __m512i low = _mm512_set_epi64(11, 3, 10, 2, 9, 1, 8, 0);
@@ -87,8 +91,10 @@ void dct_split_kernel(const DctBases<double>& b, Eigen::Index h, const double* c
     for (int q = 0; q < P; ++q) {
       const Eigen::Index at = 16 * q;
       if (at >= h) break;
-      _mm512_mask_storeu_pd(y[j] + at, first_lanes(h - at), _mm512_permutex2var_pd(even[q][j], low, odd[q][j]));
-      _mm512_mask_storeu_pd(y[j] + at + 8, first_lanes(h - at - 8), _mm512_permutex2var_pd(even[q][j], high, odd[q][j]));
+      _mm512_mask_storeu_pd(y[j] + at, first_lanes(h - at),
+                            _mm512_permutex2var_pd(even[q][j], low, odd[q][j]));
+      _mm512_mask_storeu_pd(y[j] + at + 8, first_lanes(h - at - 8),
+                            _mm512_permutex2var_pd(even[q][j], high, odd[q][j]));
     }
   }
 }
@@ -99,7 +105,8 @@ void dct_split_kernel(const DctBases<double>& b, Eigen::Index h, const double* c
 /// ceil(H/2) time steps of two columns, one frequency pair at a time; then y[n] = E[n] + O[n]
 /// and y[h-1-n] = E[n] - O[n] (reversed in the register), stored under masks.
 template <int P, int C>
-void idct_split_kernel(const DctBases<double>& b, Eigen::Index h, const double* const* x, double* const* y) {
+void idct_split_kernel(const DctBases<double>& b, Eigen::Index h, const double* const* x,
+                       double* const* y) {
   const Eigen::Index half = h / 2;
   const Eigen::Index terms = h - half;
   __m512d even[P][C];
@@ -107,14 +114,17 @@ void idct_split_kernel(const DctBases<double>& b, Eigen::Index h, const double* 
   accumulate_halves<P, C>(
       b.padded_inverse_even.data(), b.padded_inverse_odd.data(), terms,
       [&](int j, Eigen::Index i) { return x[j][2 * i]; },
-      [&](int j, Eigen::Index i) { return i < half ? x[j][2 * i + 1] : 0.0; },  // odd H: no frequency H
+      [&](int j, Eigen::Index i) {
+        return i < half ? x[j][2 * i + 1] : 0.0;
+      },  // odd H: no frequency H
       even, odd);
   const __m512i reverse = _mm512_set_epi64(0, 1, 2, 3, 4, 5, 6, 7);
   for (int j = 0; j < C; ++j) {
     for (int q = 0; q < P; ++q) {
       const Eigen::Index at = 8 * q;
       if (at >= terms) break;
-      _mm512_mask_storeu_pd(y[j] + at, first_lanes(terms - at), _mm512_add_pd(even[q][j], odd[q][j]));
+      _mm512_mask_storeu_pd(y[j] + at, first_lanes(terms - at),
+                            _mm512_add_pd(even[q][j], odd[q][j]));
       if (at >= half) continue;
       // Lane m of the reversed difference is time step h-8-at+m, mirror of n = at+7-m; only
       // n < half is stored. (h-8-at >= 0: at < half and h >= kDctSplitHorizon.)
@@ -130,7 +140,8 @@ void idct_split_kernel(const DctBases<double>& b, Eigen::Index h, const double* 
 /// time step (or frequency) m, column m of M times x[j][m], accumulated in P registers per
 /// column; stored under a mask past row h.
 template <int P, int C>
-void product_kernel(const double* padded, Eigen::Index h, const double* const* x, double* const* y) {
+void product_kernel(const double* padded, Eigen::Index h, const double* const* x,
+                    double* const* y) {
   __m512d sum[P][C];
   for (int q = 0; q < P; ++q) {
     for (int j = 0; j < C; ++j) sum[q][j] = _mm512_setzero_pd();
@@ -154,8 +165,8 @@ void product_kernel(const double* padded, Eigen::Index h, const double* const* x
 /// A kernel (given as `kernel(columns, x, y)` with columns a std::integral_constant) over all
 /// columns of `in`, Group at a time and the rest one by one.
 template <int Group, typename Kernel>
-void column_groups(const Eigen::Ref<const core::Chunk<double>>& in, Eigen::Ref<core::Chunk<double>> out,
-                   Kernel&& kernel) {
+void column_groups(const Eigen::Ref<const core::Chunk<double>>& in,
+                   Eigen::Ref<core::Chunk<double>> out, Kernel&& kernel) {
   Eigen::Index c = 0;
   for (; c + Group <= in.cols(); c += Group) {
     const double* x[Group];
@@ -186,31 +197,42 @@ bool dct_avx512(const DctBases<double>& b, const Eigen::Ref<const core::Chunk<do
     constexpr int P = decltype(registers)::value;
     if (h < kDctSplitHorizon) {
       const double* padded = Inverse ? b.padded_inverse_columns.data() : b.padded_columns.data();
-      column_groups<P <= 3 ? 4 : 2>(in, out, [&](auto columns, const double* const* x, double* const* y) {
-        product_kernel<P, decltype(columns)::value>(padded, h, x, y);
-      });
+      column_groups<P <= 3 ? 4 : 2>(in, out,
+                                    [&](auto columns, const double* const* x, double* const* y) {
+                                      product_kernel<P, decltype(columns)::value>(padded, h, x, y);
+                                    });
       return true;
     }
-    column_groups<P <= 6 ? 2 : 1>(in, out, [&](auto columns, const double* const* x, double* const* y) {
-      constexpr int C = decltype(columns)::value;
-      if constexpr (Inverse) {
-        idct_split_kernel<P, C>(b, h, x, y);
-      } else {
-        dct_split_kernel<P, C>(b, h, x, y);
-      }
-    });
+    column_groups<P <= 6 ? 2 : 1>(in, out,
+                                  [&](auto columns, const double* const* x, double* const* y) {
+                                    constexpr int C = decltype(columns)::value;
+                                    if constexpr (Inverse) {
+                                      idct_split_kernel<P, C>(b, h, x, y);
+                                    } else {
+                                      dct_split_kernel<P, C>(b, h, x, y);
+                                    }
+                                  });
     return true;
   };
   switch (b.padded_rows / 8) {
-    case 1: return run(std::integral_constant<int, 1>{});
-    case 2: return run(std::integral_constant<int, 2>{});
-    case 3: return run(std::integral_constant<int, 3>{});
-    case 4: return run(std::integral_constant<int, 4>{});
-    case 5: return run(std::integral_constant<int, 5>{});
-    case 6: return run(std::integral_constant<int, 6>{});
-    case 7: return run(std::integral_constant<int, 7>{});
-    case 8: return run(std::integral_constant<int, 8>{});
-    default: return false;
+    case 1:
+      return run(std::integral_constant<int, 1>{});
+    case 2:
+      return run(std::integral_constant<int, 2>{});
+    case 3:
+      return run(std::integral_constant<int, 3>{});
+    case 4:
+      return run(std::integral_constant<int, 4>{});
+    case 5:
+      return run(std::integral_constant<int, 5>{});
+    case 6:
+      return run(std::integral_constant<int, 6>{});
+    case 7:
+      return run(std::integral_constant<int, 7>{});
+    case 8:
+      return run(std::integral_constant<int, 8>{});
+    default:
+      return false;
   }
 }
 #endif

@@ -50,13 +50,15 @@ struct DctBases {
   Matrix full;    ///< C, H x H.
   Matrix even;    ///< C(2i, n) for n < H/2: ceil(H/2) x floor(H/2).
   Matrix odd;     ///< C(2i+1, n) for n < H/2: floor(H/2) x floor(H/2).
-  Matrix middle;  ///< C(2i, (H-1)/2) for odd H (the odd rows are 0 there): ceil(H/2) x 1; empty for even H.
+  Matrix middle;  ///< C(2i, (H-1)/2) for odd H (the odd rows are 0 there): ceil(H/2) x 1; empty for
+                  ///< even H.
   /// For the AVX-512 kernel (dct_split_kernel; double, H from kDctSplitHorizon to
   /// kDctKernelHorizon, else empty): the even
   /// rows as ceil(H/2) columns, the middle column last for odd H, each of padded_rows entries
   /// (ceil(H/2) rounded up to 8, the rest zero) ...
   std::vector<Scalar, Eigen::aligned_allocator<Scalar>> padded_even;
-  std::vector<Scalar, Eigen::aligned_allocator<Scalar>> padded_odd;  ///< ... and the odd rows alike (a zero last column for odd H).
+  std::vector<Scalar, Eigen::aligned_allocator<Scalar>>
+      padded_odd;  ///< ... and the odd rows alike (a zero last column for odd H).
   /// For the AVX-512 DCT-III kernel (idct_split_kernel), the transposes: even row 2i as column
   /// i over the ceil(H/2) first time steps (the middle one included for odd H), padded alike ...
   std::vector<Scalar, Eigen::aligned_allocator<Scalar>> padded_inverse_even;
@@ -72,7 +74,8 @@ struct DctBases {
 
   explicit DctBases(std::int64_t h) : full(h, h) {
     for (std::int64_t k = 0; k < h; ++k) {
-      for (std::int64_t n = 0; n < h; ++n) full(k, n) = Scalar(static_cast<double>(dct_basis_entry(k, n, h)));
+      for (std::int64_t n = 0; n < h; ++n)
+        full(k, n) = Scalar(static_cast<double>(dct_basis_entry(k, n, h)));
     }
     const std::int64_t half = h / 2;
     const std::int64_t evens = (h + 1) / 2;
@@ -97,7 +100,9 @@ struct DctBases {
     padded_odd.assign(static_cast<std::size_t>(padded_rows * evens), Scalar(0));
     padded_inverse_even.assign(static_cast<std::size_t>(padded_rows * evens), Scalar(0));
     padded_inverse_odd.assign(static_cast<std::size_t>(padded_rows * evens), Scalar(0));
-    const auto at = [&](std::int64_t column, std::int64_t row) { return static_cast<std::size_t>(column * padded_rows + row); };
+    const auto at = [&](std::int64_t column, std::int64_t row) {
+      return static_cast<std::size_t>(column * padded_rows + row);
+    };
     for (std::int64_t n = 0; n < evens; ++n) {
       for (std::int64_t i = 0; i < evens; ++i) {
         padded_even[at(n, i)] = full(2 * i, n);
@@ -127,14 +132,16 @@ class DctBasisCache {
  private:
   const DctBases<Scalar>& lookup(std::int64_t h) {
     if (h <= kDirect) {
-      const DctBases<Scalar>* found = direct_[static_cast<std::size_t>(h)].load(std::memory_order_acquire);
+      const DctBases<Scalar>* found =
+          direct_[static_cast<std::size_t>(h)].load(std::memory_order_acquire);
       if (found != nullptr) return *found;
     }
     const std::lock_guard lock(mutex_);
     auto& slot = built_[h];
     if (!slot) {
       slot = std::make_unique<DctBases<Scalar>>(h);
-      if (h <= kDirect) direct_[static_cast<std::size_t>(h)].store(slot.get(), std::memory_order_release);
+      if (h <= kDirect)
+        direct_[static_cast<std::size_t>(h)].store(slot.get(), std::memory_order_release);
     }
     return *slot;
   }

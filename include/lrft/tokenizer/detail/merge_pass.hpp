@@ -49,8 +49,12 @@ struct Lanes32 {
   static constexpr std::size_t kLanes = 16;
   static __m512i set1(Id v) noexcept { return _mm512_set1_epi32(static_cast<int>(v)); }
   static __m512i load(Mask m, const Id* p) noexcept { return _mm512_maskz_loadu_epi32(m, p); }
-  static Mask equal(Mask m, __m512i a, __m512i b) noexcept { return _mm512_mask_cmpeq_epi32_mask(m, a, b); }
-  static __m512i put(__m512i v, Mask m, __m512i x) noexcept { return _mm512_mask_mov_epi32(v, m, x); }
+  static Mask equal(Mask m, __m512i a, __m512i b) noexcept {
+    return _mm512_mask_cmpeq_epi32_mask(m, a, b);
+  }
+  static __m512i put(__m512i v, Mask m, __m512i x) noexcept {
+    return _mm512_mask_mov_epi32(v, m, x);
+  }
   static __m512i compress(Mask m, __m512i v) noexcept { return _mm512_maskz_compress_epi32(m, v); }
   static void store(Id* p, Mask m, __m512i v) noexcept { _mm512_mask_storeu_epi32(p, m, v); }
 };
@@ -63,8 +67,12 @@ struct Lanes16 {
   static constexpr std::size_t kLanes = 32;
   static __m512i set1(Id v) noexcept { return _mm512_set1_epi16(static_cast<short>(v)); }
   static __m512i load(Mask m, const Id* p) noexcept { return _mm512_maskz_loadu_epi16(m, p); }
-  static Mask equal(Mask m, __m512i a, __m512i b) noexcept { return _mm512_mask_cmpeq_epi16_mask(m, a, b); }
-  static __m512i put(__m512i v, Mask m, __m512i x) noexcept { return _mm512_mask_mov_epi16(v, m, x); }
+  static Mask equal(Mask m, __m512i a, __m512i b) noexcept {
+    return _mm512_mask_cmpeq_epi16_mask(m, a, b);
+  }
+  static __m512i put(__m512i v, Mask m, __m512i x) noexcept {
+    return _mm512_mask_mov_epi16(v, m, x);
+  }
   static __m512i compress(Mask m, __m512i v) noexcept { return _mm512_maskz_compress_epi16(m, v); }
   static void store(Id* p, Mask m, __m512i v) noexcept { _mm512_mask_storeu_epi16(p, m, v); }
 };
@@ -74,8 +82,8 @@ struct Lanes16 {
 // compares (lanes past the word are off, so the last block needs no scalar tail), then each
 // register's kept ids compressed and stored under a mask of exactly their count.
 template <class L>
-std::size_t merge_pass(typename L::Id left, typename L::Id right, typename L::Id result, typename L::Id* ids,
-                       std::size_t n) noexcept {
+std::size_t merge_pass(typename L::Id left, typename L::Id right, typename L::Id result,
+                       typename L::Id* ids, std::size_t n) noexcept {
   using Mask = typename L::Mask;
   const __m512i l = L::set1(left);
   const __m512i r = L::set1(right);
@@ -98,7 +106,8 @@ std::size_t merge_pass(typename L::Id left, typename L::Id right, typename L::Id
     for (std::size_t k = 0; k < 64; k += L::kLanes) {
       // Stores only land below i + k (w <= i + k), on ids already read.
       const auto kept = static_cast<Mask>(keep >> k);
-      const __m512i v = L::put(L::load(static_cast<Mask>(valid >> k), ids + i + k), static_cast<Mask>(merge >> k), x);
+      const __m512i v = L::put(L::load(static_cast<Mask>(valid >> k), ids + i + k),
+                               static_cast<Mask>(merge >> k), x);
       const auto count = static_cast<std::size_t>(std::popcount(kept));
       L::store(ids + w, static_cast<Mask>((std::uint64_t{1} << count) - 1), L::compress(kept, v));
       w += count;
@@ -113,8 +122,8 @@ std::size_t merge_pass(typename L::Id left, typename L::Id right, typename L::Id
 /// Merges every occurrence of (left, right) in ids[0, n) into `result`, left to right, and
 /// packs the ids; returns the new length. ids[n] must be readable and match neither part (a
 /// sentinel); ids[new length, n) are left unspecified.
-inline std::size_t merge_pass(std::uint32_t left, std::uint32_t right, std::uint32_t result, std::uint32_t* ids,
-                              std::size_t n) noexcept {
+inline std::size_t merge_pass(std::uint32_t left, std::uint32_t right, std::uint32_t result,
+                              std::uint32_t* ids, std::size_t n) noexcept {
 #if defined(__AVX512F__)
   return merge_pass_simd::merge_pass<merge_pass_simd::Lanes32>(left, right, result, ids, n);
 #else
@@ -162,8 +171,8 @@ inline std::size_t merge_pass(std::uint32_t left, std::uint32_t right, std::uint
 #define LRFT_DETAIL_MERGE_PASS16 1
 
 /// merge_pass over 16-bit ids, 32 to a register.
-inline std::size_t merge_pass(std::uint16_t left, std::uint16_t right, std::uint16_t result, std::uint16_t* ids,
-                              std::size_t n) noexcept {
+inline std::size_t merge_pass(std::uint16_t left, std::uint16_t right, std::uint16_t result,
+                              std::uint16_t* ids, std::size_t n) noexcept {
   return merge_pass_simd::merge_pass<merge_pass_simd::Lanes16>(left, right, result, ids, n);
 }
 #endif

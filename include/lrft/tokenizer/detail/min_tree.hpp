@@ -26,7 +26,7 @@ namespace lrft::tokenizer::detail {
 class MinTree {
  public:
   static constexpr std::uint64_t kEmpty = ~std::uint64_t{0};  ///< No key.
-  static constexpr std::size_t kFanout = 8;                   ///< Children per node (block_min is written for 8).
+  static constexpr std::size_t kFanout = 8;  ///< Children per node (block_min is written for 8).
 
   /// Sizes the tree for `n` keys and returns them to be filled (all kEmpty); call build() once
   /// they are. A warm tree allocates nothing for sizes it has held before.
@@ -86,7 +86,9 @@ class MinTree {
   [[nodiscard]] std::uint64_t min() const noexcept { return nodes_[offsets_[levels_ - 1]]; }
 
  private:
-  static std::size_t round_up(std::size_t n) noexcept { return (n + kFanout - 1) / kFanout * kFanout; }
+  static std::size_t round_up(std::size_t n) noexcept {
+    return (n + kFanout - 1) / kFanout * kFanout;
+  }
   static std::uint64_t block_min(const std::uint64_t* block) noexcept {
     static_assert(kFanout == 8);
     // Pairwise, so that the minimum is three comparisons deep instead of seven (1 to 4 % less
@@ -98,7 +100,7 @@ class MinTree {
     return std::min(std::min(a, b), std::min(c, d));
   }
 
-  std::vector<std::uint64_t> nodes_;      // the levels one after the other, the keys first
+  std::vector<std::uint64_t> nodes_;       // the levels one after the other, the keys first
   std::array<std::size_t, 24> offsets_{};  // where each level starts in nodes_ (8^23 > 2^64)
   std::size_t levels_ = 0;
 };

@@ -46,7 +46,8 @@ class PairMap {
   void insert_or_assign(std::uint32_t a, std::uint32_t b, MergeValue value) {
     const std::uint64_t k = key(a, b);
     std::size_t slot = home(k);
-    while (slots_[slot].key != kEmpty && slots_[slot].key != k) slot = (slot + 1) & (slots_.size() - 1);
+    while (slots_[slot].key != kEmpty && slots_[slot].key != k)
+      slot = (slot + 1) & (slots_.size() - 1);
     if (slots_[slot].key == kEmpty) ++size_;
     slots_[slot] = Slot{k, value};
     const std::size_t bit = filter_bit(k);
@@ -57,7 +58,8 @@ class PairMap {
   [[nodiscard]] const MergeValue* find(std::uint32_t a, std::uint32_t b) const noexcept {
     if (slots_.empty()) return nullptr;
     const std::uint64_t k = key(a, b);
-    if (const std::size_t bit = filter_bit(k); (filter_[bit / 64] >> (bit % 64) & 1) == 0) return nullptr;
+    if (const std::size_t bit = filter_bit(k); (filter_[bit / 64] >> (bit % 64) & 1) == 0)
+      return nullptr;
     std::size_t slot = home(k);
     while (true) {
       const Slot& s = slots_[slot];
@@ -87,7 +89,8 @@ class PairMap {
     return static_cast<std::size_t>((k * 0xD6E8FEB86659FD93ull) >> (64 - filter_bits_));
   }
   static constexpr std::size_t kFilterBitsPerEntry = 16;  // about 6 % false positives
-  static constexpr unsigned kMinFilterBits = 17;          // 16 KiB at least: fewer false positives for small maps
+  static constexpr unsigned kMinFilterBits =
+      17;  // 16 KiB at least: fewer false positives for small maps
 
   std::vector<Slot> slots_;
   std::vector<std::uint64_t> filter_;  // bit filter_bit(k) set for every key k

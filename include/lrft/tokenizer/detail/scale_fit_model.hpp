@@ -33,10 +33,10 @@ namespace lrft::tokenizer::detail {
 /// bins: each bin carries its count and the root mean square of its members, so that the
 /// model's "whole value is error" regime reproduces the exact sum of squares.
 struct MagnitudeBins {
-  std::vector<double> magnitude;   ///< Root mean square magnitude of each bin (> 0).
-  std::vector<double> count;       ///< Number of coefficients in each bin.
-  double coefficients = 0.0;       ///< All coefficients of the dimension, zeros included (N H).
-  double chunks = 0.0;             ///< N, the number of chunks.
+  std::vector<double> magnitude;  ///< Root mean square magnitude of each bin (> 0).
+  std::vector<double> count;      ///< Number of coefficients in each bin.
+  double coefficients = 0.0;      ///< All coefficients of the dimension, zeros included (N H).
+  double chunks = 0.0;            ///< N, the number of chunks.
 
   /// Whether the dimension has no non-zero coefficient at all.
   [[nodiscard]] bool empty() const noexcept { return magnitude.empty(); }
@@ -44,7 +44,8 @@ struct MagnitudeBins {
 
 /// Groups |values| into bins whose members lie within a factor (1 + width) of the bin's
 /// smallest; zeros are counted in `coefficients` only. `values` is reordered.
-inline MagnitudeBins bin_magnitudes(std::vector<double>& values, double chunks, double width = 0.01) {
+inline MagnitudeBins bin_magnitudes(std::vector<double>& values, double chunks,
+                                    double width = 0.01) {
   MagnitudeBins bins;
   bins.coefficients = static_cast<double>(values.size());
   bins.chunks = chunks;

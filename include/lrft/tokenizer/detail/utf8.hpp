@@ -14,7 +14,9 @@ namespace lrft::tokenizer::detail {
 inline constexpr char32_t kReplacementChar = 0xFFFD;
 
 /// Whether `b` leads a two-byte UTF-8 sequence (U+0080..U+07FF).
-constexpr bool is_two_byte_lead(std::uint8_t b) noexcept { return b >= 0xC2 && b <= 0xDF; }
+constexpr bool is_two_byte_lead(std::uint8_t b) noexcept {
+  return b >= 0xC2 && b <= 0xDF;
+}
 
 /// Decodes the code point at `text[pos]`, advancing `pos`. An ill-formed sequence decodes to
 /// U+FFFD and consumes its maximal valid prefix, at least one byte (the "maximal subpart"

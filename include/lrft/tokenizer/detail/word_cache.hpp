@@ -108,7 +108,8 @@ class WordCache {
       const Slot& s = slots_[i];
       if (s.key_len == 0) return false;
       if (s.hash == h && s.key_len == word.size() &&
-          std::memcmp(keys_.data() + s.key_begin, word.data(), word.size() * sizeof(char32_t)) == 0) {
+          std::memcmp(keys_.data() + s.key_begin, word.data(), word.size() * sizeof(char32_t)) ==
+              0) {
         ids = std::span<const core::TokenId>(ids_.data() + s.ids_begin, s.ids_len);
         return true;
       }
@@ -127,8 +128,9 @@ class WordCache {
     const std::size_t mask = slots_.size() - 1;
     std::size_t i = static_cast<std::size_t>(h) & mask;
     while (slots_[i].key_len != 0) i = (i + 1) & mask;
-    slots_[i] = Slot{h, static_cast<std::uint32_t>(keys_.size()), static_cast<std::uint32_t>(ids_.size()),
-                     static_cast<std::uint16_t>(word.size()), static_cast<std::uint16_t>(ids.size())};
+    slots_[i] =
+        Slot{h, static_cast<std::uint32_t>(keys_.size()), static_cast<std::uint32_t>(ids_.size()),
+             static_cast<std::uint16_t>(word.size()), static_cast<std::uint16_t>(ids.size())};
     keys_.insert(keys_.end(), word.begin(), word.end());
     ids_.insert(ids_.end(), ids.begin(), ids.end());
     ++size_;
