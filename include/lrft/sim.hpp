@@ -11,5 +11,5 @@
 #include "lrft/sim/render.hpp"
 #include "lrft/sim/robot.hpp"
 #include "lrft/sim/scene.hpp"
-#include "lrft/sim/task.hpp"
+#include "lrft/sim/task_spec.hpp"
 #include "lrft/sim/tasks.hpp"

@@ -20,7 +20,7 @@
 #include "lrft/sim/kinematics.hpp"
 #include "lrft/sim/robot.hpp"
 #include "lrft/sim/scene.hpp"
-#include "lrft/sim/task.hpp"
+#include "lrft/sim/task_spec.hpp"
 
 #include <Eigen/Geometry>
 
