@@ -19,10 +19,10 @@
 #include "lrft/tokenizer/byte_level.hpp"
 #include "lrft/tokenizer/dct.hpp"
 #include "lrft/tokenizer/detail/scale_fit_model.hpp"
+#include "lrft/tokenizer/detail/scale_search.hpp"
 #include "lrft/tokenizer/fast.hpp"
 #include "lrft/tokenizer/quantize.hpp"
 
-#include <ceres/ceres.h>
 #include <Eigen/Core>
 
 #include <algorithm>
@@ -33,7 +33,6 @@
 #include <limits>
 #include <optional>
 #include <span>
-#include <sstream>
 #include <string>
 #include <vector>
 
@@ -84,6 +83,13 @@ struct ScaleFitOptions {
   int token_refinements = 8;
   /// The step between the common factors 1 + k step (k = 1..24) tried on the non-state scales.
   double refinement_step = 0.025;
+
+  /// Throws core::InvalidArgument, with the message tune_scales gives, for the first setting
+  /// out of its domain: neither or both targets, a max_error or token_budget that is not
+  /// positive and finite, scale bounds out of order, a max_coefficient that is not positive,
+  /// sharpness or tolerance not positive, state_threshold not finite. What depends on the chunks
+  /// (state_dims within D, max_error with 1 or D values) tune_scales checks after splitting them.
+  void validate() const;
 };
 
 /// The true quantization error of one dimension (exact rounding half to even, no clamping).
@@ -119,190 +125,115 @@ struct ScaleFit {
 /// Mean tokens per chunk of the fitting chunks with the true BPE at `scales` (one per dimension).
 using TokenCounter = std::function<double(std::span<const double> scales)>;
 
+inline void ScaleFitOptions::validate() const {
+  using detail::number;
+  auto bad = [](const std::string& what) { throw core::InvalidArgument("tune_scales: " + what); };
+  if (token_budget.has_value() == !max_error.empty())
+    bad("give exactly one target: max_error or token_budget");
+  if (!(min_scale > 0.0) || !(max_scale > min_scale) || !std::isfinite(max_scale)) {
+    bad("need 0 < min_scale < max_scale < infinity, got " + number(min_scale) + " and " +
+        number(max_scale));
+  }
+  if (!(max_coefficient > 0.0))
+    bad("max_coefficient must be positive, got " + number(max_coefficient));
+  if (!(sharpness > 0.0) || !std::isfinite(sharpness) || !(tolerance > 0.0) ||
+      !std::isfinite(state_threshold)) {
+    bad("sharpness and tolerance must be positive, state_threshold finite");
+  }
+  for (std::size_t d = 0; d < max_error.size(); ++d) {
+    if (!(max_error[d] > 0.0) || !std::isfinite(max_error[d])) {
+      bad("max_error for dimension " + std::to_string(d) + " must be positive and finite, got " +
+          number(max_error[d]));
+    }
+  }
+  if (token_budget && (!(*token_budget > 0.0) || !std::isfinite(*token_budget)))
+    bad("token_budget must be positive and finite, got " + number(*token_budget));
+}
+
 namespace detail {
 
-/// One dimension's samples and DCT coefficients, one column per chunk (H x N).
-struct DimensionData {
-  Eigen::MatrixXd values;
-  Eigen::MatrixXd coefficients;
-};
-
-/// Validates chunks (same shape, finite) and splits them per dimension.
-inline std::vector<DimensionData> split_dimensions(std::span<const core::ActionChunk> chunks,
-                                                   const char* what) {
-  if (chunks.empty()) throw core::InvalidArgument(std::string(what) + ": no chunks");
-  const core::Index h = chunks.front().rows();
-  const core::Index dim = chunks.front().cols();
-  if (h <= 0 || dim <= 0) {
-    throw core::InvalidArgument(std::string(what) + ": chunk 0 has shape " + std::to_string(h) +
-                                " x " + std::to_string(dim));
-  }
-  const auto n = static_cast<core::Index>(chunks.size());
-  std::vector<DimensionData> data(static_cast<std::size_t>(dim));
-  for (auto& d : data) d.values.resize(h, n);
-  for (core::Index i = 0; i < n; ++i) {
-    const auto& chunk = chunks[static_cast<std::size_t>(i)];
-    if (chunk.rows() != h || chunk.cols() != dim) {
-      throw core::InvalidArgument(std::string(what) + ": chunk " + std::to_string(i) +
-                                  " has shape " + std::to_string(chunk.rows()) + " x " +
-                                  std::to_string(chunk.cols()) + ", chunk 0 has " +
-                                  std::to_string(h) + " x " + std::to_string(dim));
-    }
-    for (core::Index d = 0; d < dim; ++d) {
-      for (core::Index t = 0; t < h; ++t) {
-        const double v = chunk(t, d);
-        if (!std::isfinite(v)) {
-          throw core::InvalidArgument(std::string(what) + ": chunk " + std::to_string(i) +
-                                      ", step " + std::to_string(t) + ", dimension " +
-                                      std::to_string(d) + " is not finite");
-        }
-        data[static_cast<std::size_t>(d)].values(t, i) = v;
-      }
-    }
-  }
-  const auto& basis = dct_basis<double>(h);
-  for (auto& d : data) d.coefficients = basis * d.values;
-  return data;
+/// A RoundingError as the public DimensionError.
+inline DimensionError dimension_error(const RoundingError& e) {
+  return DimensionError{
+      .rmse = e.rmse, .max_abs = e.max_abs, .state_mismatches = e.state_mismatches};
 }
 
-/// The true error of one dimension at scale s: coefficients rounded half to even, divided back,
-/// and (for max-abs and states) transformed back to time steps.
-inline DimensionError true_error(const DimensionData& data, double s, bool time_domain, bool state,
-                                 double threshold) {
-  const core::Index h = data.coefficients.rows();
-  const core::Index n = data.coefficients.cols();
-  const auto& basis = dct_basis<double>(h);
-  Eigen::VectorXd err(h);
-  Eigen::VectorXd err_time(h);
-  DimensionError out;
-  double sum_sq = 0.0;
-  for (core::Index i = 0; i < n; ++i) {
-    for (core::Index k = 0; k < h; ++k) {
-      const double c = data.coefficients(k, i);
-      err(k) = c - round_half_even(c * s) / s;
-    }
-    sum_sq += err.squaredNorm();
-    if (!time_domain) continue;
-    err_time.noalias() = basis.transpose() * err;
-    out.max_abs = std::max(out.max_abs, err_time.cwiseAbs().maxCoeff());
-    if (state) {
-      for (core::Index t = 0; t < h; ++t) {
-        const double v = data.values(t, i);
-        const double r = v - err_time(t);
-        if ((v > threshold) != (r > threshold)) ++out.state_mismatches;
-      }
-    }
-  }
-  out.rmse = std::sqrt(sum_sq / static_cast<double>(h * n));
-  return out;
+/// The query of a dimension's whole error: RMSE and max-abs, and its state flips against
+/// `threshold` when it is a state dimension.
+inline ErrorQuery whole_error(bool is_state, double threshold) {
+  return {.max_abs = true,
+          .state_threshold = is_state ? std::optional<double>(threshold) : std::nullopt};
 }
 
-/// Smallest s in [lo_bound, hi_bound] (within a factor 1 + tol) at which holds(s) is true,
-/// found by bracketing from s0 and bisecting in log s; the returned s always satisfies
-/// holds. std::nullopt when not even hi_bound does.
-template <typename Holds>
-std::optional<double> smallest_scale(double s0, double lo_bound, double hi_bound, double tol,
-                                     Holds&& holds) {
-  constexpr double kStep = 1.5;
-  double s = std::clamp(s0, lo_bound, hi_bound);
-  double lo = 0.0;
-  double hi = 0.0;
-  if (holds(s)) {
-    hi = s;
-    for (;;) {
-      if (hi <= lo_bound) return hi;
-      const double next = std::max(hi / kStep, lo_bound);
-      if (!holds(next)) {
-        lo = next;
-        break;
-      }
-      hi = next;
-    }
-  } else {
-    lo = s;
-    for (;;) {
-      if (lo >= hi_bound) return std::nullopt;
-      const double next = std::min(lo * kStep, hi_bound);
-      if (holds(next)) {
-        hi = next;
-        break;
-      }
-      lo = next;
+/// The search over `data` with `options`' bounds and settings: each dimension's model bins (from
+/// its coefficients over data.front().coefficients.cols() chunks) and largest scale. Fails with
+/// Errc::unreachable for a dimension whose coefficient cap leaves no scale above min_scale.
+inline core::Result<ScaleSearch> make_search(std::vector<DimensionData> data,
+                                             std::vector<bool> is_state,
+                                             const ScaleFitOptions& options) {
+  ScaleSearch search;
+  const double chunks = static_cast<double>(data.front().coefficients.cols());
+  for (const auto& d : data) {
+    std::vector<double> coefficients(d.coefficients.data(),
+                                     d.coefficients.data() + d.coefficients.size());
+    search.bins.push_back(bin_magnitudes(coefficients, chunks));
+  }
+  search.upper = scale_caps(data, options.max_scale, options.max_coefficient);
+  for (std::size_t d = 0; d < data.size(); ++d) {
+    if (search.upper[d] <= options.min_scale) {
+      return core::fail(core::Errc::unreachable,
+                        "dimension " + std::to_string(d) + ": the coefficient cap " +
+                            number(options.max_coefficient) + " allows no scale above min_scale " +
+                            number(options.min_scale) + " (largest |coefficient| " +
+                            number(data[d].coefficients.cwiseAbs().maxCoeff()) + ")");
     }
   }
-  while (hi / lo > 1.0 + tol) {
-    const double mid = std::sqrt(lo * hi);
-    if (holds(mid)) {
-      hi = mid;
-    } else {
-      lo = mid;
-    }
-  }
-  return hi;
+  search.data = std::move(data);
+  search.is_state = std::move(is_state);
+  search.lower = options.min_scale;
+  search.kappa = options.sharpness;
+  search.tolerance = options.tolerance;
+  search.state_threshold = options.state_threshold;
+  search.max_solver_iterations = options.max_solver_iterations;
+  return search;
 }
 
-/// Residual of max-error mode: log(model MSE(u)) - log(target MSE), zero at the target.
-struct ErrorResidual {
-  const MagnitudeBins* bins;
-  double kappa;
-  double log_target_mse;
-
-  template <typename T>
-  bool operator()(const T* u, T* residual) const {
-    using std::log;
-    residual[0] = log(model_mse(*bins, u[0], kappa)) - T(log_target_mse);
-    return true;
+/// A ScaleFit before the search: every scale 1, each dimension's kind and target, and a note
+/// for each constant dimension.
+inline ScaleFit start_fit(const ScaleSearch& search, const ErrorTargets& targets) {
+  ScaleFit fit;
+  fit.scales.assign(search.dims(), 1.0);
+  fit.dims.resize(search.dims());
+  for (std::size_t d = 0; d < search.dims(); ++d) {
+    const auto& values = search.data[d].values;
+    fit.dims[d].state = search.is_state[d];
+    fit.dims[d].target = targets.max_error[d];
+    const double first = values(0, 0);
+    fit.dims[d].constant = (values.array() == first).all();
+    if (fit.dims[d].constant) {
+      fit.notes.push_back("dimension " + std::to_string(d) + " is constant (" + number(first) +
+                          ", zero variance) on the fitting chunks" +
+                          (search.bins[d].empty()
+                               ? "; every scale codes it exactly, it keeps scale 1"
+                               : "; its scale only has to reproduce that value"));
+    }
   }
-};
-
-/// Distortion residual of budget mode: sqrt(model MSE(u)); its square is the dimension's MSE.
-struct DistortionResidual {
-  const MagnitudeBins* bins;
-  double kappa;
-
-  template <typename T>
-  bool operator()(const T* u, T* residual) const {
-    using std::sqrt;
-    residual[0] = sqrt(model_mse(*bins, u[0], kappa));
-    return true;
-  }
-};
-
-/// Rate residual of budget mode: sqrt(lambda * model bits(u)); its square prices the bits.
-struct RateResidual {
-  const MagnitudeBins* bins;
-  double kappa;
-  double lambda;
-
-  template <typename T>
-  bool operator()(const T* u, T* residual) const {
-    using std::sqrt;
-    residual[0] = sqrt(T(lambda) * (model_bits(*bins, u[0], kappa) + T(1e-12)));
-    return true;
-  }
-};
-
-/// Runs one Ceres solve quietly and deterministically.
-inline void solve_quietly(ceres::Problem& problem, int max_iterations) {
-  ceres::Solver::Options options;
-  options.linear_solver_type = ceres::DENSE_QR;
-  options.max_num_iterations = max_iterations;
-  options.function_tolerance = 1e-12;
-  options.gradient_tolerance = 1e-14;
-  options.parameter_tolerance = 1e-10;
-  options.num_threads = 1;
-  options.logging_type = ceres::SILENT;
-  options.minimizer_progress_to_stdout = false;
-  ceres::Solver::Summary summary;
-  ceres::Solve(options, &problem, &summary);
+  return fit;
 }
 
-/// A compact rendering of a number for messages.
-inline std::string number(double v) {
-  std::ostringstream out;
-  out.precision(4);
-  out << v;
-  return out.str();
+/// Fills in each dimension's scale, true error and model RMSE, and the model's bits, at
+/// fit.scales.
+inline void finish_fit(const ScaleSearch& search, ScaleFit& fit) {
+  for (std::size_t d = 0; d < search.dims(); ++d) {
+    auto& out = fit.dims[d];
+    const auto& bins = search.bins[d];
+    out.scale = fit.scales[d];
+    out.error = dimension_error(true_error(
+        search.data[d], out.scale, whole_error(search.is_state[d], search.state_threshold)));
+    const double u = std::log(out.scale);
+    out.model_rmse = bins.empty() ? 0.0 : std::sqrt(model_mse(bins, u, search.kappa));
+    if (!bins.empty()) fit.model_bits += model_bits(bins, u, search.kappa);
+  }
 }
 
 }  // namespace detail
@@ -321,315 +252,82 @@ inline std::vector<DimensionError> quantization_errors(std::span<const core::Act
   std::vector<DimensionError> out;
   for (core::Index d = 0; d < dim; ++d) {
     const bool state = std::find(state_dims.begin(), state_dims.end(), d) != state_dims.end();
-    out.push_back(detail::true_error(data[static_cast<std::size_t>(d)],
-                                     std::abs(scale_of(scales, d)), true, state, state_threshold));
+    out.push_back(detail::dimension_error(
+        detail::true_error(data[static_cast<std::size_t>(d)], std::abs(scale_of(scales, d)),
+                           detail::whole_error(state, state_threshold))));
   }
   return out;
 }
 
 /// Tunes one quantization scale per dimension on normalized `chunks` (all H x D, finite).
 ///
-/// Max-error mode (options.max_error): each non-state dimension d gets the smallest scale whose
-/// true error (options.metric) on `chunks` is at most max_error[d]; the Ceres solve of
+/// In both modes each state dimension first gets the smallest scale that reproduces its state
+/// at every step of `chunks` (detail::fit_state_scales). Max-error mode (options.max_error,
+/// detail::fit_error_scales): each non-state dimension d gets the smallest scale whose true
+/// error (options.metric) on `chunks` is at most max_error[d]; the Ceres solve of
 /// log MSE_model(u_d) = log target^2 gives the start and a bracketing search with the true
-/// rounding the answer. Budget mode (options.token_budget): the scales minimize
-/// sum_d MSE_model_d + lambda * sum_d bits_model_d (residuals sqrt(MSE_d), sqrt(lambda bits_d)),
-/// and a search on lambda with `count_tokens` (the true BPE) finds the smallest lambda whose
-/// mean tokens per chunk stay within the budget. In both modes each state dimension gets the
-/// smallest scale that reproduces its state at every step of `chunks`.
+/// rounding the answer. Budget mode (options.token_budget, detail::fit_budget_scales): the
+/// scales minimize sum_d MSE_model_d + lambda * sum_d bits_model_d (residuals sqrt(MSE_d),
+/// sqrt(lambda bits_d)), and a search on lambda with `count_tokens` (the true BPE) finds the
+/// smallest lambda whose mean tokens per chunk stay within the budget.
 ///
 /// `count_tokens` measures mean tokens per chunk at a scale vector; it is required in budget
 /// mode and, in max-error mode, called once to report ScaleFit::mean_tokens.
 ///
-/// Throws InvalidArgument for malformed chunks or options (neither or both targets, a target
-/// that is not positive and finite, a state dimension out of range, scale bounds out of order,
-/// budget mode without a counter). Fails with Errc::invalid_argument when there are fewer than
-/// options.min_chunks chunks, and with Errc::unreachable for a target no scale in
-/// [min_scale, max_scale] reaches: an error below the rounding floor, a state that max_scale
-/// cannot reproduce, a budget under one token per dimension or below what min_scale needs.
+/// Throws InvalidArgument for malformed options (options.validate(), checked first), budget
+/// mode without a counter, malformed chunks, and then a state dimension out of range or a
+/// max_error with neither 1 nor D values. Fails with Errc::invalid_argument when there are fewer
+/// than options.min_chunks chunks, and with Errc::unreachable for a target no scale in [min_scale,
+/// max_scale] reaches: an error below the rounding floor, a state that max_scale cannot reproduce,
+/// a budget under one token per dimension or below what min_scale needs.
 inline core::Result<ScaleFit> tune_scales(std::span<const core::ActionChunk> chunks,
                                           const ScaleFitOptions& options,
                                           const TokenCounter& count_tokens = {}) {
-  using detail::number;
   const auto started = std::chrono::steady_clock::now();
+  options.validate();
   const bool budget_mode = options.token_budget.has_value();
-  if (budget_mode == !options.max_error.empty()) {
-    throw core::InvalidArgument("tune_scales: give exactly one target: max_error or token_budget");
-  }
-  if (!(options.min_scale > 0.0) || !(options.max_scale > options.min_scale) ||
-      !std::isfinite(options.max_scale)) {
-    throw core::InvalidArgument("tune_scales: need 0 < min_scale < max_scale < infinity, got " +
-                                number(options.min_scale) + " and " + number(options.max_scale));
-  }
-  if (!(options.max_coefficient > 0.0)) {
-    throw core::InvalidArgument("tune_scales: max_coefficient must be positive, got " +
-                                number(options.max_coefficient));
-  }
-  if (!(options.sharpness > 0.0) || !std::isfinite(options.sharpness) ||
-      !(options.tolerance > 0.0) || !std::isfinite(options.state_threshold)) {
-    throw core::InvalidArgument(
-        "tune_scales: sharpness and tolerance must be positive, state_threshold finite");
-  }
   if (budget_mode && !count_tokens) {
     throw core::InvalidArgument("tune_scales: a token budget needs a token counter (the true BPE)");
   }
-  if (chunks.size() < std::max<std::size_t>(options.min_chunks, 1)) {
+  const std::size_t fewest = std::max<std::size_t>(options.min_chunks, 1);
+  if (chunks.size() < fewest) {
     return core::fail(core::Errc::invalid_argument,
                       std::to_string(chunks.size()) +
-                          " chunks are too few to tune scales (at least " +
-                          std::to_string(std::max<std::size_t>(options.min_chunks, 1)) + ")");
+                          " chunks are too few to tune scales (at least " + std::to_string(fewest) +
+                          ")");
   }
-  const auto data = detail::split_dimensions(chunks, "tune_scales");
+  auto data = detail::split_dimensions(chunks, "tune_scales");
   const auto dim = static_cast<core::Index>(data.size());
-  const auto udim = static_cast<std::size_t>(dim);
+  auto is_state = detail::state_mask(options.state_dims, dim);
+  const detail::ErrorTargets targets{
+      .max_error = budget_mode ? std::vector<double>(data.size(), 0.0)
+                               : detail::error_targets(options.max_error, is_state),
+      .max_abs = options.metric == ErrorMetric::max_abs};
+  if (budget_mode && *options.token_budget < static_cast<double>(dim)) {
+    return core::fail(
+        core::Errc::unreachable,
+        "a budget of " + detail::number(*options.token_budget) +
+            " tokens per chunk is under one token per dimension (D = " + std::to_string(dim) + ")");
+  }
+  auto search = detail::make_search(std::move(data), std::move(is_state), options);
+  if (!search) return core::Failure{search.error()};
 
-  std::vector<bool> is_state(udim, false);
-  for (const core::Index d : options.state_dims) {
-    if (d < 0 || d >= dim) {
-      throw core::InvalidArgument("tune_scales: state dimension " + std::to_string(d) +
-                                  " is out of range (D = " + std::to_string(dim) + ")");
-    }
-    is_state[static_cast<std::size_t>(d)] = true;
+  ScaleFit fit = detail::start_fit(*search, targets);
+  detail::SearchCost cost;
+  if (auto states = detail::fit_state_scales(*search, fit.scales); !states)
+    return core::Failure{states.error()};
+  if (budget_mode) {
+    const detail::TokenBudget budget{.tokens = *options.token_budget,
+                                     .max_evaluations = options.max_token_evaluations};
+    auto spent = detail::fit_budget_scales(*search, budget, count_tokens, fit.scales, cost);
+    if (!spent) return core::Failure{spent.error()};
+    fit.mean_tokens = *spent;
+  } else if (auto met = detail::fit_error_scales(*search, targets, fit.scales, cost); !met) {
+    return core::Failure{met.error()};
   }
-  std::vector<double> targets(udim, 0.0);
-  if (!budget_mode) {
-    if (options.max_error.size() != 1 && options.max_error.size() != udim) {
-      throw core::InvalidArgument(
-          "tune_scales: max_error has " + std::to_string(options.max_error.size()) +
-          " values; expected 1 or one per dimension (" + std::to_string(dim) + ")");
-    }
-    for (std::size_t d = 0; d < udim; ++d) {
-      const double e = options.max_error.size() == 1 ? options.max_error[0] : options.max_error[d];
-      if (!(e > 0.0) || !std::isfinite(e)) {
-        throw core::InvalidArgument("tune_scales: max_error for dimension " + std::to_string(d) +
-                                    " must be positive and finite, got " + number(e));
-      }
-      targets[d] = is_state[d] ? 0.0 : e;
-    }
-  } else {
-    const double budget = *options.token_budget;
-    if (!(budget > 0.0) || !std::isfinite(budget)) {
-      throw core::InvalidArgument("tune_scales: token_budget must be positive and finite, got " +
-                                  number(budget));
-    }
-    if (budget < static_cast<double>(dim)) {
-      return core::fail(core::Errc::unreachable,
-                        "a budget of " + number(budget) +
-                            " tokens per chunk is under one token per dimension (D = " +
-                            std::to_string(dim) + ")");
-    }
-  }
-
-  ScaleFit fit;
-  fit.scales.assign(udim, 1.0);
-  fit.dims.resize(udim);
-  const double n_chunks = static_cast<double>(chunks.size());
-  std::vector<detail::MagnitudeBins> bins(udim);
-  for (std::size_t d = 0; d < udim; ++d) {
-    const auto& values = data[d].values;
-    std::vector<double> coefficients(data[d].coefficients.data(),
-                                     data[d].coefficients.data() + data[d].coefficients.size());
-    bins[d] = detail::bin_magnitudes(coefficients, n_chunks);
-    fit.dims[d].state = is_state[d];
-    fit.dims[d].target = targets[d];
-    const double first = values(0, 0);
-    fit.dims[d].constant = (values.array() == first).all();
-    if (fit.dims[d].constant) {
-      fit.notes.push_back("dimension " + std::to_string(d) + " is constant (" + number(first) +
-                          ", zero variance) on the fitting chunks" +
-                          (bins[d].empty() ? "; every scale codes it exactly, it keeps scale 1"
-                                           : "; its scale only has to reproduce that value"));
-    }
-  }
-  const double lo = options.min_scale;
-  // Each dimension's largest scale: max_scale, or less where max_coefficient caps it.
-  std::vector<double> hi_of(udim, options.max_scale);
-  for (std::size_t d = 0; d < udim; ++d) {
-    const double largest = data[d].coefficients.cwiseAbs().maxCoeff();
-    if (largest > 0.0) hi_of[d] = std::min(options.max_scale, options.max_coefficient / largest);
-    if (hi_of[d] <= lo) {
-      return core::fail(core::Errc::unreachable,
-                        "dimension " + std::to_string(d) + ": the coefficient cap " +
-                            number(options.max_coefficient) + " allows no scale above min_scale " +
-                            number(lo) + " (largest |coefficient| " + number(largest) + ")");
-    }
-  }
-  const double kappa = options.sharpness;
-  const bool time_domain = options.metric == ErrorMetric::max_abs;
-
-  // State dimensions: the smallest scale that keeps every step on its side of the threshold.
-  for (std::size_t d = 0; d < udim; ++d) {
-    if (!is_state[d]) continue;
-    auto holds = [&](double s) {
-      return detail::true_error(data[d], s, true, true, options.state_threshold).state_mismatches ==
-             0;
-    };
-    const double hi = hi_of[d];
-    const auto s = detail::smallest_scale(1.0, lo, hi, options.tolerance, holds);
-    if (!s) {
-      const auto at_max = detail::true_error(data[d], hi, true, true, options.state_threshold);
-      return core::fail(core::Errc::unreachable, "state dimension " + std::to_string(d) +
-                                                     ": even the largest scale " + number(hi) +
-                                                     " flips the state at " +
-                                                     std::to_string(at_max.state_mismatches) +
-                                                     " steps (values at or next to the threshold " +
-                                                     number(options.state_threshold) + ")");
-    }
-    fit.scales[d] = *s;
-  }
-
-  if (!budget_mode) {
-    // The smooth model's scale for each target, then the true rounding decides.
-    std::vector<double> start(udim, 1.0);
-    std::vector<double> log_target(udim, 0.0);
-    for (int pass = 0; pass < (time_domain ? 2 : 1); ++pass) {
-      ceres::Problem problem;
-      std::vector<double> u(udim, 0.0);
-      bool any = false;
-      for (std::size_t d = 0; d < udim; ++d) {
-        if (is_state[d] || bins[d].empty()) continue;
-        double rmse_target = targets[d];
-        if (time_domain) {
-          // max-abs = ratio * RMSE; the ratio starts at 3 and is then measured on the data.
-          double ratio = 3.0;
-          if (pass == 1) {
-            const auto e = detail::true_error(data[d], start[d], true, false, 0.0);
-            if (e.rmse > 0.0) ratio = std::max(1.0, e.max_abs / e.rmse);
-          }
-          rmse_target = targets[d] / ratio;
-        }
-        u[d] = std::log(std::clamp(1.0 / (std::sqrt(12.0) * rmse_target), lo, hi_of[d]));
-        log_target[d] = 2.0 * std::log(rmse_target);
-        problem.AddResidualBlock(new ceres::AutoDiffCostFunction<detail::ErrorResidual, 1, 1>(
-                                     new detail::ErrorResidual{&bins[d], kappa, log_target[d]}),
-                                 nullptr, &u[d]);
-        problem.SetParameterLowerBound(&u[d], 0, std::log(lo));
-        problem.SetParameterUpperBound(&u[d], 0, std::log(hi_of[d]));
-        any = true;
-      }
-      if (!any) break;
-      detail::solve_quietly(problem, options.max_solver_iterations);
-      ++fit.solver_runs;
-      for (std::size_t d = 0; d < udim; ++d) {
-        if (!is_state[d] && !bins[d].empty()) start[d] = std::exp(u[d]);
-      }
-    }
-    for (std::size_t d = 0; d < udim; ++d) {
-      if (is_state[d] || bins[d].empty()) continue;
-      auto error_of = [&](double s) {
-        const auto e = detail::true_error(data[d], s, time_domain, false, 0.0);
-        return time_domain ? e.max_abs : e.rmse;
-      };
-      auto holds = [&](double s) { return error_of(s) <= targets[d]; };
-      const double hi = hi_of[d];
-      const auto s = detail::smallest_scale(start[d], lo, hi, options.tolerance, holds);
-      if (!s) {
-        return core::fail(
-            core::Errc::unreachable,
-            "dimension " + std::to_string(d) + ": a max " +
-                (time_domain ? "absolute error" : "RMSE") + " of " + number(targets[d]) +
-                " is below the rounding floor; the largest scale " + number(hi) + " still leaves " +
-                number(error_of(hi)) + " (about 1/(sqrt(12) scale) for RMSE)");
-      }
-      fit.scales[d] = *s;
-    }
-  } else {
-    const double budget = *options.token_budget;
-    // Scales minimizing sum MSE_d + lambda sum bits_d for one lambda (state and empty
-    // dimensions keep their scales).
-    auto solve_lambda = [&](double lambda) {
-      std::vector<double> scales = fit.scales;
-      ceres::Problem problem;
-      std::vector<double> u(udim, 0.0);
-      bool any = false;
-      for (std::size_t d = 0; d < udim; ++d) {
-        if (is_state[d] || bins[d].empty()) continue;
-        u[d] = std::log(std::clamp(10.0, lo, hi_of[d]));
-        problem.AddResidualBlock(new ceres::AutoDiffCostFunction<detail::DistortionResidual, 1, 1>(
-                                     new detail::DistortionResidual{&bins[d], kappa}),
-                                 nullptr, &u[d]);
-        problem.AddResidualBlock(new ceres::AutoDiffCostFunction<detail::RateResidual, 1, 1>(
-                                     new detail::RateResidual{&bins[d], kappa, lambda}),
-                                 nullptr, &u[d]);
-        problem.SetParameterLowerBound(&u[d], 0, std::log(lo));
-        problem.SetParameterUpperBound(&u[d], 0, std::log(hi_of[d]));
-        any = true;
-      }
-      if (any) {
-        detail::solve_quietly(problem, options.max_solver_iterations);
-        ++fit.solver_runs;
-        for (std::size_t d = 0; d < udim; ++d) {
-          if (!is_state[d] && !bins[d].empty()) scales[d] = std::exp(u[d]);
-        }
-      }
-      return scales;
-    };
-    auto tokens = [&](const std::vector<double>& scales) {
-      ++fit.token_evaluations;
-      const double t = count_tokens(scales);
-      if (!std::isfinite(t) || t < 0.0) {
-        throw core::InvalidArgument("tune_scales: the token counter returned " + number(t));
-      }
-      return t;
-    };
-    constexpr double kLogLambdaLow = -30.0;  // lambda = e^-30: scales near max_scale
-    constexpr double kLogLambdaHigh = 5.0;   // lambda = e^5: scales at min_scale
-    // A feasible point first: the coarsest scales decide whether the budget is reachable.
-    std::vector<double> best = fit.scales;
-    for (std::size_t d = 0; d < udim; ++d) {
-      if (!is_state[d] && !bins[d].empty()) best[d] = lo;
-    }
-    const double coarsest = tokens(best);
-    if (coarsest > budget) {
-      return core::fail(core::Errc::unreachable,
-                        "a budget of " + number(budget) + " tokens per chunk is below the " +
-                            number(coarsest) + " that the smallest scale " + number(lo) +
-                            " (with the state dimensions held) needs");
-    }
-    double feasible = kLogLambdaHigh;
-    double infeasible = kLogLambdaLow;
-    // Regula falsi on log tokens against log lambda, kept inside the bracket by bisection.
-    double t_feasible = coarsest;
-    double t_infeasible = std::numeric_limits<double>::quiet_NaN();
-    double guess = std::log(1e-4);
-    while (fit.token_evaluations < options.max_token_evaluations) {
-      double next = guess;
-      if (!(next < feasible && next > infeasible)) next = 0.5 * (feasible + infeasible);
-      const auto scales = solve_lambda(std::exp(next));
-      const double t = tokens(scales);
-      if (t <= budget) {
-        feasible = next;
-        t_feasible = t;
-        best = scales;
-        if (t >= budget * 0.99) break;
-      } else {
-        infeasible = next;
-        t_infeasible = t;
-      }
-      if (std::isfinite(t_infeasible) && t_feasible > 0.0) {
-        const double a = std::log(t_infeasible) - std::log(budget);
-        const double b = std::log(budget) - std::log(t_feasible);
-        guess = infeasible + (feasible - infeasible) * a / (a + b);
-        if (std::abs(guess - feasible) < 1e-3 || std::abs(guess - infeasible) < 1e-3) {
-          guess = 0.5 * (feasible + infeasible);
-        }
-      } else {
-        guess = next - 3.0;  // no infeasible point yet: finer scales
-      }
-      if (feasible - infeasible < 1e-3) break;
-    }
-    fit.scales = best;
-    fit.mean_tokens = t_feasible;
-  }
-
-  for (std::size_t d = 0; d < udim; ++d) {
-    auto& out = fit.dims[d];
-    out.scale = fit.scales[d];
-    out.error = detail::true_error(data[d], out.scale, true, is_state[d], options.state_threshold);
-    out.model_rmse =
-        bins[d].empty() ? 0.0 : std::sqrt(detail::model_mse(bins[d], std::log(out.scale), kappa));
-    if (!bins[d].empty()) fit.model_bits += detail::model_bits(bins[d], std::log(out.scale), kappa);
-  }
+  fit.solver_runs = cost.solver_runs;
+  fit.token_evaluations = cost.token_evaluations;
+  detail::finish_fit(*search, fit);
   if (!budget_mode && count_tokens) {
     ++fit.token_evaluations;
     fit.mean_tokens = count_tokens(fit.scales);
@@ -728,12 +426,13 @@ inline double pre_token_pieces(const std::vector<DimensionData>& data,
     }
   }
   const double low = q.minCoeff();
+  constexpr bool use_regex = true;  // FAST's pre-tokenizer splits with the GPT-2 regex
   std::vector<char32_t> codes(static_cast<std::size_t>(h * dim));
   double pieces = 0.0;
   for (core::Index i = 0; i < n; ++i) {
     for (core::Index j = 0; j < h * dim; ++j)
       codes[static_cast<std::size_t>(j)] = static_cast<char32_t>(q(j, i) - low);
-    split_gpt2(codes, true, [&](std::size_t, std::size_t) { pieces += 1.0; });
+    split_gpt2(codes, use_regex, [&](std::size_t, std::size_t) { pieces += 1.0; });
   }
   return pieces / static_cast<double>(n);
 }
@@ -800,19 +499,17 @@ inline core::Result<TunedTokenizer> tune_fast_tokenizer(std::span<const core::Ac
     const auto data = detail::split_dimensions(chunks, "tune_fast_tokenizer");
     const std::vector<double> base = fit.scales;
     const std::size_t udim = base.size();
-    std::vector<double> cap(udim);
-    for (std::size_t d = 0; d < udim; ++d) {
-      const double largest = data[d].coefficients.cwiseAbs().maxCoeff();
-      cap[d] = largest > 0.0 ? std::min(options.max_scale, options.max_coefficient / largest)
-                             : options.max_scale;
-    }
+    const std::vector<double> cap =
+        detail::scale_caps(data, options.max_scale, options.max_coefficient);
     auto keeps_targets = [&](const std::vector<double>& scales) {
       for (std::size_t d = 0; d < udim; ++d) {
         if (scales[d] == base[d]) continue;
         if (scales[d] > cap[d]) return false;
         const bool state = fit.dims[d].state;
         const auto e = detail::true_error(
-            data[d], scales[d], state || options.metric == ErrorMetric::max_abs, state, threshold);
+            data[d], scales[d],
+            {.max_abs = options.metric == ErrorMetric::max_abs,
+             .state_threshold = state ? std::optional<double>(threshold) : std::nullopt});
         if (state
                 ? e.state_mismatches > 0
                 : (options.metric == ErrorMetric::rmse ? e.rmse : e.max_abs) > fit.dims[d].target) {
