@@ -155,7 +155,7 @@ namespace detail {
 /// the exact error. Each frequency's D coefficients are gathered eight dimensions to a
 /// register (lane d scaled by scale_d), rounded in the current rounding mode as nearbyint,
 /// shifted, clamped at 0 and stored as 32-bit code points in output order: no pass over an
-/// intermediate matrix, and no strided scalar reads (3 to 4 % of a FAST encode).
+/// intermediate matrix, and no strided scalar reads (docs/tokenizer.md).
 inline bool quantize_to_code_points(const Eigen::Ref<const core::Chunk<double>>& coeff,
                                     std::span<const double> scale, std::int64_t min_token,
                                     std::vector<char32_t>& out) {

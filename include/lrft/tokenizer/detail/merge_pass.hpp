@@ -12,10 +12,10 @@
 /// with AVX-512 (compress) where the compiler targets it and with a branch-free loop otherwise.
 ///
 /// The AVX-512 pass takes no branch that depends on the ids: every block, the last one too, is
-/// compared and packed through masks, whether or not anything in it merges (a branch per block
-/// that the data decides cost a third of the passes' time in mispredictions). With AVX512BW and
-/// VBMI2 (16-bit compress) there is also a pass over 16-bit ids, twice as many per instruction,
-/// which the encoder uses for vocabularies below 65535 tokens (LRFT_DETAIL_MERGE_PASS16).
+/// compared and packed through masks, whether or not anything in it merges, so that the data
+/// cannot cause mispredictions (docs/tokenizer.md). With AVX512BW and VBMI2 (16-bit compress)
+/// there is also a pass over 16-bit ids, twice as many per instruction, which the encoder uses
+/// for vocabularies below 65535 tokens (LRFT_DETAIL_MERGE_PASS16).
 
 #include <bit>
 #include <cstddef>

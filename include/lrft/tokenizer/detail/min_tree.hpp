@@ -91,8 +91,8 @@ class MinTree {
   }
   static std::uint64_t block_min(const std::uint64_t* block) noexcept {
     static_assert(kFanout == 8);
-    // Pairwise, so that the minimum is three comparisons deep instead of seven (1 to 4 % less
-    // time per FAST chunk).
+    // Pairwise, so that the minimum is three comparisons deep instead of seven
+    // (docs/tokenizer.md).
     const std::uint64_t a = std::min(block[0], block[1]);
     const std::uint64_t b = std::min(block[2], block[3]);
     const std::uint64_t c = std::min(block[4], block[5]);

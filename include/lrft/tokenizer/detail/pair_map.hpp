@@ -20,11 +20,9 @@ struct MergeValue {
 /// the cache costs one line, not two.
 ///
 /// In front of the slots sits a one-hash Bloom filter of at least 16 bits per entry and at
-/// least 16 KiB (64 KiB for a 30000-merge vocabulary, beside the slots' 1 MiB): most pairs an
-/// encoder asks about have no merge (40 to 65 % in FAST words), and for those the filter
+/// least 16 KiB: most pairs an encoder asks about have no merge, and for those the filter
 /// answers from L1 instead of a probe of the slots that misses the cache and ends at an
-/// unpredictable place (at most about 6 % of absent pairs still reach the slots). 11 to 14 %
-/// less time per 50 x 14 FAST chunk, with 30000 merges and with 1024.
+/// unpredictable place (what it saves: docs/tokenizer.md).
 class PairMap {
  public:
   /// Empties the map and sizes it for `count` entries (load factor at most 1/2).
