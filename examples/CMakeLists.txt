@@ -32,6 +32,3 @@ foreach(name IN LISTS programs)
   endif()
   lrft_project_target(lrft_${name})
 endforeach()
-
-target_compile_definitions(lrft_quickstart PRIVATE
-  LRFT_QUICKSTART_DATA="${PROJECT_SOURCE_DIR}/data/real_actions/robosuite_v1_panda/actions.npy")

@@ -23,7 +23,6 @@ include(GoogleTest)
 include(CheckCXXCompilerFlag)
 check_cxx_compiler_flag(-march=native LRFT_HAVE_MARCH_NATIVE)
 
-set(LRFT_TEST_SOURCE_DIR "${CMAKE_CURRENT_SOURCE_DIR}")
 set(LRFT_PYTHON "/usr/bin/python3" CACHE FILEPATH "The Python with numpy and scipy for reference tests")
 # scripts/test --asan leaves the slow binaries out unless --slow asks for them (no run would use them).
 option(LRFT_BUILD_SLOW_TESTS "Build the tests labelled slow" ON)
@@ -48,6 +47,16 @@ if(NOT EXISTS "${LRFT_NODE_DIR}/node_modules/tokenizers/package.json")
   endif()
 endif()
 
+# Where the tests find data/, Python and node: read at run time from this file beside the test
+# binaries (tests/support/paths.hpp), not compiled in, so that no compile command names this
+# checkout's folders and ccache can serve one clone's objects to another.
+file(CONFIGURE OUTPUT "${CMAKE_CURRENT_BINARY_DIR}/lrft_test_paths.txt" CONTENT [[
+LRFT_DATA_DIR=${PROJECT_SOURCE_DIR}/data
+LRFT_PYTHON=${LRFT_PYTHON}
+LRFT_NODE=${LRFT_NODE}
+LRFT_NODE_MODULES=${LRFT_NODE_DIR}/node_modules
+]])
+
 function(lrft_add_test_binary name layer kind sources)
   add_executable(${name} ${sources})
   target_link_libraries(${name} PRIVATE lrft::lrft GTest::gtest GTest::gmock GTest::gtest_main)
@@ -55,13 +64,6 @@ function(lrft_add_test_binary name layer kind sources)
     target_link_libraries(${name} PRIVATE lrft::ceres)
   endif()
   target_include_directories(${name} PRIVATE "${PROJECT_SOURCE_DIR}/tests" "${PROJECT_SOURCE_DIR}/examples")
-  target_compile_definitions(${name} PRIVATE
-    LRFT_TEST_SOURCE_DIR="${LRFT_TEST_SOURCE_DIR}"
-    LRFT_DATA_DIR="${PROJECT_SOURCE_DIR}/data"
-    LRFT_PYTHON="${LRFT_PYTHON}"
-    LRFT_NODE="${LRFT_NODE}"
-    LRFT_NODE_MODULES="${LRFT_NODE_DIR}/node_modules"
-    LRFT_BINARY_DIR="${CMAKE_BINARY_DIR}")
   lrft_project_target(${name})
   if(kind MATCHES "native$" AND LRFT_HAVE_MARCH_NATIVE)
     lrft_native_target(${name})

@@ -5,6 +5,10 @@
 // and decodes every chunk, and reports tokens per chunk and the reconstruction error.
 //
 //     lrft_quickstart [actions.npy] [output_dir]
+//
+// Without arguments it reads the repository's recording, data/real_actions/robosuite_v1_panda/
+// actions.npy, relative to the current folder: run it from the repository's root (as
+// scripts/demo does), or name the file.
 
 #include <lrft/lrft.hpp>
 
@@ -18,7 +22,8 @@ int main(int argc, char** argv) {
   namespace core = lrft::core;
   namespace tok = lrft::tokenizer;
   const std::filesystem::path actions_path =
-      argc > 1 ? argv[1] : std::filesystem::path(LRFT_QUICKSTART_DATA);
+      argc > 1 ? argv[1]
+               : std::filesystem::path("data/real_actions/robosuite_v1_panda/actions.npy");
   const std::filesystem::path out_dir =
       argc > 2 ? argv[2] : std::filesystem::temp_directory_path() / "lrft_quickstart_fast";
   constexpr core::Index kHorizon = 10;

@@ -11,6 +11,8 @@
 #include <lrft/core/json_io.hpp>
 #include <lrft/core/rng.hpp>
 
+#include "support/paths.hpp"
+
 #include <map>
 #include <string>
 #include <vector>
@@ -24,8 +26,8 @@ const nlohmann::json& reference(const Robot& robot) {
   auto it = cache.find(robot.name());
   if (it == cache.end()) {
     it = cache
-             .emplace(robot.name(), core::read_json_file(std::string(LRFT_DATA_DIR) + "/robots/" +
-                                                         robot.name() + ".json"))
+             .emplace(robot.name(), core::read_json_file(testing_support::data_dir() / "robots" /
+                                                         (robot.name() + ".json")))
              .first;
   }
   return it->second;

@@ -7,6 +7,8 @@
 
 #include <lrft/core/json_io.hpp>
 
+#include "support/paths.hpp"
+
 #include <map>
 #include <set>
 #include <string>
@@ -32,7 +34,8 @@ TEST(Tasks, SuitesHaveTheIssuesTasks) {
 }
 
 TEST(Tasks, LiberoInstructionsMatchTheSuiteFile) {
-  const auto json = core::read_json_file(std::string(LRFT_DATA_DIR) + "/libero/task_suites.json");
+  const auto json =
+      core::read_json_file(testing_support::data_dir() / "libero" / "task_suites.json");
   int checked = 0;
   for (const auto& [suite, tasks] : json.at("suites").items()) {
     for (const auto& entry : tasks) {

@@ -2,6 +2,8 @@
 // Test support: running the reference implementations (Python with numpy/scipy, Node with
 // Hugging Face tokenizers) as child processes, feeding them a file and reading what they print.
 
+#include "support/paths.hpp"
+
 #include <gtest/gtest.h>
 
 #include <cstdlib>
@@ -85,7 +87,8 @@ inline std::string run_python(const std::string& script, const std::string& inpu
   TempDir dir;
   write_file(dir / "script.py", script);
   auto output = run_command(
-      std::string("'") + LRFT_PYTHON + "' '" + (dir / "script.py").string() + "'", input);
+      std::string("'") + test_path("LRFT_PYTHON") + "' '" + (dir / "script.py").string() + "'",
+      input);
   EXPECT_EQ(output.exit_code, 0) << "python reference failed:\n" << output.err;
   return output.out;
 }
@@ -94,8 +97,8 @@ inline std::string run_python(const std::string& script, const std::string& inpu
 inline std::string run_node(const std::string& script, const std::string& input) {
   TempDir dir;
   write_file(dir / "script.js", script);
-  auto output = run_command(std::string("NODE_PATH='") + LRFT_NODE_MODULES + "' '" + LRFT_NODE +
-                                "' '" + (dir / "script.js").string() + "'",
+  auto output = run_command(std::string("NODE_PATH='") + test_path("LRFT_NODE_MODULES") + "' '" +
+                                test_path("LRFT_NODE") + "' '" + (dir / "script.js").string() + "'",
                             input);
   EXPECT_EQ(output.exit_code, 0) << "node reference failed:\n" << output.err;
   return output.out;

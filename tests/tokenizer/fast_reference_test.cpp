@@ -7,6 +7,7 @@
 #include <lrft/core/rng.hpp>
 #include <lrft/tokenizer/fast.hpp>
 
+#include "support/paths.hpp"
 #include "support/process.hpp"
 
 #include <gtest/gtest.h>
@@ -117,10 +118,10 @@ struct Corpus {
 
 Corpus make_corpus() {
   Corpus corpus;
-  const auto actions =
-      lrft::core::read_npy(LRFT_DATA_DIR "/real_actions/robosuite_v1_panda/actions.npy");
-  const auto ends =
-      lrft::core::read_npy(LRFT_DATA_DIR "/real_actions/robosuite_v1_panda/episode_ends.npy");
+  const auto actions = lrft::core::read_npy(lrft::testing_support::data_dir() /
+                                            "real_actions/robosuite_v1_panda/actions.npy");
+  const auto ends = lrft::core::read_npy(lrft::testing_support::data_dir() /
+                                         "real_actions/robosuite_v1_panda/episode_ends.npy");
   const std::size_t dim = actions.shape.at(1);
   std::size_t start = 0;
   for (double end_value : ends.data) {

@@ -10,6 +10,7 @@
 
 #include "lrft/core/normalizer.hpp"
 #include "lrft/core/npy.hpp"
+#include "support/paths.hpp"
 
 #include <gtest/gtest.h>
 
@@ -32,7 +33,7 @@ struct Split {
 };
 
 Split load(const std::string& name) {
-  const std::filesystem::path dir = std::filesystem::path(LRFT_DATA_DIR) / "real_actions" / name;
+  const std::filesystem::path dir = lrft::testing_support::data_dir() / "real_actions" / name;
   const auto actions = lrft::core::read_npy(dir / "actions.npy");
   const auto ends = lrft::core::read_npy(dir / "episode_ends.npy");
   EXPECT_EQ(actions.shape.size(), 2U);
