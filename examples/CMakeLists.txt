@@ -1,7 +1,8 @@
 # Programs a user runs: the `lrft` command line and the examples that wire the layers together.
 
 # The `lrft` command line: examples/cli/main.cpp dispatches to subcommands, each defined in its
-# own examples/cli/<name>_command.cpp that registers itself (see examples/cli/command.hpp).
+# own examples/cli/<name>_command.hpp and registered by its <name>_command.cpp (see
+# examples/cli/command.hpp).
 file(GLOB LRFT_CLI_SOURCES CONFIGURE_DEPENDS "${CMAKE_CURRENT_SOURCE_DIR}/cli/*.cpp")
 add_executable(lrft_cli ${LRFT_CLI_SOURCES})
 set_target_properties(lrft_cli PROPERTIES OUTPUT_NAME lrft RUNTIME_OUTPUT_DIRECTORY "${CMAKE_BINARY_DIR}/bin")

@@ -1,13 +1,11 @@
-// `lrft decode`: decode FAST token ids (JSON Lines) to action chunks; the logic is in
-// cli/tokenizer_commands.hpp.
+// Registers `lrft decode` (cli/decode_command.hpp).
 
-#include "cli/tokenizer_commands.hpp"
+#include "cli/decode_command.hpp"
 
 namespace lrft::cli {
 namespace {
 
-const Registration decode_registration{
-    {"decode", "decode FAST token ids (JSON Lines) to action chunks", run_decode}};
+const Registration decode_registration{decode_command()};
 
 }  // namespace
 }  // namespace lrft::cli

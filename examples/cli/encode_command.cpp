@@ -1,13 +1,11 @@
-// `lrft encode`: encode action chunks (JSON Lines) to FAST token ids; the logic is in
-// cli/tokenizer_commands.hpp.
+// Registers `lrft encode` (cli/encode_command.hpp).
 
-#include "cli/tokenizer_commands.hpp"
+#include "cli/encode_command.hpp"
 
 namespace lrft::cli {
 namespace {
 
-const Registration encode_registration{
-    {"encode", "encode action chunks (JSON Lines) to FAST token ids", run_encode}};
+const Registration encode_registration{encode_command()};
 
 }  // namespace
 }  // namespace lrft::cli

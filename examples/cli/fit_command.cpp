@@ -1,13 +1,11 @@
-// `lrft fit`: fit a FAST tokenizer to action chunks (Hugging Face layout); the logic is in
-// cli/tokenizer_commands.hpp.
+// Registers `lrft fit` (cli/fit_command.hpp).
 
-#include "cli/tokenizer_commands.hpp"
+#include "cli/fit_command.hpp"
 
 namespace lrft::cli {
 namespace {
 
-const Registration fit_registration{
-    {"fit", "fit a FAST tokenizer to action chunks (Hugging Face layout)", run_fit}};
+const Registration fit_registration{fit_command()};
 
 }  // namespace
 }  // namespace lrft::cli

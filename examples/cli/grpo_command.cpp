@@ -1,14 +1,11 @@
-// `lrft grpo`: GRPO advantages, loss and d loss / d logp of a batch (TRL / verl math); the logic is
-// in reward_commands.hpp.
+// Registers `lrft grpo` (cli/grpo_command.hpp).
 
-#include "cli/command.hpp"
-#include "cli/reward_commands.hpp"
+#include "cli/grpo_command.hpp"
 
 namespace lrft::cli {
 namespace {
 
-const Registration grpo_registration{
-    {"grpo", "GRPO advantages, loss and d loss / d logp of a batch (TRL / verl math)", run_grpo}};
+const Registration grpo_registration{grpo_command()};
 
 }  // namespace
 }  // namespace lrft::cli

@@ -1,14 +1,14 @@
 // `lrft`: the command line. Subcommands register themselves (command.hpp); this file only
-// dispatches and turns exceptions into messages and exit codes.
+// prints the help and dispatches, through run_command, which turns what a subcommand throws
+// into a message and an exit status (guard.hpp).
 
-#include "cli/args.hpp"
 #include "cli/command.hpp"
 
-#include <lrft/core/errors.hpp>
 #include <lrft/core/version.hpp>
 
-#include <exception>
+#include <algorithm>
 #include <iostream>
+#include <span>
 #include <string>
 #include <vector>
 
@@ -40,17 +40,8 @@ int main(int argc, char** argv) {
   }
   for (const auto& command : lrft::cli::registry()) {
     if (command.name != args[0]) continue;
-    try {
-      return command.run(std::span<const std::string>(args).subspan(1),
-                         lrft::cli::Io{std::cin, std::cout, std::cerr});
-    } catch (const lrft::cli::UsageError& e) {
-      std::cerr << "lrft " << args[0] << ": " << e.what() << "\n(see lrft " << args[0]
-                << " --help)\n";
-      return 2;
-    } catch (const std::exception& e) {
-      std::cerr << "lrft " << args[0] << ": error: " << e.what() << "\n";
-      return 1;
-    }
+    return lrft::cli::run_command(command, std::span<const std::string>(args).subspan(1),
+                                  lrft::cli::Io{std::cin, std::cout, std::cerr});
   }
   std::cerr << "lrft: unknown command '" << args[0] << "'\n";
   print_help(std::cerr);

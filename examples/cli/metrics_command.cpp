@@ -1,14 +1,11 @@
-// `lrft metrics`: continual-learning metrics FWT, NBT, AUC of a success matrix; the logic is in
-// reward_commands.hpp.
+// Registers `lrft metrics` (cli/metrics_command.hpp).
 
-#include "cli/command.hpp"
-#include "cli/reward_commands.hpp"
+#include "cli/metrics_command.hpp"
 
 namespace lrft::cli {
 namespace {
 
-const Registration metrics_registration{
-    {"metrics", "continual-learning metrics FWT, NBT, AUC of a success matrix", run_metrics}};
+const Registration metrics_registration{metrics_command()};
 
 }  // namespace
 }  // namespace lrft::cli

@@ -1,14 +1,11 @@
-// `lrft score`: score completions with the process reward (FCR, QACR, CTAR); the logic is in
-// reward_commands.hpp.
+// Registers `lrft score` (cli/score_command.hpp).
 
-#include "cli/command.hpp"
-#include "cli/reward_commands.hpp"
+#include "cli/score_command.hpp"
 
 namespace lrft::cli {
 namespace {
 
-const Registration score_registration{
-    {"score", "score completions with the process reward (FCR, QACR, CTAR)", run_score}};
+const Registration score_registration{score_command()};
 
 }  // namespace
 }  // namespace lrft::cli

@@ -1,9 +1,11 @@
-// `lrft sim`: the built-in kinematic simulator's subcommands (logic in sim_commands.hpp).
-#include "cli/sim_commands.hpp"
+// Registers `lrft sim` (cli/sim_command.hpp).
+
+#include "cli/sim_command.hpp"
 
 namespace lrft::cli {
 namespace {
-const Registration sim_registration{
-    {"sim", "kinematic simulator: fk, tasks, expert demos, render", run_sim}};
+
+const Registration sim_registration{sim_command()};
+
 }  // namespace
 }  // namespace lrft::cli

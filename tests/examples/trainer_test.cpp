@@ -2,7 +2,7 @@
 // closed-loop evaluation runs and an oracle solves the tasks, RFT raises the process reward,
 // runs are deterministic and resumable, results.json is what the metrics layer reads, and bad
 // input gets a clear error without losing what was written.
-#include "cli/reward_commands.hpp"
+#include "cli/metrics_command.hpp"
 #include "support/process.hpp"
 #include "trainer/experiment.hpp"
 

@@ -1,4 +1,6 @@
-#include "cli/reward_commands.hpp"
+#include "cli/grpo_command.hpp"
+#include "cli/metrics_command.hpp"
+#include "cli/score_command.hpp"
 
 #include "support/process.hpp"
 
