@@ -5,8 +5,10 @@
 //     lrft_trainer --out DIR [--protocol full] [--ablation no_qacr] [--quiet] ...
 //
 // Exit status: 0 done, 1 a file or input error (named), 2 a usage error, 3 stopped by
-// --stop-after-steps (rerun the same command to continue).
+// --stop-after-steps (rerun the same command to continue); cli/guard.hpp maps the errors to
+// these statuses.
 
+#include "cli/guard.hpp"
 #include "trainer/experiment.hpp"
 
 #include <Eigen/Core>
@@ -46,19 +48,18 @@ int main(int argc, char** argv) {
   const std::vector<std::string> args(argv + 1, argv + argc);
   RunFlags flags;
   TrainerOptions options;
-  try {
+  const int parsed = lrft::cli::guarded(std::cerr, {"lrft_trainer", kTrainerUsage, ""}, [&] {
     options = parse_options(args, flags);
-  } catch (const lrft::cli::UsageError& e) {
-    if (std::string(e.what()).empty()) {
-      std::cout << kTrainerUsage;
-      return 0;
-    }
-    std::cerr << "lrft_trainer: " << e.what() << "\n" << kTrainerUsage;
-    return 2;
+    return 0;
+  });
+  if (parsed != 0) return parsed;
+  if (flags.help) {
+    std::cout << kTrainerUsage;
+    return 0;
   }
   const auto wall0 = std::chrono::steady_clock::now();
   const double cpu0 = process_cpu_seconds();
-  try {
+  return lrft::cli::guarded(std::cerr, {"lrft_trainer", "", ""}, [&] {
     Experiment experiment(options, flags, std::cerr);
     const auto results = experiment.run();
     const double wall =
@@ -88,14 +89,5 @@ int main(int argc, char** argv) {
     std::cout << "this invocation: wall " << wall << " s, process CPU " << cpu
               << " s, load average " << load << "\n";
     return 0;
-  } catch (const StopRequested& e) {
-    std::cerr << "lrft_trainer: " << e.what() << "; rerun the same command to continue\n";
-    return 3;
-  } catch (const lrft::cli::UsageError& e) {
-    std::cerr << "lrft_trainer: " << e.what() << "\n";
-    return 2;
-  } catch (const std::exception& e) {
-    std::cerr << "lrft_trainer: " << e.what() << "\n";
-    return 1;
-  }
+  });
 }

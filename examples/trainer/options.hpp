@@ -296,6 +296,7 @@ struct RunFlags {
   bool quiet = false;                    ///< No progress bars, no log lines.
   long stop_after_steps = -1;            ///< Stop (resumably) after this many optimizer steps.
   bool progress = true;                  ///< Draw bars (when stderr is a terminal and not quiet).
+  bool help = false;                     ///< --help: print the usage, run nothing.
 };
 
 /// The usage text.
@@ -344,7 +345,8 @@ inline constexpr std::string_view kTrainerUsage =
     "forget-rft-lrs,\n"
     "forget-rft-steps, shards, checkpoint-every.\n";
 
-/// Parses the command line (without the program name). Throws cli::UsageError.
+/// Parses the command line (without the program name); with --help sets flags.help and returns
+/// the defaults. Throws cli::UsageError.
 inline TrainerOptions parse_options(std::span<const std::string> argv, RunFlags& flags) {
   const std::set<std::string, std::less<>> valued = {"out",
                                                      "protocol",
@@ -400,7 +402,10 @@ inline TrainerOptions parse_options(std::span<const std::string> argv, RunFlags&
                                                      "forget-rft-lrs",
                                                      "forget-rft-steps"};
   const cli::Args args(argv, valued, {"quiet", "help", "sft-then-rft", "constrained"});
-  if (args.flag("help")) throw cli::UsageError("");
+  if (args.flag("help")) {
+    flags.help = true;
+    return {};
+  }
   TrainerOptions o;
   o.protocol = args.get("protocol", o.protocol);
   if (o.protocol == "full") {

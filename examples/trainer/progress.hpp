@@ -1,11 +1,12 @@
 #pragma once
 /// \file
-/// A progress bar with an ETA on stderr for long stages; silent when stderr is not a terminal
-/// or when disabled (--quiet).
+/// How the trainer reports: a progress bar with an ETA on stderr for long stages (silent when
+/// stderr is not a terminal or when disabled), and lines on a log stream (none with --quiet).
 #include <unistd.h>
 
 #include <chrono>
 #include <cstdio>
+#include <ostream>
 #include <string>
 
 namespace lrft::examples::trainer {
@@ -63,6 +64,26 @@ class Progress {
   bool drawn_ = false;
   std::chrono::steady_clock::time_point start_;
   std::chrono::steady_clock::time_point last_;
+};
+
+/// The trainer's reports: one line per event on `log` unless `quiet`, and progress bars when
+/// `progress` is asked for, not `quiet`, and stderr is a terminal.
+class Reporter {
+ public:
+  Reporter(std::ostream& log, bool quiet, bool progress)
+      : log_(&log), quiet_(quiet), progress_(progress) {}
+
+  /// Writes `line` (and flushes) unless quiet.
+  void say(const std::string& line) const {
+    if (!quiet_) *log_ << line << std::endl;
+  }
+  /// Whether stages draw progress bars.
+  [[nodiscard]] bool bars() const { return progress_ && !quiet_ && Progress::terminal(); }
+
+ private:
+  std::ostream* log_;
+  bool quiet_;
+  bool progress_;
 };
 
 }  // namespace lrft::examples::trainer

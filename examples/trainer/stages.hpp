@@ -13,6 +13,7 @@
 /// resumed at step s (parameters, AdamW moments and step count restored from a checkpoint)
 /// continues exactly as an uninterrupted run: the RNG state is a function of the step number.
 /// Shard counts are fixed options, never the core count, so results do not depend on it.
+#include "cli/guard.hpp"
 #include "policy/adamw.hpp"
 #include "policy/checkpoint.hpp"
 #include "policy/data_parallel.hpp"
@@ -45,11 +46,13 @@
 
 namespace lrft::examples::trainer {
 
-/// Thrown when the step budget of this invocation is spent (after a checkpoint was written).
-class StopRequested : public std::runtime_error {
+/// Thrown when the step budget of this invocation is spent (after a checkpoint was written);
+/// lrft_trainer then exits with status 3 and asks to rerun the same command.
+class StopRequested : public cli::ExitStatusError {
  public:
   /// With a message saying where the run stopped.
-  explicit StopRequested(const std::string& message) : std::runtime_error(message) {}
+  explicit StopRequested(const std::string& message)
+      : cli::ExitStatusError(message, 3, "; rerun the same command to continue") {}
 };
 
 /// How a stage checkpoints and reports.
