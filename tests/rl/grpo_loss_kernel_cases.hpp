@@ -13,6 +13,8 @@
 #include <lrft/rl/detail/packet_exp.hpp>
 #include <lrft/rl/grpo_loss.hpp>
 
+#include "support/grpo_batches.hpp"
+
 #include <gtest/gtest.h>
 
 #include <algorithm>
@@ -126,10 +128,7 @@ template <typename Scalar>
 using M = TokenMatrix<Scalar>;
 
 template <typename Scalar>
-struct Batch {
-  M<Scalar> lp, old, ref, mask;
-  std::vector<Scalar> adv;
-};
+using Batch = testing_support::GrpoTestBatch<Scalar>;
 
 struct Expected {
   double loss = 0, policy = 0, kl = 0, clip_fraction = 0;
@@ -222,34 +221,12 @@ Expected transcription(const Batch<Scalar>& b, const GrpoOptions& o) {
   return e;
 }
 
-enum class Masks { prefix, holes, mixed };
+using Masks = testing_support::GrpoMasks;
 
 // Random batch: lengths 0, T and between; advantages of both signs and exactly 0; NaN at padding.
 template <typename Scalar>
 Batch<Scalar> random_batch(std::uint64_t seed, Index n, Index t, Masks masks) {
-  core::Rng rng(seed);
-  const auto nan = std::numeric_limits<Scalar>::quiet_NaN();
-  Batch<Scalar> b{M<Scalar>::Constant(n, t, nan), M<Scalar>::Constant(n, t, nan),
-                  M<Scalar>::Constant(n, t, nan), M<Scalar>::Zero(n, t),
-                  std::vector<Scalar>(static_cast<std::size_t>(n))};
-  for (Index i = 0; i < n; ++i) {
-    const Index len = i == 0   ? 0
-                      : i == 1 ? t
-                               : static_cast<Index>(rng.below(static_cast<std::uint64_t>(t + 1)));
-    const bool holes = masks == Masks::holes || (masks == Masks::mixed && i % 3 == 2);
-    for (Index k = 0; k < t; ++k) {
-      const bool on = holes ? rng.uniform(0.0, 1.0) < 0.6 : k < len;
-      if (!on) continue;
-      b.mask(i, k) = Scalar(1);
-      const double old = -rng.uniform(0.05, 3.0);
-      b.old(i, k) = static_cast<Scalar>(old);
-      b.lp(i, k) =
-          static_cast<Scalar>(old + rng.normal(0.0, 0.3));  // ratios on both sides of the clip
-      b.ref(i, k) = static_cast<Scalar>(old + rng.normal(0.0, 0.4));
-    }
-    b.adv[static_cast<std::size_t>(i)] = i % 5 == 4 ? Scalar(0) : static_cast<Scalar>(rng.normal());
-  }
-  return b;
+  return testing_support::random_grpo_batch<Scalar>(seed, n, t, {.masks = masks});
 }
 
 template <typename Scalar>

@@ -4,8 +4,9 @@
 // (general kernel throughout) while keeping every token in the same lane, so both batches must
 // agree exactly. Also: the grpo loss checks each row's mask as it reaches the row, and still
 // reports a bad mask before a failure of an earlier row.
-#include <lrft/core/rng.hpp>
 #include <lrft/rl/grpo_loss.hpp>
+
+#include "support/grpo_batches.hpp"
 
 #include <gtest/gtest.h>
 
@@ -23,29 +24,13 @@ using Matrix = TokenMatrix<double>;
 
 constexpr Index kPad = 16;  // a multiple of every packet size for double (2, 4, 8)
 
-struct Batch {
-  Matrix lp, old, ref, mask;
-  std::vector<double> adv;
-};
+using Batch = testing_support::GrpoTestBatch<double>;
 
+// Prefix masks of lengths 0, T, and everything between (packet boundaries and not); values drawn
+// at the padding too.
 Batch prefix_batch(std::uint64_t seed, Index n, Index t) {
-  core::Rng rng(seed);
-  Batch b{Matrix(n, t), Matrix(n, t), Matrix(n, t), Matrix::Zero(n, t),
-          std::vector<double>(static_cast<std::size_t>(n))};
-  for (Index i = 0; i < n; ++i) {
-    // Lengths 0, T, and everything between (packet boundaries and not).
-    const Index len = i == 0   ? 0
-                      : i == 1 ? t
-                               : static_cast<Index>(rng.below(static_cast<std::uint64_t>(t + 1)));
-    for (Index k = 0; k < t; ++k) {
-      b.old(i, k) = -rng.uniform(0.05, 3.0);
-      b.lp(i, k) = b.old(i, k) + rng.normal(0.0, 0.3);  // ratios on both sides of the clip
-      b.ref(i, k) = b.old(i, k) + rng.normal(0.0, 0.4);
-      b.mask(i, k) = k < len ? 1.0 : 0.0;
-    }
-    b.adv[static_cast<std::size_t>(i)] = i % 5 == 4 ? 0.0 : rng.normal();
-  }
-  return b;
+  return testing_support::random_grpo_batch<double>(
+      seed, n, t, {.padding = testing_support::GrpoPadding::drawn});
 }
 
 // kPad columns of padding in front of every row (NaN log-probs there: never read for values).

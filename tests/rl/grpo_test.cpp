@@ -4,6 +4,8 @@
 
 #include <lrft/core/rng.hpp>
 
+#include "support/grpo_batches.hpp"
+
 #include <gtest/gtest.h>
 
 #include <cmath>
@@ -305,26 +307,17 @@ TEST(GrpoLoss, DocsWorkedExample) {
 
 // ---------------------------------------------------------------- loss: finite differences
 
-struct RandomBatch {
-  Matrix lp, old, ref, mask;
-  std::vector<double> adv;
-};
-
-RandomBatch random_batch(std::uint64_t seed, Index n, Index t) {
-  core::Rng rng(seed);
-  RandomBatch b{Matrix(n, t), Matrix(n, t), Matrix(n, t), Matrix::Zero(n, t),
-                std::vector<double>(n)};
-  for (Index i = 0; i < n; ++i) {
-    const Index len = i == 0 ? 0 : 1 + static_cast<Index>(rng.below(static_cast<std::uint64_t>(t)));
-    for (Index k = 0; k < t; ++k) {
-      b.old(i, k) = -rng.uniform(0.1, 3.0);
-      b.lp(i, k) = b.old(i, k) + rng.normal(0.0, 0.25);  // ratios on both sides of the clip
-      b.ref(i, k) = b.old(i, k) + rng.normal(0.0, 0.5);
-      b.mask(i, k) = k < len ? 1.0 : 0.0;
-    }
-    b.adv[static_cast<std::size_t>(i)] = i % 4 == 3 ? 0.0 : rng.normal();
-  }
-  return b;
+// Row 0 empty, the others 1 to T tokens long; values drawn at the padding too.
+testing_support::GrpoTestBatch<double> random_batch(std::uint64_t seed, Index n, Index t) {
+  using testing_support::GrpoPadding;
+  using testing_support::GrpoRowLengths;
+  return testing_support::random_grpo_batch<double>(seed, n, t,
+                                                    {.lengths = GrpoRowLengths::empty_then_any,
+                                                     .padding = GrpoPadding::drawn,
+                                                     .old_low = 0.1,
+                                                     .lp_sigma = 0.25,
+                                                     .ref_sigma = 0.5,
+                                                     .zero_advantage_every = 4});
 }
 
 using Combo = std::tuple<LossType, int, ImportanceLevel>;  // kl: 0..4 estimators, 5 = no ref
