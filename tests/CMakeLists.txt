@@ -57,6 +57,14 @@ LRFT_NODE=${LRFT_NODE}
 LRFT_NODE_MODULES=${LRFT_NODE_DIR}/node_modules
 ]])
 
+# The asan preset compiles at -O0, which halves the compile of most test units against -O1
+# (lrft_rl_tests: 66 s of CPU instead of 138 s) and leaves their run time to process start-up.
+# The layers whose tests do heavy numeric work keep -O1 under the sanitizers: the examples' tests
+# train small policies (at -O0 they ran more than 3 times longer, over 187 s of CPU against 62 s)
+# and the tokenizer's fit scales with Ceres and train vocabularies.
+set(LRFT_SANITIZE_O1_LAYERS examples tokenizer CACHE STRING
+    "Test layers compiled at -O1 when LRFT_SANITIZE is set (the asan preset's others: -O0)")
+
 function(lrft_add_test_binary name layer kind sources)
   add_executable(${name} ${sources})
   target_link_libraries(${name} PRIVATE lrft::lrft GTest::gtest GTest::gmock GTest::gtest_main)
@@ -65,6 +73,9 @@ function(lrft_add_test_binary name layer kind sources)
   endif()
   target_include_directories(${name} PRIVATE "${PROJECT_SOURCE_DIR}/tests" "${PROJECT_SOURCE_DIR}/examples")
   lrft_project_target(${name})
+  if(LRFT_SANITIZE AND layer IN_LIST LRFT_SANITIZE_O1_LAYERS)
+    target_compile_options(${name} PRIVATE -O1)
+  endif()
   if(kind MATCHES "native$" AND LRFT_HAVE_MARCH_NATIVE)
     lrft_native_target(${name})
   endif()
