@@ -2,7 +2,7 @@
 #include "lrft/reward/fast_decoder.hpp"
 #include "lrft/reward/process_reward.hpp"
 
-#include "support/smooth_chunks.hpp"
+#include "support/smooth_fast_suite.hpp"
 
 #include <lrft/core/rng.hpp>
 #include <lrft/tokenizer/fast.hpp>
@@ -20,24 +20,7 @@ using core::ActionChunk;
 using core::TokenIds;
 using tokenizer::FastTokenizer;
 
-class FastRewardTest : public ::testing::Test {
- protected:
-  static void SetUpTestSuite() {
-    core::Rng rng(21);
-    chunks_ = new std::vector<ActionChunk>(testing_support::smooth_sine_chunks(rng, 150));
-    tokenizer::FastFitOptions fit;
-    fit.vocab_size = 512;
-    tokenizer_ = new FastTokenizer(FastTokenizer::fit(*chunks_, fit));
-  }
-  static void TearDownTestSuite() {
-    delete tokenizer_;
-    delete chunks_;
-  }
-  static std::vector<ActionChunk>* chunks_;
-  static FastTokenizer* tokenizer_;
-};
-std::vector<ActionChunk>* FastRewardTest::chunks_ = nullptr;
-FastTokenizer* FastRewardTest::tokenizer_ = nullptr;
+class FastRewardTest : public testing_support::SmoothFastSuite<21, 150> {};
 
 TEST_F(FastRewardTest, IdenticalIsMaximalAndNoiseLowersTheReward) {
   using Reward = ProcessReward<FastTokenizer>;

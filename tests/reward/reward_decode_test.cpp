@@ -5,7 +5,7 @@
 #include "lrft/reward/format_statistics.hpp"
 #include "lrft/reward/process_reward.hpp"
 
-#include "support/smooth_chunks.hpp"
+#include "support/smooth_fast_suite.hpp"
 #include "support/tiny_decoder.hpp"
 
 #include <lrft/core/rng.hpp>
@@ -29,29 +29,14 @@ using Reward = ProcessReward<FastTokenizer>;
 
 constexpr core::ChunkShape kShape{10, 7};
 
-class RewardDecodeTest : public ::testing::Test {
+class RewardDecodeTest : public testing_support::SmoothFastSuite<77, 120> {
  protected:
-  static void SetUpTestSuite() {
-    core::Rng rng(77);
-    chunks_ = new std::vector<ActionChunk>(testing_support::smooth_sine_chunks(rng, 120));
-    tokenizer::FastFitOptions fit;
-    fit.vocab_size = 512;
-    tokenizer_ = new FastTokenizer(FastTokenizer::fit(*chunks_, fit));
-  }
-  static void TearDownTestSuite() {
-    delete tokenizer_;
-    delete chunks_;
-  }
   static ProcessRewardOptions with_decode(RewardDecode decode) {
     ProcessRewardOptions o;
     o.decode = decode;
     return o;
   }
-  static std::vector<ActionChunk>* chunks_;
-  static FastTokenizer* tokenizer_;
 };
-std::vector<ActionChunk>* RewardDecodeTest::chunks_ = nullptr;
-FastTokenizer* RewardDecodeTest::tokenizer_ = nullptr;
 
 // The completion of `ids` spelled one token per coefficient (the single-character tokens of the
 // byte-level alphabet), so that dropping one token drops exactly one coefficient.

@@ -1,6 +1,7 @@
 // Unit tests of BpeTokenizer: loading tokenizer.json (and every way it can be wrong), encoding
 // by merge rank with Hugging Face's quirks, decoding, saving.
 
+#include "support/bpe_json.hpp"
 #include "support/process.hpp"
 
 #include <lrft/core/json_io.hpp>
@@ -17,35 +18,9 @@ namespace {
 
 using lrft::core::FileError;
 using lrft::core::TokenIds;
+using lrft::testing_support::byte_level_bpe_json;
 using lrft::tokenizer::BpeTokenizer;
 using nlohmann::json;
-
-// A tokenizer.json with the given vocab (token -> id) and merges.
-json document(const json& vocab, const json& merges) {
-  const json bl{{"type", "ByteLevel"},
-                {"add_prefix_space", false},
-                {"trim_offsets", true},
-                {"use_regex", true}};
-  return json{{"version", "1.0"},
-              {"truncation", nullptr},
-              {"padding", nullptr},
-              {"added_tokens", json::array()},
-              {"normalizer", nullptr},
-              {"pre_tokenizer", bl},
-              {"post_processor", nullptr},
-              {"decoder", bl},
-              {"model",
-               {{"type", "BPE"},
-                {"dropout", nullptr},
-                {"unk_token", nullptr},
-                {"continuing_subword_prefix", nullptr},
-                {"end_of_word_suffix", nullptr},
-                {"fuse_unk", false},
-                {"byte_fallback", false},
-                {"ignore_merges", false},
-                {"vocab", vocab},
-                {"merges", merges}}}};
-}
 
 json vocab_of(const std::vector<std::string>& tokens) {
   json v = json::object();
@@ -55,8 +30,9 @@ json vocab_of(const std::vector<std::string>& tokens) {
 
 // Vocabulary a b c ab bc abc; merges "a b" (rank 0), "b c", "ab c".
 json abc_document() {
-  return document(vocab_of({"a", "b", "c", "ab", "bc", "abc", "Ġ", "Ġa"}),
-                  json::array({json::array({"a", "b"}), "b c", json::array({"ab", "c"}), "Ġ a"}));
+  return byte_level_bpe_json(
+      vocab_of({"a", "b", "c", "ab", "bc", "abc", "Ġ", "Ġa"}),
+      json::array({json::array({"a", "b"}), "b c", json::array({"ab", "c"}), "Ġ a"}));
 }
 
 TEST(Bpe, EncodesByMergeRank) {
@@ -74,8 +50,8 @@ TEST(Bpe, EncodesByMergeRank) {
 
 TEST(Bpe, RepeatedPairsMergeLeftToRight) {
   // "aaa" with the single merge a a: the left pair merges first, leaving "aa a".
-  const auto tok =
-      BpeTokenizer::from_json(document(vocab_of({"a", "aa"}), json::array({"a a"})), "aa.json");
+  const auto tok = BpeTokenizer::from_json(
+      byte_level_bpe_json(vocab_of({"a", "aa"}), json::array({"a a"})), "aa.json");
   EXPECT_EQ(tok.encode("aaa"), (TokenIds{1, 0}));
   EXPECT_EQ(tok.encode("aaaa"), (TokenIds{1, 1}));
   EXPECT_EQ(tok.encode("aaaaa"), (TokenIds{1, 1, 0}));
@@ -89,7 +65,7 @@ TEST(Bpe, CharactersMissingFromTheVocabularyAreDroppedWithoutUnk) {
 }
 
 TEST(Bpe, UnkTokenFusedOrNot) {
-  json doc = document(vocab_of({"<unk>", "a", "b"}), json::array());
+  json doc = byte_level_bpe_json(vocab_of({"<unk>", "a", "b"}), json::array());
   doc["model"]["unk_token"] = "<unk>";
   const auto plain = BpeTokenizer::from_json(doc, "unk.json");
   EXPECT_EQ(plain.encode("accb"), (TokenIds{1, 0, 0, 2}));
@@ -100,7 +76,7 @@ TEST(Bpe, UnkTokenFusedOrNot) {
 
 TEST(Bpe, ByteFallbackUsesTheByteTokensOfTheCharacter) {
   // "Ġ" is U+0120, UTF-8 C4 A0: a space falls back to <0xC4> <0xA0>.
-  json doc = document(vocab_of({"<unk>", "<0xC4>", "<0xA0>", "a"}), json::array());
+  json doc = byte_level_bpe_json(vocab_of({"<unk>", "<0xC4>", "<0xA0>", "a"}), json::array());
   doc["model"]["unk_token"] = "<unk>";
   doc["model"]["byte_fallback"] = true;
   const auto tok = BpeTokenizer::from_json(doc, "fallback.json");
@@ -109,7 +85,8 @@ TEST(Bpe, ByteFallbackUsesTheByteTokensOfTheCharacter) {
 }
 
 TEST(Bpe, IgnoreMergesTakesAWholeWordFromTheVocabulary) {
-  json doc = document(vocab_of({"a", "b", "c", "ab", "abc", "bc"}), json::array({"a b", "b c"}));
+  json doc = byte_level_bpe_json(vocab_of({"a", "b", "c", "ab", "abc", "bc"}),
+                                 json::array({"a b", "b c"}));
   EXPECT_EQ(BpeTokenizer::from_json(doc, "x.json").encode("abc"), (TokenIds{3, 2}));
   doc["model"]["ignore_merges"] = true;
   EXPECT_EQ(BpeTokenizer::from_json(doc, "x.json").encode("abc"), (TokenIds{4}));
@@ -117,7 +94,8 @@ TEST(Bpe, IgnoreMergesTakesAWholeWordFromTheVocabulary) {
 
 TEST(Bpe, LaterDuplicateMergeWins) {
   // "b c" listed before and after "a b": its later rank (2) makes "a b" win on "abc".
-  json doc = document(vocab_of({"a", "b", "c", "ab", "bc"}), json::array({"b c", "a b", "b c"}));
+  json doc = byte_level_bpe_json(vocab_of({"a", "b", "c", "ab", "bc"}),
+                                 json::array({"b c", "a b", "b c"}));
   const auto tok = BpeTokenizer::from_json(doc, "dup.json");
   EXPECT_EQ(tok.encode("abc"), (TokenIds{3, 2}));
   EXPECT_EQ(tok.merges().size(), 2u);
@@ -136,7 +114,7 @@ TEST(Bpe, DecodeBytesAndDecode) {
   EXPECT_NE(bad.error().message.find("8"), std::string::npos);
   EXPECT_FALSE(tok.decode_bytes(TokenIds{-1}, bytes));
   // Bytes that are not UTF-8 come back as they are from decode_bytes, lossy from decode.
-  json doc = document(vocab_of({"Ã", "a"}), json::array());  // "Ã" is byte 0xC3
+  json doc = byte_level_bpe_json(vocab_of({"Ã", "a"}), json::array());  // "Ã" is byte 0xC3
   const auto lone = BpeTokenizer::from_json(doc, "lone.json");
   ASSERT_TRUE(lone.decode_bytes(TokenIds{0, 1}, bytes));
   EXPECT_EQ(bytes,

@@ -5,6 +5,7 @@
 #include <lrft/core/npy.hpp>
 #include <lrft/core/rng.hpp>
 
+#include "support/chunks.hpp"
 #include "support/process.hpp"
 
 #include <gtest/gtest.h>
@@ -33,14 +34,15 @@ Run run(F&& command, std::vector<std::string> args, const std::string& input = "
   return {status, out.str(), err.str()};
 }
 
+// `n` uniform chunks of h x d (drawn time step by time step), one {"actions": rows} a line.
 std::string chunks_jsonl(int n, int h, int d, std::uint64_t seed) {
-  lrft::core::Rng rng(seed);
+  using lrft::testing_support::FillOrder;
   std::string text;
-  for (int i = 0; i < n; ++i) {
+  for (const auto& c : lrft::testing_support::uniform_chunks(n, h, d, seed, FillOrder::by_row)) {
     nlohmann::json rows = nlohmann::json::array();
-    for (int t = 0; t < h; ++t) {
+    for (lrft::core::Index t = 0; t < c.rows(); ++t) {
       nlohmann::json row = nlohmann::json::array();
-      for (int k = 0; k < d; ++k) row.push_back(rng.uniform(-1.0, 1.0));
+      for (lrft::core::Index k = 0; k < c.cols(); ++k) row.push_back(c(t, k));
       rows.push_back(row);
     }
     text += nlohmann::json{{"actions", rows}}.dump() + "\n";

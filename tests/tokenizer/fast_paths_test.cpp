@@ -2,6 +2,7 @@
 // (hit, miss, full, reused across tokenizers), the min-tree merge loop and the whole-word
 // passes against the naive merge rule (support_bpe.hpp), encode_code_points against encode,
 // and decode's per-token code point table against decoding the bytes.
+#include "support/chunks.hpp"
 #include "support_bpe.hpp"
 
 #include <lrft/core/rng.hpp>
@@ -28,6 +29,7 @@ using namespace lrft::tokenizer;
 using lrft::testing_support::fast_like_text;
 using lrft::testing_support::mixed_text;
 using lrft::testing_support::naive_encode;
+using lrft::testing_support::random_walks;
 
 std::vector<std::string> fast_corpus(std::uint32_t seed, int count, int length, int center,
                                      int span) {
@@ -275,23 +277,6 @@ TEST(BpeFastPaths, EncodeCodePointsEqualsEncodeOfTheText) {
   EXPECT_TRUE(from_codes.empty());
 }
 
-std::vector<ActionChunk> walks(int n, int h, int d, std::uint64_t seed) {
-  lrft::core::Rng rng(seed);
-  std::vector<ActionChunk> chunks;
-  for (int i = 0; i < n; ++i) {
-    ActionChunk c(h, d);
-    for (int j = 0; j < d; ++j) {
-      double x = rng.uniform(-0.8, 0.8);
-      for (int t = 0; t < h; ++t) {
-        x = std::clamp(x + rng.normal(0.0, 0.05), -1.0, 1.0);
-        c(t, j) = x;
-      }
-    }
-    chunks.push_back(c);
-  }
-  return chunks;
-}
-
 // decode without the fast paths: the BPE's bytes, UTF-8, dequantize, inverse DCT.
 ActionChunk decode_through_bytes(const FastTokenizer& tok, const TokenIds& ids, ChunkShape shape) {
   std::string bytes;
@@ -310,7 +295,7 @@ bool same_bits(const ActionChunk& a, const ActionChunk& b) {
 
 TEST(FastTokenizerFastPaths, EncodeAndDecodeEqualThePlainPipelineBitForBit) {
   for (const auto& [h, d] : {std::pair{10, 7}, std::pair{16, 3}}) {
-    const auto train = walks(300, h, d, 20 + static_cast<std::uint64_t>(h));
+    const auto train = random_walks(300, h, d, 20 + static_cast<std::uint64_t>(h));
     for (const std::vector<double>& scale :
          {std::vector<double>{10.0}, std::vector<double>(static_cast<std::size_t>(d), 7.0)}) {
       FastFitOptions fit;
@@ -346,7 +331,7 @@ TEST(FastTokenizerFastPaths, EncodeAndDecodeEqualThePlainPipelineBitForBit) {
 TEST(FastTokenizerFastPaths, TokensThatSplitACharacterDecodeThroughTheBytes) {
   // No merges (min_frequency out of reach): a coefficient above U+007F becomes two byte
   // tokens, neither valid UTF-8 alone, so decode takes the bytes path.
-  const auto train = walks(50, 4, 2, 5);
+  const auto train = random_walks(50, 4, 2, 5);
   FastFitOptions fit;
   fit.vocab_size = 2048;
   fit.scale = {100.0};  // a wide alphabet: code points up to a few hundred
@@ -384,7 +369,7 @@ TEST(FastTokenizerFastPaths, TokensThatSplitACharacterDecodeThroughTheBytes) {
 }
 
 TEST(FastTokenizerFastPaths, OneScratchServesSeveralFastTokenizers) {
-  const auto train = walks(300, 10, 7, 30);
+  const auto train = random_walks(300, 10, 7, 30);
   FastFitOptions big;
   big.vocab_size = 1024;
   big.threads = 1;
@@ -394,7 +379,7 @@ TEST(FastTokenizerFastPaths, OneScratchServesSeveralFastTokenizers) {
   const FastTokenizer b = FastTokenizer::fit(train, small);
   FastTokenizer::Scratch scratch;
   TokenIds ids;
-  for (const auto& chunk : walks(50, 10, 7, 31)) {
+  for (const auto& chunk : random_walks(50, 10, 7, 31)) {
     for (const FastTokenizer* t : {&a, &b, &a}) {
       ASSERT_TRUE(t->encode_into(chunk, ids, scratch));
       EXPECT_EQ(ids, t->encode(chunk).value());

@@ -7,6 +7,7 @@
 #include <lrft/core/rng.hpp>
 #include <lrft/tokenizer/fast.hpp>
 
+#include "support/chunks.hpp"
 #include "support/paths.hpp"
 #include "support/process.hpp"
 
@@ -14,6 +15,7 @@
 
 #include <cmath>
 #include <string>
+#include <utility>
 #include <vector>
 
 namespace {
@@ -21,9 +23,12 @@ namespace {
 using lrft::core::ActionChunk;
 using lrft::core::ChunkShape;
 using lrft::core::TokenIds;
+using lrft::testing_support::FillOrder;
+using lrft::testing_support::random_walks;
 using lrft::testing_support::run_node;
 using lrft::testing_support::run_python;
 using lrft::testing_support::TempDir;
+using lrft::testing_support::uniform_chunk;
 using namespace lrft::tokenizer;
 using nlohmann::json;
 
@@ -137,25 +142,13 @@ Corpus make_corpus() {
     start = end;
   }
   lrft::core::Rng rng(99);
-  for (int i = 0; i < 600; ++i) {  // random walks in [-1, 1]
-    ActionChunk c(10, 7);
-    for (int d = 0; d < 7; ++d) {
-      double x = rng.uniform(-0.8, 0.8);
-      for (int s = 0; s < 10; ++s) {
-        x = std::clamp(x + rng.normal(0.0, 0.1), -1.0, 1.0);
-        c(s, d) = x;
-      }
-    }
-    corpus.chunks.push_back(c);
-  }
+  for (auto& c : random_walks(rng, 600, 10, 7, {.start = 0.8, .step = 0.1}))
+    corpus.chunks.push_back(std::move(c));
   corpus.fit_count = corpus.chunks.size();
   for (std::size_t i = 0; i < 300; ++i)
     corpus.chunks.push_back(corpus.chunks[i * 3] * 4.0);  // outside the range
-  for (int i = 0; i < 100; ++i) {                         // other shapes through the same tokenizer
-    ActionChunk c(4 + i % 3, 2 + i % 5);
-    for (long k = 0; k < c.size(); ++k) c.data()[k] = rng.uniform(-1.0, 1.0);
-    corpus.chunks.push_back(c);
-  }
+  for (int i = 0; i < 100; ++i)                           // other shapes through the same tokenizer
+    corpus.chunks.push_back(uniform_chunk(rng, 4 + i % 3, 2 + i % 5, FillOrder::by_column));
   return corpus;
 }
 

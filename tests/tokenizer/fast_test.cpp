@@ -1,3 +1,6 @@
+#include "support/bpe_json.hpp"
+#include "support/chunks.hpp"
+
 #include <lrft/core/rng.hpp>
 #include <lrft/tokenizer/fast.hpp>
 
@@ -14,6 +17,7 @@ using lrft::core::ActionChunk;
 using lrft::core::ChunkShape;
 using lrft::core::Errc;
 using lrft::core::TokenIds;
+using lrft::testing_support::noisy_ramps;
 using namespace lrft::tokenizer;
 
 // A byte-level BPE with no merges whose token for byte b has id b: ids are then the UTF-8
@@ -25,29 +29,7 @@ nlohmann::json byte_vocab_tokenizer_json() {
     append_utf8(detail::kByteToChar[static_cast<std::size_t>(b)], token);
     vocab[token] = b;
   }
-  const nlohmann::json byte_level = {{"type", "ByteLevel"},
-                                     {"add_prefix_space", false},
-                                     {"trim_offsets", true},
-                                     {"use_regex", true}};
-  return {{"version", "1.0"},
-          {"truncation", nullptr},
-          {"padding", nullptr},
-          {"added_tokens", nlohmann::json::array()},
-          {"normalizer", nullptr},
-          {"pre_tokenizer", byte_level},
-          {"post_processor", nullptr},
-          {"decoder", byte_level},
-          {"model",
-           {{"type", "BPE"},
-            {"dropout", nullptr},
-            {"unk_token", nullptr},
-            {"continuing_subword_prefix", nullptr},
-            {"end_of_word_suffix", nullptr},
-            {"fuse_unk", false},
-            {"byte_fallback", false},
-            {"ignore_merges", false},
-            {"vocab", vocab},
-            {"merges", nlohmann::json::array()}}}};
+  return lrft::testing_support::byte_level_bpe_json(vocab);
 }
 
 // scale 10, alphabet [-5, 20] (code points 0..25), shape 2 x 3.
@@ -315,23 +297,8 @@ TEST(FastTokenizer, BatchesEqualSingleCalls) {
   EXPECT_FALSE(decoded[5]);
 }
 
-std::vector<ActionChunk> smooth_chunks(int n, int h, int d, std::uint64_t seed) {
-  lrft::core::Rng rng(seed);
-  std::vector<ActionChunk> chunks;
-  for (int i = 0; i < n; ++i) {
-    ActionChunk c(h, d);
-    for (int j = 0; j < d; ++j) {
-      const double a = rng.uniform(-1.0, 1.0);
-      const double b = rng.uniform(-0.5, 0.5);
-      for (int t = 0; t < h; ++t) c(t, j) = a + b * t / h + rng.normal(0.0, 0.02);
-    }
-    chunks.push_back(c);
-  }
-  return chunks;
-}
-
 TEST(FastTokenizerFit, MinTokenIsTheSmallestRoundedCoefficient) {
-  const auto chunks = smooth_chunks(300, 10, 7, 11);
+  const auto chunks = noisy_ramps(300, 10, 7, 11);
   const auto tok = FastTokenizer::fit(chunks, FastFitOptions{.vocab_size = 512});
   double lo = 1e300;
   double hi = -1e300;
@@ -358,7 +325,7 @@ TEST(FastTokenizerFit, MinTokenIsTheSmallestRoundedCoefficient) {
 }
 
 TEST(FastTokenizerFit, PerDimensionScale) {
-  const auto chunks = smooth_chunks(100, 5, 3, 12);
+  const auto chunks = noisy_ramps(100, 5, 3, 12);
   const auto tok =
       FastTokenizer::fit(chunks, FastFitOptions{.vocab_size = 4096, .scale = {10.0, 50.0, 5.0}});
   EXPECT_EQ(tok.scale(), (std::vector<double>{10.0, 50.0, 5.0}));
@@ -370,7 +337,7 @@ TEST(FastTokenizerFit, PerDimensionScale) {
 }
 
 TEST(FastTokenizerFit, AlphabetMarginKeepsChunksBeyondTheFittingDataExact) {
-  const auto chunks = smooth_chunks(200, 10, 3, 21);
+  const auto chunks = noisy_ramps(200, 10, 3, 21);
   const auto plain = FastTokenizer::fit(chunks, FastFitOptions{.vocab_size = 512});
   const auto wide =
       FastTokenizer::fit(chunks, FastFitOptions{.vocab_size = 512, .alphabet_margin = 6});
@@ -404,7 +371,7 @@ TEST(FastTokenizerFit, AlphabetMarginKeepsChunksBeyondTheFittingDataExact) {
 
 TEST(FastTokenizerFit, RejectsBadInput) {
   EXPECT_THROW((void)FastTokenizer::fit({}), lrft::core::InvalidArgument);
-  auto chunks = smooth_chunks(10, 4, 2, 1);
+  auto chunks = noisy_ramps(10, 4, 2, 1);
   chunks[3] = ActionChunk::Zero(5, 2);
   EXPECT_THROW((void)FastTokenizer::fit(chunks), lrft::core::InvalidArgument);
   chunks[3] = ActionChunk::Zero(4, 2);

@@ -2,6 +2,9 @@
 // on small vocabularies the mask equals a brute-force search over continuations; the end of
 // sequence is allowed exactly where the strict decode succeeds; LM maps; bad input; no
 // allocation in the queries.
+#include "support/bpe_json.hpp"
+#include "support/chunks.hpp"
+
 #include <lrft/core/rng.hpp>
 #include <lrft/tokenizer/byte_level.hpp>
 #include <lrft/tokenizer/fast.hpp>
@@ -69,20 +72,7 @@ using namespace lrft::tokenizer;
 
 // Smooth random walks in [-1, 1], one per chunk.
 std::vector<ActionChunk> constraint_walks(int n, long h, long d, std::uint64_t seed) {
-  lrft::core::Rng rng(seed);
-  std::vector<ActionChunk> chunks;
-  for (int i = 0; i < n; ++i) {
-    ActionChunk c(h, d);
-    for (long j = 0; j < d; ++j) {
-      double x = rng.uniform(-0.9, 0.9);
-      for (long t = 0; t < h; ++t) {
-        x = std::clamp(x + rng.normal(0.0, 0.1), -1.0, 1.0);
-        c(t, j) = x;
-      }
-    }
-    chunks.push_back(c);
-  }
-  return chunks;
+  return lrft::testing_support::random_walks(n, h, d, seed, {.start = 0.9, .step = 0.1});
 }
 
 constexpr ChunkShape kConstraintShape{5, 7};
@@ -336,35 +326,13 @@ FastTokenizer bytes_tokenizer(const std::vector<std::string>& tokens, std::int64
     for (const unsigned char b : tokens[k]) append_utf8(detail::kByteToChar[b], text);
     vocab[text] = k;
   }
-  const nlohmann::json level = {{"type", "ByteLevel"},
-                                {"add_prefix_space", false},
-                                {"trim_offsets", true},
-                                {"use_regex", true}};
-  const nlohmann::json json = {{"version", "1.0"},
-                               {"truncation", nullptr},
-                               {"padding", nullptr},
-                               {"added_tokens", nlohmann::json::array()},
-                               {"normalizer", nullptr},
-                               {"pre_tokenizer", level},
-                               {"post_processor", nullptr},
-                               {"decoder", level},
-                               {"model",
-                                {{"type", "BPE"},
-                                 {"dropout", nullptr},
-                                 {"unk_token", nullptr},
-                                 {"continuing_subword_prefix", nullptr},
-                                 {"end_of_word_suffix", nullptr},
-                                 {"fuse_unk", false},
-                                 {"byte_fallback", false},
-                                 {"ignore_merges", false},
-                                 {"vocab", vocab},
-                                 {"merges", nlohmann::json::array()}}}};
   ProcessorConfig config;
   config.scale = {1.0};
   config.min_token = min_token;
   config.max_token = min_token + top;
   config.vocab_size = tokens.size();
-  return FastTokenizer(BpeTokenizer::from_json(json, "test"), config);
+  return FastTokenizer(
+      BpeTokenizer::from_json(lrft::testing_support::byte_level_bpe_json(vocab), "test"), config);
 }
 
 // Bytes around every boundary of UTF-8 and of the alphabets below.

@@ -1,6 +1,6 @@
-#include <lrft/core/rng.hpp>
 #include <lrft/tokenizer/fast.hpp>
 
+#include "support/chunks.hpp"
 #include "support/process.hpp"
 
 #include <gtest/gtest.h>
@@ -10,27 +10,17 @@
 
 namespace {
 
-using lrft::core::ActionChunk;
 using lrft::core::FileError;
+using lrft::testing_support::FillOrder;
 using lrft::testing_support::read_file;
 using lrft::testing_support::TempDir;
+using lrft::testing_support::uniform_chunks;
 using lrft::testing_support::write_file;
 using namespace lrft::tokenizer;
 
-std::vector<ActionChunk> chunks(int n, int h, int d) {
-  lrft::core::Rng rng(5);
-  std::vector<ActionChunk> out;
-  for (int i = 0; i < n; ++i) {
-    ActionChunk c(h, d);
-    for (long k = 0; k < c.size(); ++k) c.data()[k] = rng.uniform(-1.0, 1.0);
-    out.push_back(c);
-  }
-  return out;
-}
-
 const FastTokenizer& fitted() {
-  static const FastTokenizer tok =
-      FastTokenizer::fit(chunks(200, 5, 3), FastFitOptions{.vocab_size = 512});
+  static const FastTokenizer tok = FastTokenizer::fit(
+      uniform_chunks(200, 5, 3, 5, FillOrder::by_column), FastFitOptions{.vocab_size = 512});
   return tok;
 }
 
@@ -80,12 +70,13 @@ TEST(HfIo, LoadGivesTheSameTokenizer) {
   EXPECT_EQ(loaded.scale(), fitted().scale());
   EXPECT_EQ(loaded.vocab_size(), fitted().vocab_size());
   EXPECT_EQ(loaded.shape(), fitted().shape());
-  for (const auto& c : chunks(50, 5, 3)) EXPECT_EQ(*loaded.encode(c), *fitted().encode(c));
+  for (const auto& c : uniform_chunks(50, 5, 3, 5, FillOrder::by_column))
+    EXPECT_EQ(*loaded.encode(c), *fitted().encode(c));
 }
 
 TEST(HfIo, PerDimensionScaleIsAList) {
   TempDir dir;
-  const auto tok = FastTokenizer::fit(chunks(100, 5, 3),
+  const auto tok = FastTokenizer::fit(uniform_chunks(100, 5, 3, 5, FillOrder::by_column),
                                       FastFitOptions{.vocab_size = 2048, .scale = {10, 20, 5}});
   tok.save(dir.path());
   const auto processor = nlohmann::json::parse(read_file(dir / "processor_config.json"));
