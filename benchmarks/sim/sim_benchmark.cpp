@@ -1,4 +1,4 @@
-// Simulator speed: FK + Jacobian of each chain (the bar: under 1 us for the 7-joint
+// Simulator speed: FK + Jacobian of each chain (the target: under 1 us for the 7-joint
 // Panda), tool pose alone, and kinematic environment steps per second per core (bar: 100k) for
 // one task of each robot, driven by a pool of pre-generated random actions (no policy).
 #include <benchmark/benchmark.h>

@@ -1,4 +1,4 @@
-// Tuning per-dimension scales on 10k chunks of 10 x 7 (the target: under 10 s on one
+// Tuning per-dimension scales on 10k chunks of 10 x 7 (the target: under 10 s on one
 // core). BM_TuneScales is the Ceres model plus the bracketing searches with the true rounding;
 // BM_TuneFastTokenizer adds what the true BPE costs (fitting FastTokenizers and encoding).
 // Inputs are a pool of pre-generated synthetic chunk sets (smooth, rough and noisy pose

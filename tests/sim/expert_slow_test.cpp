@@ -1,4 +1,4 @@
-// The acceptance rule: the scripted expert succeeds on at least 98% of 100 seeds on
+// The expert's contract: the scripted expert succeeds on at least 98% of 100 seeds on
 // every task, and no seed starts with the goals already holding.
 #include "lrft/sim/env.hpp"
 #include "lrft/sim/expert.hpp"

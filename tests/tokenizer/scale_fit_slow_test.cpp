@@ -1,4 +1,4 @@
-// The targets for tuned per-dimension scales on recorded robot actions
+// What tuned per-dimension scales must reach on recorded robot actions
 // (data/real_actions): with the pose dimensions held to the largest
 // per-dimension RMSE that scale 10 reaches on the fitting episodes and the gripper as a state
 // dimension, tuned scales need at least 10% fewer tokens per chunk than scale 10 on held-out

@@ -63,7 +63,7 @@ struct GrpoOptions {
   AdvantageScale scale = AdvantageScale::group;  ///< Per group, per batch, or no scaling.
   double clip_low = 0.2;                         ///< The ratio is clipped below at 1 - clip_low.
   double clip_high = 0.2;                        ///< The ratio is clipped above at 1 + clip_high.
-  double kl_coef = 0.001;                ///< The paper's gamma (TRL beta, verl kl_loss_coef).
+  double kl_coef = 0.001;                ///< LifeLong-RFT's gamma (TRL beta, verl kl_loss_coef).
   KlEstimator kl = KlEstimator::k3;      ///< The KL estimator.
   LossType loss_type = LossType::grpo;   ///< The aggregation.
   ::std::optional<core::Index> max_len;  ///< dr_grpo's length; default: the mask's width.

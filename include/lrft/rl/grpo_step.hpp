@@ -27,7 +27,7 @@
 
 namespace lrft::rl {
 
-/// Settings of one GRPO step (paper defaults: G = 8, temperature 0.8).
+/// Settings of one GRPO step (LifeLong-RFT's defaults: G = 8, temperature 0.8).
 struct GrpoStepOptions {
   core::Index group_size = 8;  ///< G, completions sampled per prompt; >= 1.
   double temperature = 0.8;    ///< Sampling (and log-prob) temperature; > 0.
