@@ -5,6 +5,8 @@
 #include "policy/format_mask.hpp"
 #include "policy/grpo_adapter.hpp"
 #include "policy/sampler.hpp"
+#include "support/chunks.hpp"
+#include "support/policy_configs.hpp"
 #include "trainer/evaluate.hpp"
 
 #include <lrft/core/rng.hpp>
@@ -21,7 +23,6 @@
 
 namespace {
 
-using lrft::core::ActionChunk;
 using lrft::core::ChunkShape;
 using lrft::core::Index;
 using lrft::core::Rng;
@@ -35,34 +36,18 @@ constexpr ChunkShape kMaskShape{2, 3};
 
 const FastTokenizer& mask_tokenizer() {
   static const FastTokenizer tok = [] {
-    Rng rng(4);
-    std::vector<ActionChunk> chunks;
-    for (int i = 0; i < 300; ++i) {
-      ActionChunk c(kMaskShape.horizon, kMaskShape.dim);
-      for (Index t = 0; t < c.rows(); ++t) {
-        for (Index d = 0; d < c.cols(); ++d) c(t, d) = rng.uniform(-1.0, 1.0);
-      }
-      chunks.push_back(c);
-    }
+    const auto chunks = lrft::testing_support::uniform_chunks(
+        300, kMaskShape.horizon, kMaskShape.dim, 4, lrft::testing_support::FillOrder::by_row);
     return FastTokenizer::fit(chunks,
                               lrft::tokenizer::FastFitOptions{.vocab_size = 64, .scale = {8.0}});
   }();
   return tok;
 }
 
+// The GRPO adapter's shape over the mask tokenizer's vocabulary, with room for 24 tokens.
 PolicyConfig mask_config() {
-  PolicyConfig c;
-  c.action_vocab = static_cast<Index>(mask_tokenizer().vocab_size());
-  c.word_vocab = 4;
-  c.state_dim = 2;
-  c.state_tokens = 1;
-  c.max_words = 2;
-  c.context = 24;
-  c.d_model = 16;
-  c.layers = 1;
-  c.heads = 2;
-  c.d_ff = 32;
-  return c;
+  return lrft::testing_support::one_block_policy_config(
+      static_cast<Index>(mask_tokenizer().vocab_size()), 24);
 }
 
 FormatConstraintPtr mask_constraint() {

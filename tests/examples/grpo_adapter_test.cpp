@@ -1,14 +1,14 @@
 // The example policy behind lrft::rl::Policy: it models the concept, its batched backward
 // equals one completion at a time, and the generic GRPO step trains it.
 #include "policy/grpo_adapter.hpp"
+#include "support/policy_configs.hpp"
+#include "support/toy_rewards.hpp"
 
 #include <lrft/rl/concepts/policy.hpp>
-#include <lrft/rl/concepts/reward.hpp>
 #include <lrft/rl/grpo_step.hpp>
 
 #include <gtest/gtest.h>
 
-#include <string_view>
 #include <vector>
 
 namespace {
@@ -17,6 +17,8 @@ using lrft::core::Index;
 using lrft::core::Rng;
 using lrft::core::TokenId;
 using lrft::core::TokenIds;
+using lrft::testing_support::MatchReward;
+using lrft::testing_support::one_block_policy_config;
 using namespace lrft::examples::policy;
 
 static_assert(lrft::rl::Policy<GrpoPolicy<float>>);
@@ -24,44 +26,8 @@ static_assert(lrft::rl::Policy<GrpoPolicy<double>>);
 static_assert(!lrft::rl::Policy<TransformerPolicy<float>>,
               "the bare transformer has no optimizer step");
 
-PolicyConfig small_config() {
-  PolicyConfig c;
-  c.action_vocab = 7;
-  c.word_vocab = 4;
-  c.state_dim = 2;
-  c.state_tokens = 1;
-  c.max_words = 2;
-  c.context = 8;
-  c.d_model = 16;
-  c.layers = 1;
-  c.heads = 2;
-  c.d_ff = 32;
-  return c;
-}
-
-// Reward: the share of a completion's tokens equal to the target token.
-struct MatchReward {
-  using Target = TokenId;
-  struct Breakdown {
-    double total = 0;
-    bool valid = true;
-    [[nodiscard]] std::vector<double> terms() const { return {total}; }
-  };
-  static std::vector<std::string_view> term_names() { return {"match"}; }
-  void score_group(const Target& target, std::span<const TokenIds> completions,
-                   std::span<Breakdown> out) const {
-    for (std::size_t i = 0; i < completions.size(); ++i) {
-      double hits = 0;
-      for (TokenId id : completions[i]) hits += id == target ? 1.0 : 0.0;
-      out[i].total =
-          completions[i].empty() ? 0.0 : hits / static_cast<double>(completions[i].size());
-    }
-  }
-};
-static_assert(lrft::rl::Reward<MatchReward>);
-
 TEST(GrpoPolicy, SamplesWithLogProbsThatTeacherForcingReproduces) {
-  GrpoPolicy<double> policy(TransformerPolicy<double>(small_config(), 1));
+  GrpoPolicy<double> policy(TransformerPolicy<double>(one_block_policy_config(), 1));
   const GrpoPolicy<double>::Prompt prompt{{0.3, -0.4}, {2, 3}};
   Rng rng(2);
   lrft::rl::Completion completion;
@@ -75,7 +41,7 @@ TEST(GrpoPolicy, SamplesWithLogProbsThatTeacherForcingReproduces) {
 }
 
 TEST(GrpoPolicy, BatchedBackwardEqualsOneCompletionAtATime) {
-  const TransformerPolicy<double> model(small_config(), 3);
+  const TransformerPolicy<double> model(one_block_policy_config(), 3);
   GrpoPolicy<double>::Options one_by_one;
   one_by_one.backward_batch = 1;
   one_by_one.max_grad_norm = 0;
@@ -112,7 +78,7 @@ TEST(GrpoPolicy, TheGenericGrpoStepTrainsItTowardsTheReward) {
   options.adamw.weight_decay = 0.0;
   options.min_tokens = 3;  // exactly three tokens: eos is forbidden before 3, and 3 is the most
   options.max_tokens = 3;
-  GrpoPolicy<float> policy(TransformerPolicy<float>(small_config(), 5), options);
+  GrpoPolicy<float> policy(TransformerPolicy<float>(one_block_policy_config(), 5), options);
   const auto reference = policy.snapshot();
   const std::vector<GrpoPolicy<float>::Prompt> prompts = {{{1.0f, 0.0f}, {2}}, {{0.0f, 1.0f}, {3}}};
   const std::vector<TokenId> targets = {4, 1};

@@ -2,16 +2,17 @@
 // (same ids from the same streams, log-probs to rounding) for every shard count and chunk size,
 // bad sizes are refused, and grpo_step takes the same step on the batched and the single path.
 #include "policy/grpo_adapter.hpp"
+#include "support/policy_configs.hpp"
+#include "support/single_call_view.hpp"
+#include "support/toy_rewards.hpp"
 
 #include <lrft/rl/concepts/policy.hpp>
-#include <lrft/rl/concepts/reward.hpp>
 #include <lrft/rl/grpo_step.hpp>
 
 #include <gtest/gtest.h>
 
 #include <algorithm>
 #include <string>
-#include <string_view>
 #include <utility>
 #include <vector>
 
@@ -23,31 +24,18 @@ using lrft::core::Rng;
 using lrft::core::TokenId;
 using lrft::core::TokenIds;
 using lrft::rl::Completion;
+using lrft::testing_support::batch_policy_config;
+using lrft::testing_support::BelowReward;
 using namespace lrft::examples::policy;
 
 static_assert(lrft::rl::BatchPolicy<GrpoPolicy<float>>);
 static_assert(lrft::rl::BatchPolicy<GrpoPolicy<double>>);
 
-PolicyConfig batch_test_config() {
-  PolicyConfig c;
-  c.action_vocab = 9;
-  c.word_vocab = 5;
-  c.state_dim = 3;
-  c.state_tokens = 1;
-  c.max_words = 2;
-  c.context = 12;
-  c.d_model = 16;
-  c.layers = 2;
-  c.heads = 2;
-  c.d_ff = 24;
-  return c;
-}
-
 // A policy with every parameter drawn at random (gains near 1) and a raised eos logit, so that
 // its distributions are far from uniform and completions end at many lengths.
 template <typename Scalar>
 TransformerPolicy<Scalar> scrambled_policy(std::uint64_t seed) {
-  TransformerPolicy<Scalar> policy(batch_test_config(), seed);
+  TransformerPolicy<Scalar> policy(batch_policy_config(), seed);
   Rng rng(seed + 100);
   for (const TensorInfo& t : policy.layout().tensors) {
     const bool gain = t.name.find("gain") != std::string::npos;
@@ -239,58 +227,17 @@ TEST(GrpoPolicyBatch, RefusesSizesThatDisagree) {
 
 // The same GrpoPolicy seen as a plain Policy: grpo_step samples and scores one completion at a
 // time through it.
-class SingleCallView {
- public:
-  using Prompt = GrpoPolicy<double>::Prompt;
-  explicit SingleCallView(GrpoPolicy<double> inner) : inner_(std::move(inner)) {}
-  void sample(const Prompt& p, double t, Rng& rng, Completion& out) const {
-    inner_.sample(p, t, rng, out);
-  }
-  void log_probs(const Prompt& p, lrft::core::TokenSpan ids, double t,
-                 std::span<double> logp) const {
-    inner_.log_probs(p, ids, t, logp);
-  }
-  void backward(const Prompt& p, lrft::core::TokenSpan ids, double t, std::span<const double> J) {
-    inner_.backward(p, ids, t, J);
-  }
-  void step() { inner_.step(); }
-  [[nodiscard]] SingleCallView snapshot() const { return SingleCallView(inner_.snapshot()); }
-  [[nodiscard]] const GrpoPolicy<double>& inner() const { return inner_; }
-
- private:
-  GrpoPolicy<double> inner_;
-};
-static_assert(lrft::rl::Policy<SingleCallView> && !lrft::rl::BatchPolicy<SingleCallView>);
-
-// Reward: the share of a completion's tokens below the target id.
-struct BelowReward {
-  using Target = TokenId;
-  struct Breakdown {
-    double total = 0;
-    bool valid = true;
-    [[nodiscard]] std::vector<double> terms() const { return {total}; }
-  };
-  static std::vector<std::string_view> term_names() { return {"below"}; }
-  void score_group(const Target& target, std::span<const TokenIds> completions,
-                   std::span<Breakdown> out) const {
-    for (std::size_t i = 0; i < completions.size(); ++i) {
-      double hits = 0;
-      for (TokenId id : completions[i]) hits += id < target ? 1.0 : 0.0;
-      out[i].total =
-          completions[i].empty() ? 0.0 : hits / static_cast<double>(completions[i].size());
-    }
-  }
-};
-static_assert(lrft::rl::Reward<BelowReward>);
+using SingleCall = lrft::testing_support::SingleCallView<GrpoPolicy<double>>;
+static_assert(lrft::rl::Policy<SingleCall> && !lrft::rl::BatchPolicy<SingleCall>);
 
 TEST(GrpoPolicyBatch, GrpoStepTakesTheSameStepOnTheBatchedAndTheSinglePath) {
   GrpoPolicy<double>::Options options;
   options.adamw.learning_rate = 1e-2;
   options.shards = 2;
   GrpoPolicy<double> batched(scrambled_policy<double>(4), options);
-  SingleCallView single(GrpoPolicy<double>(scrambled_policy<double>(4), options));
+  SingleCall single(GrpoPolicy<double>(scrambled_policy<double>(4), options));
   const GrpoPolicy<double> batched_ref = batched.snapshot();
-  const SingleCallView single_ref = single.snapshot();
+  const SingleCall single_ref = single.snapshot();
   const auto prompts = batch_test_prompts<double>();
   const std::vector<TokenId> targets = {3, 5, 7};
   lrft::rl::GrpoStepOptions step;

@@ -2,6 +2,7 @@
 // passes), batching and causality, KV-cached sampling against recomputation, AdamW, clipping,
 // the word vocabulary, checkpoints and bad input.
 #include "policy/policy.hpp"
+#include "support/policy_configs.hpp"
 #include "support/process.hpp"
 
 #include <lrft/core/errors.hpp>
@@ -28,23 +29,9 @@ using lrft::core::InvalidArgument;
 using lrft::core::Rng;
 using lrft::core::TokenId;
 using lrft::core::TokenIds;
+using lrft::testing_support::tiny_policy_config;
 using namespace lrft::examples::policy;
 using ::testing::HasSubstr;
-
-PolicyConfig tiny_config() {
-  PolicyConfig c;
-  c.action_vocab = 7;
-  c.word_vocab = 5;
-  c.state_dim = 3;
-  c.state_tokens = 2;
-  c.max_words = 3;
-  c.context = 11;
-  c.d_model = 8;
-  c.layers = 2;
-  c.heads = 2;
-  c.d_ff = 12;
-  return c;
-}
 
 // Sets every parameter to a random value (gains near 1), so that biases, gains and attention
 // are all away from their special initial values.
@@ -111,7 +98,7 @@ void expect_gradient_matches(TransformerPolicy<double>& policy, const Eigen::Vec
 }
 
 TEST(PolicyGradient, CrossEntropyMatchesFiniteDifferencesForEveryTensor) {
-  TransformerPolicy<double> policy(tiny_config(), 1);
+  TransformerPolicy<double> policy(tiny_policy_config(), 1);
   policy.set_threads(1);
   randomize(policy, 2);
   Fixture<double> fx;
@@ -126,7 +113,7 @@ TEST(PolicyGradient, CrossEntropyMatchesFiniteDifferencesForEveryTensor) {
 }
 
 TEST(PolicyGradient, LogProbBackwardMatchesFiniteDifferencesForEveryTensor) {
-  TransformerPolicy<double> policy(tiny_config(), 3);
+  TransformerPolicy<double> policy(tiny_policy_config(), 3);
   policy.set_threads(1);
   randomize(policy, 4);
   Fixture<double> fx;
@@ -154,7 +141,7 @@ TEST(PolicyGradient, LogProbBackwardMatchesFiniteDifferencesForEveryTensor) {
 }
 
 TEST(PolicyForward, CrossEntropyIsTheWeightedMeanOfNegativeLogProbs) {
-  TransformerPolicy<double> policy(tiny_config(), 6);
+  TransformerPolicy<double> policy(tiny_policy_config(), 6);
   randomize(policy, 7);
   Fixture<double> fx;
   const auto batch = fx.batch();
@@ -172,7 +159,7 @@ TEST(PolicyForward, CrossEntropyIsTheWeightedMeanOfNegativeLogProbs) {
 }
 
 TEST(PolicyForward, BatchingAndPaddingDoNotChangeASequencesLogProbs) {
-  TransformerPolicy<double> policy(tiny_config(), 8);
+  TransformerPolicy<double> policy(tiny_policy_config(), 8);
   randomize(policy, 9);
   Fixture<double> fx;
   const auto batch = fx.batch();
@@ -187,7 +174,7 @@ TEST(PolicyForward, BatchingAndPaddingDoNotChangeASequencesLogProbs) {
 }
 
 TEST(PolicyForward, IsCausalAndConditionedOnStateAndWords) {
-  TransformerPolicy<double> policy(tiny_config(), 10);
+  TransformerPolicy<double> policy(tiny_policy_config(), 10);
   randomize(policy, 11);
   Fixture<double> fx;
   Tape<double> tape;
@@ -215,7 +202,7 @@ TEST(PolicyForward, IsCausalAndConditionedOnStateAndWords) {
 
 #if defined(LRFT_HAVE_OPENMP)
 TEST(PolicyDataParallel, ResultsDependOnTheShardCountNotOnTheThreads) {
-  TransformerPolicy<double> policy(tiny_config(), 33);
+  TransformerPolicy<double> policy(tiny_policy_config(), 33);
   randomize(policy, 34);
   Fixture<double> fx;
   const auto batch = fx.batch();
@@ -241,7 +228,7 @@ TEST(PolicyDataParallel, ResultsDependOnTheShardCountNotOnTheThreads) {
   EXPECT_TRUE(std::get<2>(one) == std::get<2>(two));
   EXPECT_TRUE(std::get<3>(one) == std::get<3>(two));
   // With one thread the shards run on the calling thread (no count forced per shard).
-  TransformerPolicy<float> sampler_policy(tiny_config(), 36);
+  TransformerPolicy<float> sampler_policy(tiny_policy_config(), 36);
   randomize(sampler_policy, 37, 0.6);
   Fixture<float> fs;
   const auto prompts = fs.prompts();
@@ -263,7 +250,7 @@ TEST(PolicyDataParallel, ResultsDependOnTheShardCountNotOnTheThreads) {
 #endif
 
 TEST(PolicyDataParallel, ShardedPassesEqualTheSingleBatchPass) {
-  TransformerPolicy<double> policy(tiny_config(), 30);
+  TransformerPolicy<double> policy(tiny_policy_config(), 30);
   randomize(policy, 31);
   Fixture<double> fx;
   const auto batch = fx.batch();
@@ -304,7 +291,7 @@ TEST(PolicyDataParallel, ShardedPassesEqualTheSingleBatchPass) {
 }
 
 TEST(PolicySampling, CachedSamplingEqualsRecomputationByTeacherForcing) {
-  PolicyConfig config = tiny_config();
+  PolicyConfig config = tiny_policy_config();
   TransformerPolicy<double> policy(config, 12);
   randomize(policy, 13, 0.6);
   Fixture<double> fx;
@@ -343,7 +330,7 @@ TEST(PolicySampling, CachedSamplingEqualsRecomputationByTeacherForcing) {
 }
 
 TEST(PolicySampling, GreedyPicksTheArgmaxOfTheRecomputedLogits) {
-  TransformerPolicy<double> policy(tiny_config(), 15);
+  TransformerPolicy<double> policy(tiny_policy_config(), 15);
   randomize(policy, 16, 0.6);
   Fixture<double> fx;
   const auto prompts = fx.prompts();
@@ -364,7 +351,7 @@ TEST(PolicySampling, GreedyPicksTheArgmaxOfTheRecomputedLogits) {
 }
 
 TEST(PolicySampling, IsDeterministicForASeedAndHonoursConstraints) {
-  PolicyConfig config = tiny_config();
+  PolicyConfig config = tiny_policy_config();
   TransformerPolicy<float> policy(config, 18);
   randomize(policy, 19, 0.6);
   Fixture<float> fx;
@@ -422,7 +409,7 @@ TEST(PolicySampling, IsDeterministicForASeedAndHonoursConstraints) {
 }
 
 TEST(PolicyTraining, AdamWOverfitsATinyDatasetThatGreedySamplingThenReproduces) {
-  PolicyConfig config = tiny_config();
+  PolicyConfig config = tiny_policy_config();
   config.d_model = 16;
   config.d_ff = 32;
   TransformerPolicy<float> policy(config, 22);
@@ -511,7 +498,7 @@ TEST(WordVocabulary, BuildsSortedLowercaseWordsWithPadAndUnknown) {
 
 struct CheckpointFixture {
   PolicyConfig config = [] {
-    PolicyConfig c = tiny_config();
+    PolicyConfig c = tiny_policy_config();
     c.word_vocab = 9;
     return c;
   }();
@@ -615,7 +602,7 @@ TEST(Checkpoint, RefusesMissingTruncatedCorruptedAndMismatchedFiles) {
 // --- bad input ---------------------------------------------------------------------------------
 
 TEST(PolicyBadInput, NamesTheSequenceAndTheProblem) {
-  TransformerPolicy<double> policy(tiny_config(), 25);
+  TransformerPolicy<double> policy(tiny_policy_config(), 25);
   Tape<double> tape;
   Fixture<double> fx;
   auto expect_error = [&](std::vector<Sequence<double>> batch, const std::string& text) {
@@ -672,10 +659,10 @@ TEST(PolicyBadInput, NamesTheSequenceAndTheProblem) {
   J(0, 0) = std::nan("");
   EXPECT_THROW(policy.backward_log_probs(tape, J, gradient), InvalidArgument);
 
-  PolicyConfig config = tiny_config();
+  PolicyConfig config = tiny_policy_config();
   config.heads = 3;
   EXPECT_THROW(TransformerPolicy<double>(config, 0), InvalidArgument);
-  config = tiny_config();
+  config = tiny_policy_config();
   config.context = config.prefix_length();
   EXPECT_THROW(TransformerPolicy<double>(config, 0), InvalidArgument);
 }

@@ -4,6 +4,7 @@
 #include "lrft/rl/concepts/policy.hpp"
 #include "lrft/rl/concepts/reward.hpp"
 #include "lrft/rl/grpo_step.hpp"
+#include "support/single_call_view.hpp"
 #include "support/tiny_decoder.hpp"
 
 #include <lrft/reward/process_reward.hpp>
@@ -148,26 +149,7 @@ class LoopBatchPolicy {
 };
 
 // The same policy seen as a plain Policy only: grpo_step takes the per-completion path.
-class PlainView {
- public:
-  using Prompt = LoopBatchPolicy::Prompt;
-  explicit PlainView(LoopBatchPolicy inner) : inner_(std::move(inner)) {}
-  void sample(const Prompt& p, double t, core::Rng& rng, Completion& out) const {
-    inner_.sample(p, t, rng, out);
-  }
-  void log_probs(const Prompt& p, core::TokenSpan ids, double t, std::span<double> logp) const {
-    inner_.log_probs(p, ids, t, logp);
-  }
-  void backward(const Prompt& p, core::TokenSpan ids, double t, std::span<const double> J) {
-    inner_.backward(p, ids, t, J);
-  }
-  void step() { inner_.step(); }
-  [[nodiscard]] PlainView snapshot() const { return PlainView(inner_.snapshot()); }
-  [[nodiscard]] const LoopBatchPolicy& inner() const { return inner_; }
-
- private:
-  LoopBatchPolicy inner_;
-};
+using PlainView = testing_support::SingleCallView<LoopBatchPolicy>;
 
 static_assert(BatchPolicy<LoopBatchPolicy>);
 static_assert(Policy<PlainView> && !BatchPolicy<PlainView>);
