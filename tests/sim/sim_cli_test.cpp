@@ -1,6 +1,6 @@
 // `lrft sim` on string streams: fk output, task list, demos (JSON Lines and .npy), render, and
 // the errors for unknown names and wrong joint counts.
-#include "cli/sim_commands.hpp"
+#include "cli/sim_command.hpp"
 #include "support/process.hpp"
 
 #include <gtest/gtest.h>

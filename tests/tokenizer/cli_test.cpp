@@ -1,6 +1,8 @@
 // End-to-end tests of `lrft fit`, `lrft encode` and `lrft decode`, run through their functions
-// (cli/tokenizer_commands.hpp) on string streams.
-#include "cli/tokenizer_commands.hpp"
+// (cli/<name>_command.hpp) on string streams.
+#include "cli/decode_command.hpp"
+#include "cli/encode_command.hpp"
+#include "cli/fit_command.hpp"
 
 #include <lrft/core/npy.hpp>
 #include <lrft/core/rng.hpp>
