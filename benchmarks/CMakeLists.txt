@@ -13,6 +13,8 @@ foreach(layer IN LISTS layers)
   set_target_properties(lrft_${layer}_benchmarks PROPERTIES RUNTIME_OUTPUT_DIRECTORY "${CMAKE_BINARY_DIR}/bin")
   target_include_directories(lrft_${layer}_benchmarks PRIVATE "${PROJECT_SOURCE_DIR}/benchmarks")
   target_include_directories(lrft_${layer}_benchmarks PRIVATE "${PROJECT_SOURCE_DIR}/examples")
+  # tests/support: the chunk generators, toy rewards and policy views the tests share.
+  target_include_directories(lrft_${layer}_benchmarks PRIVATE "${PROJECT_SOURCE_DIR}/tests")
   target_link_libraries(lrft_${layer}_benchmarks PRIVATE lrft::lrft benchmark::benchmark benchmark::benchmark_main)
   if(TARGET lrft::ceres)
     target_link_libraries(lrft_${layer}_benchmarks PRIVATE lrft::ceres)

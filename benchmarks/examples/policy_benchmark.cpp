@@ -20,6 +20,8 @@
 // 2-core peak the run would reach if it had both cores to itself (spin-waits count against it).
 #include "policy/grpo_adapter.hpp"
 #include "policy/policy.hpp"
+#include "support/single_call_view.hpp"
+#include "support/toy_rewards.hpp"
 
 #include <lrft/core/rng.hpp>
 #include <lrft/rl/grpo_step.hpp>
@@ -387,46 +389,11 @@ BENCHMARK(BM_SampleParallel)
 
 // GrpoPolicy seen as a plain rl::Policy: grpo_step samples and scores one completion at a time
 // through it (its path before rl::BatchPolicy existed).
-class OneAtATime {
- public:
-  using Prompt = GrpoPolicy<float>::Prompt;
-  explicit OneAtATime(GrpoPolicy<float> inner) : inner_(std::move(inner)) {}
-  void sample(const Prompt& p, double t, lrft::core::Rng& rng, lrft::rl::Completion& out) const {
-    inner_.sample(p, t, rng, out);
-  }
-  void log_probs(const Prompt& p, lrft::core::TokenSpan ids, double t,
-                 std::span<double> logp) const {
-    inner_.log_probs(p, ids, t, logp);
-  }
-  void backward(const Prompt& p, lrft::core::TokenSpan ids, double t, std::span<const double> J) {
-    inner_.backward(p, ids, t, J);
-  }
-  void step() { inner_.step(); }
-  [[nodiscard]] OneAtATime snapshot() const { return OneAtATime(inner_.snapshot()); }
-
- private:
-  GrpoPolicy<float> inner_;
-};
+using OneAtATime = lrft::testing_support::SingleCallView<GrpoPolicy<float>>;
 
 // A cheap reward (the share of tokens below a target id), so that the step's time is the
 // policy's: sampling, the reference's and the policy's log-probs, backward and AdamW.
-struct BelowTargetReward {
-  using Target = lrft::core::TokenId;
-  struct Breakdown {
-    double total = 0;
-    bool valid = true;
-    [[nodiscard]] std::vector<double> terms() const { return {total}; }
-  };
-  static std::vector<std::string_view> term_names() { return {"below"}; }
-  void score_group(const Target& target, std::span<const TokenIds> completions,
-                   std::span<Breakdown> out) const {
-    for (std::size_t i = 0; i < completions.size(); ++i) {
-      double hits = 0;
-      for (auto id : completions[i]) hits += id < target ? 1.0 : 0.0;
-      out[i].total = hits / static_cast<double>(std::max<std::size_t>(1, completions[i].size()));
-    }
-  }
-};
+using BelowTargetReward = lrft::testing_support::BelowReward;
 
 // One GRPO step of the trainer's RFT stage: B prompts x G completions of exactly L tokens at
 // temperature 0.8, KL (k3, 0.001) to a frozen reference, one AdamW step, the trainer's default

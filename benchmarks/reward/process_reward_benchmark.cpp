@@ -6,6 +6,8 @@
 #include <lrft/reward/process_reward.hpp>
 #include <lrft/tokenizer/fast.hpp>
 
+#include "support/chunks.hpp"
+
 #include <benchmark/benchmark.h>
 
 #include <algorithm>
@@ -20,20 +22,7 @@ using lrft::core::TokenIds;
 using lrft::tokenizer::FastTokenizer;
 using Reward = lrft::reward::ProcessReward<FastTokenizer>;
 
-std::vector<ActionChunk> smooth_chunks(lrft::core::Rng& rng, int count, Index h, Index d) {
-  std::vector<ActionChunk> chunks;
-  for (int n = 0; n < count; ++n) {
-    ActionChunk c(h, d);
-    for (Index j = 0; j < d; ++j) {
-      const double a = rng.uniform(-0.8, 0.8), b = rng.uniform(-0.5, 0.5),
-                   w = rng.uniform(0.5, 3.0);
-      for (Index t = 0; t < h; ++t)
-        c(t, j) = std::clamp(a + b * std::sin(w * static_cast<double>(t) / 10.0), -1.0, 1.0);
-    }
-    chunks.push_back(c);
-  }
-  return chunks;
-}
+using lrft::testing_support::smooth_sine_chunks;
 
 struct Fixture {
   FastTokenizer tokenizer;
@@ -44,12 +33,12 @@ struct Fixture {
 const Fixture& fixture() {
   static const Fixture f = [] {
     lrft::core::Rng rng(3);
-    const auto train = smooth_chunks(rng, 400, 10, 7);
+    const auto train = smooth_sine_chunks(rng, 400);
     lrft::tokenizer::FastFitOptions fit;
     fit.vocab_size = 1024;
     Fixture out{FastTokenizer::fit(train, fit), {}, {}};
     const Reward reward(out.tokenizer);
-    const auto prompts = smooth_chunks(rng, 128, 10, 7);
+    const auto prompts = smooth_sine_chunks(rng, 128);
     for (const auto& chunk : prompts) {
       out.targets.push_back(reward.make_target(*out.tokenizer.encode(chunk), chunk));
       for (int g = 0; g < 8; ++g) {

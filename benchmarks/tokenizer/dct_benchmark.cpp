@@ -1,6 +1,7 @@
 // DCT-II / DCT-III of H x D action chunks (the cached-basis products of dct.hpp).
-#include <lrft/core/rng.hpp>
 #include <lrft/tokenizer/dct.hpp>
+
+#include "support/chunks.hpp"
 
 #include <benchmark/benchmark.h>
 
@@ -9,14 +10,8 @@
 namespace {
 
 std::vector<Eigen::MatrixXd> dct_pool(long h, long d) {
-  lrft::core::Rng rng(1);
-  std::vector<Eigen::MatrixXd> pool;
-  for (int i = 0; i < 64; ++i) {
-    Eigen::MatrixXd x(h, d);
-    for (long k = 0; k < x.size(); ++k) x.data()[k] = rng.uniform(-1.0, 1.0);
-    pool.push_back(x);
-  }
-  return pool;
+  return lrft::testing_support::uniform_chunks(64, h, d, 1,
+                                               lrft::testing_support::FillOrder::by_column);
 }
 
 void BM_DctOrtho(benchmark::State& state) {

@@ -2,8 +2,9 @@
 // (H, D) in {(10, 7), (50, 14)}, and fit on 10k chunks; inputs are smooth random walks.
 #include <lrft/core/json_io.hpp>
 #include <lrft/core/npy.hpp>
-#include <lrft/core/rng.hpp>
 #include <lrft/tokenizer/fast.hpp>
+
+#include "support/chunks.hpp"
 
 #include <benchmark/benchmark.h>
 
@@ -18,22 +19,7 @@
 
 namespace {
 
-std::vector<lrft::core::ActionChunk> walks(int n, long h, long d, std::uint64_t seed) {
-  lrft::core::Rng rng(seed);
-  std::vector<lrft::core::ActionChunk> chunks;
-  for (int i = 0; i < n; ++i) {
-    lrft::core::ActionChunk c(h, d);
-    for (long j = 0; j < d; ++j) {
-      double x = rng.uniform(-0.8, 0.8);
-      for (long t = 0; t < h; ++t) {
-        x = std::clamp(x + rng.normal(0.0, 0.05), -1.0, 1.0);
-        c(t, j) = x;
-      }
-    }
-    chunks.push_back(c);
-  }
-  return chunks;
-}
+using lrft::testing_support::random_walks;
 
 struct Fixture {
   std::vector<lrft::core::ActionChunk> chunks;
@@ -45,7 +31,7 @@ const Fixture& fixture(long h, long d) {
   static std::map<std::pair<long, long>, Fixture> cache;
   auto it = cache.find({h, d});
   if (it == cache.end()) {
-    auto chunks = walks(2000, h, d, 7);
+    auto chunks = random_walks(2000, h, d, 7);
     auto tok = lrft::tokenizer::FastTokenizer::fit(
         chunks, lrft::tokenizer::FastFitOptions{.vocab_size = 2048});
     std::vector<lrft::core::TokenIds> ids;
@@ -101,7 +87,7 @@ void BM_FastCheck(benchmark::State& state) {
 BENCHMARK(BM_FastCheck)->Args({10, 7})->Args({50, 14});
 
 void BM_FastFit10k(benchmark::State& state) {
-  const auto chunks = walks(10000, 10, 7, 9);
+  const auto chunks = random_walks(10000, 10, 7, 9);
   for (auto _ : state) {
     auto tok = lrft::tokenizer::FastTokenizer::fit(
         chunks, lrft::tokenizer::FastFitOptions{.vocab_size = 1024, .threads = 1});

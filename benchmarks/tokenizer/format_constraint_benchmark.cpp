@@ -3,9 +3,10 @@
 // 1024 and 2048 tokens and chunks of 5 x 7 and 10 x 7; and the cost of building the tables.
 // Mask queries: mask_logits over a float row of V + 1 logits (the policy's, eos last), the
 // bitset of allowed action ids, and mask_logits computed token by token (no bitset tables).
-#include <lrft/core/rng.hpp>
 #include <lrft/tokenizer/fast.hpp>
 #include <lrft/tokenizer/format_constraint.hpp>
+
+#include "support/chunks.hpp"
 
 #include <benchmark/benchmark.h>
 
@@ -22,23 +23,6 @@ using lrft::core::TokenId;
 using lrft::tokenizer::FastTokenizer;
 using lrft::tokenizer::FormatConstraint;
 
-std::vector<lrft::core::ActionChunk> constraint_walks(int n, long h, long d, std::uint64_t seed) {
-  lrft::core::Rng rng(seed);
-  std::vector<lrft::core::ActionChunk> chunks;
-  for (int i = 0; i < n; ++i) {
-    lrft::core::ActionChunk c(h, d);
-    for (long j = 0; j < d; ++j) {
-      double x = rng.uniform(-0.8, 0.8);
-      for (long t = 0; t < h; ++t) {
-        x = std::clamp(x + rng.normal(0.0, 0.05), -1.0, 1.0);
-        c(t, j) = x;
-      }
-    }
-    chunks.push_back(c);
-  }
-  return chunks;
-}
-
 struct ConstraintFixture {
   FastTokenizer tok;
   std::vector<lrft::core::TokenIds> ids;  // valid completions to replay
@@ -48,7 +32,7 @@ const ConstraintFixture& constraint_fixture(long vocab, long h) {
   static std::map<std::pair<long, long>, ConstraintFixture> cache;
   auto it = cache.find({vocab, h});
   if (it == cache.end()) {
-    auto chunks = constraint_walks(2000, h, 7, 7);
+    auto chunks = lrft::testing_support::random_walks(2000, h, 7, 7);
     auto tok = FastTokenizer::fit(
         chunks, lrft::tokenizer::FastFitOptions{.vocab_size = static_cast<std::size_t>(vocab)});
     std::vector<lrft::core::TokenIds> ids;

@@ -1,7 +1,8 @@
 // FAST quantization: scale and round half to even, shift to code points, UTF-8; and back.
-#include <lrft/core/rng.hpp>
 #include <lrft/tokenizer/dct.hpp>
 #include <lrft/tokenizer/quantize.hpp>
+
+#include "support/chunks.hpp"
 
 #include <benchmark/benchmark.h>
 
@@ -11,13 +12,10 @@
 namespace {
 
 std::vector<Eigen::MatrixXd> coefficient_pool(long h, long d) {
-  lrft::core::Rng rng(2);
   std::vector<Eigen::MatrixXd> pool;
-  for (int i = 0; i < 64; ++i) {
-    Eigen::MatrixXd x(h, d);
-    for (long k = 0; k < x.size(); ++k) x.data()[k] = rng.uniform(-1.0, 1.0);
+  for (const auto& x : lrft::testing_support::uniform_chunks(
+           64, h, d, 2, lrft::testing_support::FillOrder::by_column))
     pool.push_back(lrft::tokenizer::dct_ortho<double>(x));
-  }
   return pool;
 }
 
