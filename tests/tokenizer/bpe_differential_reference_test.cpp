@@ -53,21 +53,6 @@ const { Tokenizer } = require("tokenizers");
 })().catch((e) => { console.error(e); process.exit(1); });
 )JS";
 
-// Trains with Hugging Face's default BPE trainer on one sequence a line.
-constexpr const char* kDifferentialTrainJs = R"JS(
-const { Tokenizer } = require("tokenizers");
-const input = JSON.parse(require("fs").readFileSync(0, "utf8"));
-const bl = { type: "ByteLevel", add_prefix_space: false, trim_offsets: true, use_regex: true };
-const tok = Tokenizer.fromString(JSON.stringify({
-  version: "1.0", truncation: null, padding: null, added_tokens: [], normalizer: null,
-  pre_tokenizer: bl, post_processor: null, decoder: bl,
-  model: { type: "BPE", dropout: null, unk_token: null, continuing_subword_prefix: null,
-           end_of_word_suffix: null, fuse_unk: false, byte_fallback: false, ignore_merges: false,
-           vocab: {}, merges: [] } }));
-tok.train([input.corpus]);
-tok.save(input.out, false);
-)JS";
-
 std::size_t differential_inputs() {
   const char* value = std::getenv("LRFT_DIFFERENTIAL_INPUTS");
   return value == nullptr ? 1000 : static_cast<std::size_t>(std::stoull(value));
@@ -146,8 +131,11 @@ Vocabulary hf_trained(const TempDir& dir, const std::string& name,
   const auto corpus_file = dir / (name + ".txt");
   lrft::testing_support::write_file(corpus_file, text);
   const auto out = dir / (name + ".json");
-  run_node(kDifferentialTrainJs,
-           json{{"corpus", corpus_file.string()}, {"out", out.string()}}.dump());
+  run_node(lrft::testing_support::kHfTrainBpeJs, json{{"corpus", corpus_file.string()},
+                                                      {"out", out.string()},
+                                                      {"add_prefix_space", false},
+                                                      {"use_regex", true}}
+                                                     .dump());
   return {name, out, alphabet_of(corpus), center, span};
 }
 

@@ -61,21 +61,6 @@ const { Tokenizer } = require("tokenizers");
 })().catch((e) => { console.error(e); process.exit(1); });
 )JS";
 
-// Trains with the model's default trainer (BpeTrainer defaults) on one file, one sequence a line.
-constexpr const char* kTrainJs = R"JS(
-const { Tokenizer } = require("tokenizers");
-const input = JSON.parse(require("fs").readFileSync(0, "utf8"));
-const bl = { type: "ByteLevel", add_prefix_space: input.add_prefix_space, trim_offsets: true, use_regex: input.use_regex };
-const tok = Tokenizer.fromString(JSON.stringify({
-  version: "1.0", truncation: null, padding: null, added_tokens: [], normalizer: null,
-  pre_tokenizer: bl, post_processor: null, decoder: bl,
-  model: { type: "BPE", dropout: null, unk_token: null, continuing_subword_prefix: null,
-           end_of_word_suffix: null, fuse_unk: false, byte_fallback: false, ignore_merges: false,
-           vocab: {}, merges: [] } }));
-tok.train([input.corpus]);
-tok.save(input.out, false);
-)JS";
-
 std::vector<std::vector<std::string>> hf_pre_tokenize(const std::vector<std::string>& texts,
                                                       const ByteLevelOptions& options) {
   const json input{{"groups", json::array({json{{"add_prefix_space", options.add_prefix_space},
@@ -201,7 +186,7 @@ std::filesystem::path hf_train(const TempDir& dir, const std::string& corpus,
                    {"out", out.string()},
                    {"add_prefix_space", options.add_prefix_space},
                    {"use_regex", options.use_regex}};
-  run_node(kTrainJs, input.dump());
+  run_node(lrft::testing_support::kHfTrainBpeJs, input.dump());
   return out;
 }
 

@@ -16,6 +16,23 @@
 
 namespace lrft::testing_support {
 
+/// A Node script that trains a byte-level BPE tokenizer with Hugging Face's default trainer
+/// (BpeTrainer defaults) on one file, one sequence a line. Its input, on standard input:
+/// {"corpus": file, "out": tokenizer.json to write, "add_prefix_space": bool, "use_regex": bool}.
+inline constexpr const char* kHfTrainBpeJs = R"JS(
+const { Tokenizer } = require("tokenizers");
+const input = JSON.parse(require("fs").readFileSync(0, "utf8"));
+const bl = { type: "ByteLevel", add_prefix_space: input.add_prefix_space, trim_offsets: true, use_regex: input.use_regex };
+const tok = Tokenizer.fromString(JSON.stringify({
+  version: "1.0", truncation: null, padding: null, added_tokens: [], normalizer: null,
+  pre_tokenizer: bl, post_processor: null, decoder: bl,
+  model: { type: "BPE", dropout: null, unk_token: null, continuing_subword_prefix: null,
+           end_of_word_suffix: null, fuse_unk: false, byte_fallback: false, ignore_merges: false,
+           vocab: {}, merges: [] } }));
+tok.train([input.corpus]);
+tok.save(input.out, false);
+)JS";
+
 /// UTF-8 of one code point.
 inline std::string utf8(char32_t cp) {
   std::string s;
