@@ -58,11 +58,13 @@ LRFT_NODE_MODULES=${LRFT_NODE_DIR}/node_modules
 ]])
 
 # The asan preset compiles at -O0, which halves the compile of most test units against -O1
-# (lrft_rl_tests: 66 s of CPU instead of 138 s) and leaves their run time to process start-up.
-# The layers whose tests do heavy numeric work keep -O1 under the sanitizers: the examples' tests
-# train small policies (at -O0 they ran more than 3 times longer, over 187 s of CPU against 62 s)
-# and the tokenizer's fit scales with Ceres and train vocabularies.
-set(LRFT_SANITIZE_O1_LAYERS examples tokenizer CACHE STRING
+# (lrft_rl_tests: 70 s of CPU instead of 148 s) at little cost to their run (lrft_rl_tests: 11 s
+# of CPU instead of 1 s, against the 160 s that ctest's one process per test spends starting
+# them). The layers whose tests do heavy numeric work keep -O1 under the sanitizers: the
+# examples' tests train small policies (at -O0 they ran more than 3 times longer, over 187 s of
+# CPU against 62 s), the tokenizer's fit scales with Ceres and train vocabularies, and the sim's
+# solve inverse kinematics and run the scripted expert on every task.
+set(LRFT_SANITIZE_O1_LAYERS examples sim tokenizer CACHE STRING
     "Test layers compiled at -O1 when LRFT_SANITIZE is set (the asan preset's others: -O0)")
 
 function(lrft_add_test_binary name layer kind sources)
