@@ -2,6 +2,7 @@
 #include "cli/metrics_command.hpp"
 #include "cli/score_command.hpp"
 
+#include "support/chunks.hpp"
 #include "support/process.hpp"
 
 #include <lrft/core/rng.hpp>
@@ -108,21 +109,14 @@ TEST(MetricsCommand, HandComputed) {
   EXPECT_EQ(run(run_metrics, {}).status, 2);
 }
 
-// A FAST tokenizer fitted on random smooth 10 x 7 chunks, saved in the Hugging Face layout.
+// Random smooth 10 x 7 chunks whose last dimension is a gripper (+1 or -1), for a FAST tokenizer
+// fitted on them and saved in the Hugging Face layout.
 std::vector<core::ActionChunk> smooth_chunks(std::uint64_t seed, int count) {
   core::Rng rng(seed);
-  std::vector<core::ActionChunk> chunks;
-  for (int n = 0; n < count; ++n) {
-    core::ActionChunk c(10, 7);
-    for (core::Index d = 0; d < 7; ++d) {
-      const double a = rng.uniform(-0.8, 0.8), b = rng.uniform(-0.5, 0.5),
-                   w = rng.uniform(0.5, 3.0);
-      for (core::Index t = 0; t < 10; ++t)
-        c(t, d) = std::clamp(a + b * std::sin(w * static_cast<double>(t) / 10.0), -1.0, 1.0);
-    }
+  auto chunks = testing_support::smooth_sine_chunks(rng, count);
+  for (auto& c : chunks) {
     c.col(6) = (c.col(6).array() > 0.0)
                    .select(core::ActionChunk::Ones(10, 1), -core::ActionChunk::Ones(10, 1));
-    chunks.push_back(c);
   }
   return chunks;
 }
