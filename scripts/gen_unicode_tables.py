@@ -131,7 +131,8 @@ def render(classes):
         'inline constexpr const char* kUnicodeTablesVersion = "%s";' % UNICODE_VERSION,
         "",
         "/// Every run that is not 'other', sorted by first code point.",
-        "// clang-format off: four runs per line, as generated.",
+        "// Four runs per line, as generated.",
+        "// clang-format off",
         "inline constexpr ClassRange kClassRanges[] = {",
     ]
     row = []
