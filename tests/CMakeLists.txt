@@ -5,14 +5,17 @@
 #   <thing>_slow_test.cpp        lrft_<layer>_slow_tests       label <layer>-slow
 #   <thing>_native_test.cpp      lrft_<layer>_native_tests     label <layer>-native
 #   <thing>_program_test.cpp     lrft_<layer>_program_tests    label <layer>-program
-# and the reference tests once more with -march=native (lrft_<layer>_reference_native_tests,
-# label <layer>-reference-native), so that the SIMD kernels are compared with the reference
-# implementations themselves, not only with the plain code paths.
+# and, in a layer with native tests, the reference tests once more with -march=native
+# (lrft_<layer>_reference_native_tests, label <layer>-reference-native), so that its
+# compile-time SIMD paths are compared with the reference implementations themselves, not only
+# with the plain code paths.
 # Reference tests compare against the real reference implementations (scipy/numpy through
 # /usr/bin/python3, Hugging Face tokenizers from npm); slow tests are left out of the default
 # run of scripts/test (scripts/test --slow runs them). Native tests are compiled with
-# -march=native in every preset, so that code with per-instruction-set paths (SIMD intrinsics)
-# is tested on the build machine's widest ones as well as on the preset's. Program tests run an
+# -march=native in every preset, for code whose instruction sets the compiler's flags choose
+# (the GRPO loss's Eigen packets), so that it is tested on the build machine's widest ones as
+# well as on the preset's. Kernels chosen at run time (lrft/core/cpu.hpp) need no such build:
+# their tests run every path the machine has (tests/support/isa.hpp). Program tests run an
 # example program (lrft, lrft_trainer) as a user does, as a child process, and link none of it:
 # they are built with the programs (LRFT_BUILD_EXAMPLES; not in the asan preset, which builds no
 # programs, so nothing there would be sanitized but the test's own process handling).
@@ -127,7 +130,9 @@ foreach(layer IN LISTS layers)
   endif()
   if(reference_tests)
     lrft_add_test_binary(lrft_${layer}_reference_tests ${layer} reference "${reference_tests}")
-    lrft_add_test_binary(lrft_${layer}_reference_native_tests ${layer} reference-native "${reference_tests}")
+    if(native_tests)
+      lrft_add_test_binary(lrft_${layer}_reference_native_tests ${layer} reference-native "${reference_tests}")
+    endif()
   endif()
   if(slow_tests AND LRFT_BUILD_SLOW_TESTS)
     lrft_add_test_binary(lrft_${layer}_slow_tests ${layer} slow "${slow_tests}")

@@ -3,6 +3,7 @@
 /// The core layer: types, results and errors, RNG, normalization, file formats, parallelism.
 
 #include "lrft/core/assert.hpp"
+#include "lrft/core/cpu.hpp"
 #include "lrft/core/errors.hpp"
 #include "lrft/core/json_io.hpp"
 #include "lrft/core/normalizer.hpp"

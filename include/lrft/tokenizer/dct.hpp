@@ -19,24 +19,22 @@
 /// result differs from the plain product only by rounding (about 1e-16 relative). The sums,
 /// differences and products live in a per-thread buffer that only grows.
 ///
-/// Where the compiler targets AVX-512, double precision up to H = 128 (kDctKernelHorizon)
-/// takes kernels instead of Eigen's products (detail/dct_avx512.hpp). From kDctSplitHorizon the
-/// symmetric DCT-II is one kernel: both halves of the basis are stored with each column padded
-/// to whole registers, and a pass over the time steps keeps the even and the odd frequencies of
-/// two dimensions in registers (one dimension from H = 97), then interleaves them into the
-/// output column. The DCT-III uses the same symmetry there, x[n] = E[n] + O[n] and
-/// x[H-1-n] = E[n] - O[n] with E and O the sums over the even and the odd frequencies: a pass
-/// over the frequency pairs keeps E and O of the first ceil(H/2) time steps of two dimensions in
-/// registers (transposed padded bases), then stores their sum and their reversed difference.
-/// Below kDctSplitHorizon both transforms are one more kernel there, the product with the
-/// padded columns of C (or of C^T) accumulated in registers for up to four dimensions at a time.
-/// Past kDctKernelHorizon, in single precision and without AVX-512, Eigen's products. What each
-/// of these gains, measured: docs/tokenizer.md.
+/// In double precision up to H = 128 (kDctKernelHorizon) kernels take the transforms instead of
+/// Eigen's products (detail/dct_kernels.hpp): AVX-512, AVX2 or SSE2, chosen at run time by what
+/// the CPU has (lrft/core/cpu.hpp), whatever the flags the program was compiled with, and equal
+/// bit for bit (the same chain of fused multiply-adds per output). From kDctSplitHorizon they
+/// use the symmetry above for both transforms: the DCT-II as the even and odd frequencies of the
+/// sums and differences, the DCT-III as x[n] = E[n] + O[n] and x[H-1-n] = E[n] - O[n] with E
+/// and O the sums over the even and the odd frequencies; below it, the product with the padded
+/// columns of C (or of C^T). The AVX-512 kernels keep the even and the odd frequencies of two
+/// dimensions in registers and interleave them into the output column
+/// (detail/dct_avx512.hpp). Past kDctKernelHorizon, and in single precision, Eigen's products.
+/// What each of these gains, measured: docs/tokenizer.md.
 
 #include "lrft/core/errors.hpp"
 #include "lrft/core/types.hpp"
-#include "lrft/tokenizer/detail/dct_avx512.hpp"
 #include "lrft/tokenizer/detail/dct_bases.hpp"
+#include "lrft/tokenizer/detail/dct_kernels.hpp"
 
 #include <Eigen/Core>
 
@@ -90,11 +88,9 @@ void dct_ortho(const Eigen::Ref<const core::Chunk<S>>& in, Eigen::Ref<core::Chun
   detail::check_dct_shapes<S>(in, out, "dct_ortho");
   const core::Index h = in.rows();
   const auto& bases = detail::DctBasisCache<S>::get(static_cast<std::int64_t>(h));
-#if defined(__AVX512F__)
   if constexpr (std::is_same_v<S, double>) {
-    if (detail::dct_avx512<false>(bases, in, out)) return;
+    if (detail::dct_kernel<false>(bases, in, out)) return;
   }
-#endif
   if (h < kDctSplitHorizon) {
     out.noalias() = bases.full * in;
     return;
@@ -123,11 +119,9 @@ template <typename S>
 void idct_ortho(const Eigen::Ref<const core::Chunk<S>>& in, Eigen::Ref<core::Chunk<S>> out) {
   detail::check_dct_shapes<S>(in, out, "idct_ortho");
   const auto& bases = detail::DctBasisCache<S>::get(static_cast<std::int64_t>(in.rows()));
-#if defined(__AVX512F__)
   if constexpr (std::is_same_v<S, double>) {
-    if (detail::dct_avx512<true>(bases, in, out)) return;
+    if (detail::dct_kernel<true>(bases, in, out)) return;
   }
-#endif
   out.noalias() = bases.full.transpose() * in;
 }
 

@@ -303,8 +303,8 @@ class FastTokenizer {
       scratch.coeff.resize(chunk.rows(), chunk.cols());
     }
     dct_ortho<double>(chunk, scratch.coeff);
-    // In one pass where it can (AVX-512, every code point below the surrogates); else in two,
-    // which name the first bad coefficient.
+    // In one pass where it can (every code point below the surrogates); else in two, which
+    // name the first bad coefficient.
     if (!detail::quantize_to_code_points(scratch.coeff, config_.scale, config_.min_token,
                                          scratch.codes)) {
       scale_and_round<double>(scratch.coeff, config_.scale,

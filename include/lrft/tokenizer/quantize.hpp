@@ -15,13 +15,10 @@
 #include "lrft/core/errors.hpp"
 #include "lrft/core/result.hpp"
 #include "lrft/core/types.hpp"
+#include "lrft/tokenizer/detail/quantize_kernels.hpp"
 #include "lrft/tokenizer/detail/utf8.hpp"
 
 #include <Eigen/Core>
-
-#if defined(__AVX512F__)
-#include <immintrin.h>
-#endif
 
 #include <algorithm>
 #include <cmath>
@@ -61,7 +58,7 @@ inline void check_scale(std::span<const double> scale, core::Index dim) {
 
 /// The scale of dimension d: scale[0] when scale is a scalar, else scale[d].
 [[nodiscard]] inline double scale_of(std::span<const double> scale, core::Index d) noexcept {
-  return scale.size() == 1 ? scale[0] : scale[static_cast<std::size_t>(d)];
+  return detail::quantize_kernels::scale_of(scale, d);
 }
 
 /// Rounds half to even in the default floating-point environment, as numpy.around (rint).
@@ -145,67 +142,6 @@ inline core::Result<void> to_code_points(const Eigen::Ref<const core::Chunk<doub
   }
   return core::ok();
 }
-
-namespace detail {
-
-/// scale_and_round and to_code_points in one pass, for the common case: where the compiler
-/// targets AVX-512, `out` (resized to H * D) gets the code points of rint(coeff * scale_d),
-/// frequency-major, when every one is finite and below the surrogates, and the result is
-/// true; otherwise false (`out` unspecified), and the caller takes the two steps, which find
-/// the exact error. Each frequency's D coefficients are gathered eight dimensions to a
-/// register (lane d scaled by scale_d), rounded in the current rounding mode as nearbyint,
-/// shifted, clamped at 0 and stored as 32-bit code points in output order: no pass over an
-/// intermediate matrix, and no strided scalar reads (docs/tokenizer.md).
-inline bool quantize_to_code_points(const Eigen::Ref<const core::Chunk<double>>& coeff,
-                                    std::span<const double> scale, std::int64_t min_token,
-                                    std::vector<char32_t>& out) {
-#if defined(__AVX512F__)
-  const core::Index h = coeff.rows();
-  const core::Index dim = coeff.cols();
-  const core::Index stride = coeff.outerStride();
-  if (h <= 0 || dim <= 0 || stride * dim > 0x7FFFFFFF || min_token <= -kFirstSurrogate ||
-      min_token >= kFirstSurrogate) {
-    return false;
-  }
-  out.resize(static_cast<std::size_t>(h * dim));
-  const __m512d shift = _mm512_set1_pd(static_cast<double>(min_token));
-  const __m512d zero = _mm512_setzero_pd();
-  // q passes when -DBL_MAX <= q <= 0xD7FF + min_token: finite, and q - min_token below the
-  // surrogates (exact: both bounds are integers of at most 17 bits). NaN fails both.
-  const __m512d lowest = _mm512_set1_pd(-std::numeric_limits<double>::max());
-  const __m512d top = _mm512_set1_pd(static_cast<double>(kFirstSurrogate - 1 + min_token));
-  __mmask8 bad = 0;
-  for (core::Index d0 = 0; d0 < dim; d0 += 8) {
-    const core::Index lanes = std::min<core::Index>(8, dim - d0);
-    const auto valid = static_cast<__mmask8>((1u << lanes) - 1);
-    alignas(64) double lane_scale[8] = {};
-    alignas(32) std::int32_t offsets[8] = {};
-    for (core::Index l = 0; l < lanes; ++l) {
-      lane_scale[l] = scale_of(scale, d0 + l);
-      offsets[l] = static_cast<std::int32_t>((d0 + l) * stride);
-    }
-    const __m512d s = _mm512_load_pd(lane_scale);
-    const __m256i index = _mm256_load_si256(reinterpret_cast<const __m256i*>(offsets));
-    const double* row = coeff.data();
-    char32_t* o = out.data() + d0;
-    for (core::Index k = 0; k < h; ++k, ++row, o += dim) {
-      const __m512d x = _mm512_mask_i32gather_pd(zero, valid, index, row, 8);
-      const __m512d q = _mm512_roundscale_pd(_mm512_mul_pd(x, s), _MM_FROUND_CUR_DIRECTION);
-      const __mmask8 good =
-          _mm512_cmp_pd_mask(q, top, _CMP_LE_OQ) & _mm512_cmp_pd_mask(q, lowest, _CMP_GE_OQ);
-      bad |= static_cast<__mmask8>(~good & valid);
-      _mm256_mask_storeu_epi32(o, valid,
-                               _mm512_cvttpd_epi32(_mm512_max_pd(_mm512_sub_pd(q, shift), zero)));
-    }
-  }
-  return bad == 0;
-#else
-  (void)coeff, (void)scale, (void)min_token, (void)out;
-  return false;
-#endif
-}
-
-}  // namespace detail
 
 /// The inverse of quantization: coeff[k][d] = (c_{k*D+d} + min_token) / scale_d for the
 /// frequency-major code points `codes` (exactly coeff.size() of them; InvalidArgument otherwise).

@@ -155,10 +155,9 @@ std::size_t run_passes(const BpeTables& t, std::vector<Id>& ids, std::size_t n, 
 inline void merge_lowest_ranks(const BpeTables& t, std::vector<std::uint32_t>& ids,
                                std::vector<std::uint16_t>& narrow, bool lone_lead) {
   if (ids.size() < kPassWordLength) return;
-#if defined(LRFT_DETAIL_MERGE_PASS16)
   // Ids below 0xFFFF fit 16 bits, with 0xFFFF left for the sentinel: twice as many per
-  // instruction.
-  if (t.tokens.size() < 0xFFFF) {
+  // instruction where the 16-bit kernel exists.
+  if (t.tokens.size() < 0xFFFF && merge_pass16_available()) {
     narrow.resize(ids.size() + 1);
     std::transform(ids.begin(), ids.end(), narrow.begin(),
                    [](std::uint32_t id) { return static_cast<std::uint16_t>(id); });
@@ -167,9 +166,6 @@ inline void merge_lowest_ranks(const BpeTables& t, std::vector<std::uint32_t>& i
     ids.resize(n);
     return;
   }
-#else
-  (void)narrow;
-#endif
   ids.push_back(0);
   ids.resize(run_passes(t, ids, ids.size() - 1, lone_lead));
 }

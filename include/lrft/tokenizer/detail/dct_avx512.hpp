@@ -1,15 +1,17 @@
 #pragma once
 /// \file
-/// The AVX-512 kernels of the DCT (dct.hpp), in double precision up to H = kDctKernelHorizon:
-/// the symmetric DCT-II (dct_split_kernel) and DCT-III (idct_split_kernel) from
-/// kDctSplitHorizon, and below it the product with the basis's padded columns (product_kernel).
-/// dct_avx512 picks one for a chunk. Empty where the compiler does not target AVX-512.
+/// The AVX-512 kernels of the DCT (dct.hpp, detail/dct_kernels.hpp), in double precision up to
+/// H = kDctKernelHorizon: the symmetric DCT-II (dct_split_kernel) and DCT-III
+/// (idct_split_kernel) from kDctSplitHorizon, and below it the product with the basis's padded
+/// columns (product_kernel). dct_avx512 picks one for a chunk. Compiled with LRFT_TARGET_AVX512
+/// whatever the program's flags (lrft/core/cpu.hpp), on x86-64 only.
 
+#include "lrft/core/cpu.hpp"
 #include "lrft/tokenizer/detail/dct_bases.hpp"
 
 #include <Eigen/Core>
 
-#if defined(__AVX512F__)
+#if defined(LRFT_X86_KERNELS)
 #include <immintrin.h>
 #endif
 
@@ -17,10 +19,10 @@
 
 namespace lrft::tokenizer::detail {
 
-#if defined(__AVX512F__)
+#if defined(LRFT_X86_KERNELS)
 
 /// The mask of a register's first n doubles: none for n <= 0, all eight from n = 8.
-inline __mmask8 first_lanes(Eigen::Index n) noexcept {
+LRFT_TARGET_AVX512 inline __mmask8 first_lanes(Eigen::Index n) noexcept {
   return static_cast<__mmask8>(n >= 8 ? 0xFF : n <= 0 ? 0 : (1u << n) - 1);
 }
 
@@ -29,10 +31,9 @@ inline __mmask8 first_lanes(Eigen::Index n) noexcept {
 /// odd_value(j, m), each column P registers of 8 rows (the padded layouts of DctBases).
 /// Always inlined, so that the accumulators stay in registers (docs/tokenizer.md).
 template <int P, int C, typename EvenValue, typename OddValue>
-[[gnu::always_inline]] inline void accumulate_halves(const double* even_basis,
-                                                     const double* odd_basis, Eigen::Index terms,
-                                                     EvenValue even_value, OddValue odd_value,
-                                                     __m512d (&even)[P][C], __m512d (&odd)[P][C]) {
+[[gnu::always_inline]] LRFT_TARGET_AVX512 inline void accumulate_halves(
+    const double* even_basis, const double* odd_basis, Eigen::Index terms, EvenValue even_value,
+    OddValue odd_value, __m512d (&even)[P][C], __m512d (&odd)[P][C]) {
   for (int q = 0; q < P; ++q) {
     for (int j = 0; j < C; ++j) even[q][j] = odd[q][j] = _mm512_setzero_pd();
   }
@@ -62,8 +63,8 @@ template <int P, int C, typename EvenValue, typename OddValue>
 /// x[n] + x[h-1-n], the odd ones b.padded_odd's times x[n] - x[h-1-n]; then each output column
 /// is the two interleaved, stored under a mask past row h.
 template <int P, int C>
-void dct_split_kernel(const DctBases<double>& b, Eigen::Index h, const double* const* x,
-                      double* const* y) {
+LRFT_TARGET_AVX512 void dct_split_kernel(const DctBases<double>& b, Eigen::Index h,
+                                         const double* const* x, double* const* y) {
   const Eigen::Index half = h / 2;
   const Eigen::Index terms = h - half;
   alignas(64) double sums[C][8 * P];
@@ -105,8 +106,8 @@ void dct_split_kernel(const DctBases<double>& b, Eigen::Index h, const double* c
 /// ceil(H/2) time steps of two columns, one frequency pair at a time; then y[n] = E[n] + O[n]
 /// and y[h-1-n] = E[n] - O[n] (reversed in the register), stored under masks.
 template <int P, int C>
-void idct_split_kernel(const DctBases<double>& b, Eigen::Index h, const double* const* x,
-                       double* const* y) {
+LRFT_TARGET_AVX512 void idct_split_kernel(const DctBases<double>& b, Eigen::Index h,
+                                          const double* const* x, double* const* y) {
   const Eigen::Index half = h / 2;
   const Eigen::Index terms = h - half;
   __m512d even[P][C];
@@ -126,11 +127,14 @@ void idct_split_kernel(const DctBases<double>& b, Eigen::Index h, const double* 
       _mm512_mask_storeu_pd(y[j] + at, first_lanes(terms - at),
                             _mm512_add_pd(even[q][j], odd[q][j]));
       if (at >= half) continue;
-      // Lane m of the reversed difference is time step h-8-at+m, mirror of n = at+7-m; only
-      // n < half is stored. (h-8-at >= 0: at < half and h >= kDctSplitHorizon.)
+      // Lane m of the reversed difference (the zero-masked permutation under a full mask: GCC 12
+      // warns of the unmasked form's undefined source when compiled through a target attribute) is
+      // time step h-8-at+m, mirror of n = at+7-m; only n < half is stored. (h-8-at >= 0: at < half
+      // and h >= kDctSplitHorizon.)
       const auto second = static_cast<__mmask8>(~first_lanes(at + 8 - half));
-      _mm512_mask_storeu_pd(y[j] + (h - 8 - at), second,
-                            _mm512_permutexvar_pd(reverse, _mm512_sub_pd(even[q][j], odd[q][j])));
+      _mm512_mask_storeu_pd(
+          y[j] + (h - 8 - at), second,
+          _mm512_maskz_permutexvar_pd(0xFF, reverse, _mm512_sub_pd(even[q][j], odd[q][j])));
     }
   }
 }
@@ -140,8 +144,8 @@ void idct_split_kernel(const DctBases<double>& b, Eigen::Index h, const double* 
 /// time step (or frequency) m, column m of M times x[j][m], accumulated in P registers per
 /// column; stored under a mask past row h.
 template <int P, int C>
-void product_kernel(const double* padded, Eigen::Index h, const double* const* x,
-                    double* const* y) {
+LRFT_TARGET_AVX512 void product_kernel(const double* padded, Eigen::Index h, const double* const* x,
+                                       double* const* y) {
   __m512d sum[P][C];
   for (int q = 0; q < P; ++q) {
     for (int j = 0; j < C; ++j) sum[q][j] = _mm512_setzero_pd();
