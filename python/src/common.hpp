@@ -2,7 +2,8 @@
 /// \file
 /// What every part of the Python module shares: strict conversion of numpy arrays and Python
 /// values into lrft's types (a clear TypeError or ValueError for every kind of bad input), the
-/// parsing of NORA's `<robot_action_k>` text, and Python -> JSON for option keyword arguments.
+/// text of a TRL completion, and Python -> JSON for option keyword arguments. (NORA's
+/// `<robot_action_k>` text is parsed by the library: lrft/reward/action_text.hpp.)
 
 #include "lrft/core/types.hpp"
 
@@ -90,11 +91,6 @@ std::vector<core::TokenIds> to_id_rows(py::handle obj, const std::string& name, 
 
 /// Token ids as a Python list of ints.
 py::list ids_to_list(const core::TokenIds& ids);
-
-/// The action ids written in `text` as NORA's `<robot_action_k>` tokens, in order. Whitespace
-/// between them is ignored; with `strict`, any other text adds the id -1 at its place (so the
-/// completion fails the format check), without it other text is skipped.
-core::TokenIds parse_action_text(std::string_view text, bool strict);
 
 /// The text of a TRL completion: a str, or a conversational completion (a list of message
 /// dicts) whose "content" strings are joined. TypeError otherwise.

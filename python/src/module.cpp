@@ -59,10 +59,6 @@ void copy_ids(const py::array& a, const std::string& name, core::TokenIds& out) 
   }
 }
 
-bool is_space(char c) {
-  return c == ' ' || c == '\t' || c == '\n' || c == '\r' || c == '\f' || c == '\v';
-}
-
 }  // namespace
 
 void raise_decode_error(std::string_view code, const std::string& message) {
@@ -241,37 +237,6 @@ std::vector<core::TokenIds> to_id_lists(py::handle obj, const std::string& name)
 py::list ids_to_list(const core::TokenIds& ids) {
   py::list out(ids.size());
   for (std::size_t i = 0; i < ids.size(); ++i) out[i] = py::int_(ids[i]);
-  return out;
-}
-
-core::TokenIds parse_action_text(std::string_view text, bool strict) {
-  static constexpr std::string_view kPrefix = "<robot_action_";
-  core::TokenIds out;
-  std::size_t i = 0;
-  bool junk = false;  // other text since the last token (one -1 per run of it)
-  while (i < text.size()) {
-    if (text.compare(i, kPrefix.size(), kPrefix) == 0) {
-      std::size_t j = i + kPrefix.size();
-      std::int64_t k = 0;
-      const std::size_t digits_begin = j;
-      while (j < text.size() && text[j] >= '0' && text[j] <= '9' && j - digits_begin < 10) {
-        k = k * 10 + (text[j] - '0');
-        ++j;
-      }
-      if (j > digits_begin && j < text.size() && text[j] == '>') {
-        out.push_back(k <= std::numeric_limits<core::TokenId>::max() ? static_cast<core::TokenId>(k)
-                                                                     : -1);
-        junk = false;
-        i = j + 1;
-        continue;
-      }
-    }
-    if (!is_space(text[i]) && strict && !junk) {
-      out.push_back(-1);
-      junk = true;
-    }
-    ++i;
-  }
   return out;
 }
 

@@ -13,6 +13,7 @@
 
 #include "lrft/core/json_io.hpp"
 #include "lrft/core/parallel.hpp"
+#include "lrft/reward/action_text.hpp"
 #include "lrft/reward/fast_decoder.hpp"
 #include "lrft/reward/format_check.hpp"
 #include "lrft/reward/process_reward.hpp"
@@ -143,7 +144,7 @@ core::TokenIds completion_lm_ids(py::handle obj, const std::string& name, const 
                                  std::size_t vocab, bool strict_text, const IdEnd& end = {}) {
   if (obj.is_none()) throw py::type_error(name + " must be token ids or text, got None");
   if (is_text_completion(obj)) {
-    core::TokenIds ids = parse_action_text(completion_text(obj, name), strict_text);
+    core::TokenIds ids = reward::parse_action_text(completion_text(obj, name), strict_text);
     for (auto& id : ids) {
       const bool in_table = map.kind() != LmMap::Kind::table ||
                             static_cast<std::size_t>(id) < map.table_values().size();
@@ -222,7 +223,7 @@ TargetSpec target_spec(py::handle obj, const std::string& name, TargetKind kind,
       spec.chunk = to_chunk_lenient(obj, name);
       break;
     case TargetKind::text:
-      spec.ids = parse_action_text(completion_text(obj, name), true);
+      spec.ids = reward::parse_action_text(completion_text(obj, name), true);
       break;
     case TargetKind::lm_ids: {
       const core::TokenIds lm = to_ids(obj, name);
@@ -568,7 +569,8 @@ struct TrlReward {
     if (!py::isinstance<py::list>(completions) || py::len(completions) == 0) return;
     for (const py::handle c : completions) {
       if (!is_text_completion(c)) return;
-      if (completion_text(c, "completions").find("<robot_action_") != std::string::npos) return;
+      if (completion_text(c, "completions").find(reward::action_token_prefix) != std::string::npos)
+        return;
     }
     warned_text = true;
     PyErr_WarnEx(

@@ -95,6 +95,10 @@ def test_lm_ids_text_and_eos_give_the_same_scores(tokenizer, group):
     junk = [text_of(c[:1]) + " and " + text_of(c[1:]) for c in completions]
     assert not nora.score_batch(targets, junk)["valid"].any()
     assert_same(nora.score_batch(targets, junk, strict_text=False))
+    # A k above the id range fails the format check in both modes, however many digits it has.
+    for big in ("<robot_action_9999999999>", "<robot_action_99999999999>"):
+        over = [text_of(c) + big for c in completions]
+        assert not nora.score_batch(targets, over, strict_text=False)["valid"].any()
     # An LM id outside the action range.
     out = nora.score_batch(targets[:1], [[5] + lm_ids[0]])
     assert out["error"] == ["id_out_of_range"] and out["total"][0] == 0.0
