@@ -60,6 +60,24 @@ write("process_reward_fuzzer", "chunk_target.bin",
 write("process_reward_fuzzer", "chunk_nan.bin", bytes([0, 0x10, 1, 1, 0]) + bytes([0, 1, 2, 4, 0, 0x40]))
 write("process_reward_fuzzer", "dims.bin", bytes([0x01, 0x0D, 0x80, 2, 0, 1, 3, 5, 3, 8]) + ids16(range(4, 50)))
 
+# NORA's <robot_action_k> text: a first byte, even for text, odd for a recipe of steps (a byte
+# each: step % 6 picks a token with a 32-bit k, a small k with leading zeros, a digit string,
+# whitespace, other text, a cut-off or malformed token; step >> 3 a length).
+action_texts = {
+    "tokens.txt": b"<robot_action_12><robot_action_7><robot_action_0>",
+    "spaces_junk.txt": b" <robot_action_1> and then\n<robot_action_2>x \t",
+    "overflow.txt": b"<robot_action_2147483647><robot_action_2147483648>x<robot_action_99999999999>"
+                    b"<robot_action_000000000000012>",
+    "cut_off.txt": b"<robot_action_3><robot_action_<robot_action_4><robot_action_12",
+    "malformed.txt": b"<robot_action_><robot_action_ 1><robot_action_-1><ROBOT_ACTION_1><<robot_action_5>>",
+    "non_ascii.bin": b"<robot_action_1>\xc2\xa0<robot_action_2>\xff\x00<robot_action_\xd9\xa3>",
+}
+for name, text in action_texts.items():
+    write("action_text_fuzzer", name, b"\x00" + text)
+write("action_text_fuzzer", "recipe.bin",
+      bytes([0x01, 0x00, 0x80, 0, 0, 0, 0x09, 7, 0x03, 0x0c, 1, 0x04, 0x41, 0x42, 0x05, 5, 9, 0x02, 1, 2,
+             3, 0x10, 0x1a] + list(range(10)) + [0x0d, 0x03, 0x00, 0x7f, 0xff, 0xff, 0xff]))
+
 # tokenizer.json.
 bl = {"type": "ByteLevel", "add_prefix_space": False, "trim_offsets": True, "use_regex": True}
 model = {"type": "BPE", "dropout": None, "unk_token": None, "continuing_subword_prefix": None,
