@@ -115,6 +115,41 @@ TEST(QuantizeKernels, RoundsInTheCurrentModeAsNearbyint) {
   });
 }
 
+TEST(QuantizeKernels, DequantizeGivesTheDivisionsOnEveryPath) {
+  // Every H x D up to 9 x 13 (registers of 4 dimensions and their tails), fewer codes than the
+  // chunk holds (the rest 0), one scale or one per dimension.
+  std::mt19937 rng(3);
+  for (int h = 1; h <= 9; ++h) {
+    for (int d = 1; d <= 13; ++d) {
+      std::vector<char32_t> codes(static_cast<std::size_t>(h * d));
+      for (auto& c : codes) c = static_cast<char32_t>(rng() % 3000);
+      std::vector<double> per_dim(static_cast<std::size_t>(d));
+      for (auto& s : per_dim) s = 0.5 + (rng() % 1000) / 37.0;
+      for (const auto& scale : {std::vector<double>{7.3}, per_dim}) {
+        for (const std::size_t count : {codes.size(), codes.size() / 2, std::size_t{0}}) {
+          Chunk<double> expected(h, d);
+          for (int k = 0; k < h; ++k) {
+            for (int j = 0; j < d; ++j) {
+              const auto i = static_cast<std::size_t>(k * d + j);
+              expected(k, j) = i < count ? (static_cast<double>(codes[i]) - 354.0) /
+                                               scale[scale.size() == 1 ? 0 : j]
+                                         : 0.0;
+            }
+          }
+          for_each_isa([&](lrft::core::Isa) {
+            Chunk<double> out = Chunk<double>::Constant(h, d, 99.0);
+            detail::dequantize_codes(codes.data(), count, -354, scale, out);
+            EXPECT_EQ(std::memcmp(out.data(), expected.data(),
+                                  sizeof(double) * static_cast<std::size_t>(out.size())),
+                      0)
+                << h << " x " << d << ", " << count << " codes, " << scale.size() << " scales";
+          });
+        }
+      }
+    }
+  }
+}
+
 TEST(QuantizeKernels, FastEncodeAndDecodeEqualThePlainPipeline) {
   // FastTokenizer's encode with each instruction set's DCT, quantization and merge-pass kernels,
   // against the steps one by one (dct_ortho, scale_and_round, to_code_points, the BPE on the

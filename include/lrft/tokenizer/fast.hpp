@@ -101,7 +101,6 @@ class FastTokenizer {
     core::TokenIds ids;           ///< Ids kept by the reference mode.
     core::ActionChunk coeff;      ///< DCT coefficients.
     BpeTokenizer::Scratch bpe;    ///< The BPE encoder's buffers.
-    std::vector<double> flat;     ///< Dequantized coefficients, frequency-major (decode).
   };
 
   /// A tokenizer from its parts. `max_token` absent: derived from the vocabulary (see
@@ -557,31 +556,8 @@ class FastTokenizer {
     auto& coeff = scratch.coeff;
     if (coeff.rows() != shape.horizon || coeff.cols() != shape.dim)
       coeff.resize(shape.horizon, shape.dim);
-    // q_i = (c_i + min_token) / scale_d, frequency-major, in a loop the compiler vectorizes
-    // (the same divisions as one at a time), then transposed into the H x D matrix.
-    const double shift = static_cast<double>(config_.min_token);
-    auto& flat = scratch.flat;
-    flat.resize(want);
-    const char32_t* codes = scratch.codes.data();
-    double* q = flat.data();
-    if (config_.scale.size() == 1) {
-      const double s = config_.scale[0];
-      for (std::size_t i = 0; i < count; ++i) q[i] = (static_cast<double>(codes[i]) + shift) / s;
-    } else {
-      const double* scale = config_.scale.data();
-      for (std::size_t row = 0; row * dim < count; ++row) {
-        const std::size_t n = std::min(dim, count - row * dim);
-        const char32_t* c = codes + row * dim;
-        double* out = q + row * dim;
-        for (std::size_t d = 0; d < n; ++d) out[d] = (static_cast<double>(c[d]) + shift) / scale[d];
-      }
-    }
-    std::fill(q + count, q + want, 0.0);
-    for (core::Index d = 0; d < shape.dim; ++d) {
-      double* column = coeff.col(d).data();
-      for (core::Index k = 0; k < shape.horizon; ++k)
-        column[k] = q[static_cast<std::size_t>(k) * dim + static_cast<std::size_t>(d)];
-    }
+    // coeff(k, d) = (c_{k*D+d} + min_token) / scale_d, the codes past `count` 0.
+    detail::dequantize_codes(scratch.codes.data(), count, config_.min_token, config_.scale, coeff);
     return core::ok();
   }
 

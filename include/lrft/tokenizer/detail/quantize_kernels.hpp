@@ -12,6 +12,7 @@
 ///  - AVX2: each dimension's column read four frequencies at a time (contiguous), the code
 ///    points stored to their frequency-major places;
 ///  - SSE2 (and portable C++ elsewhere): the same per value.
+/// And the decoder's inverse, dequantize_codes (AVX2 or portable).
 
 #include "lrft/core/cpu.hpp"
 #include "lrft/core/types.hpp"
@@ -156,7 +157,76 @@ LRFT_TARGET_AVX512 inline bool avx512(const Eigen::Ref<const core::Chunk<double>
 
 #endif  // LRFT_X86_KERNELS
 
+/// The portable inverse: coeff(k, d) = (codes[k * D + d] + min_token) / scale_d for the first
+/// `count` codes (frequency-major), 0 for the rest of the H x D chunk.
+inline void dequantize_sse2(const char32_t* codes, std::size_t count, double shift,
+                            std::span<const double> scale, Eigen::Ref<core::Chunk<double>> coeff) {
+  const auto dim = static_cast<std::size_t>(coeff.cols());
+  for (std::size_t i = 0; i < static_cast<std::size_t>(coeff.size()); ++i) {
+    const std::size_t k = i / dim;
+    const std::size_t d = i % dim;
+    coeff(static_cast<core::Index>(k), static_cast<core::Index>(d)) =
+        i < count
+            ? (static_cast<double>(codes[i]) + shift) / scale_of(scale, static_cast<core::Index>(d))
+            : 0.0;
+  }
+}
+
+#if defined(LRFT_X86_KERNELS)
+
+/// dequantize_sse2 with AVX2: each frequency's D codes four at a time (converted, shifted and
+/// divided in one register) and stored to their columns; the tails one at a time.
+LRFT_TARGET_AVX2 inline void dequantize_avx2(const char32_t* codes, std::size_t count, double shift,
+                                             std::span<const double> scale,
+                                             Eigen::Ref<core::Chunk<double>> coeff) {
+  const core::Index h = coeff.rows();
+  const core::Index dim = coeff.cols();
+  const core::Index stride = coeff.outerStride();
+  double* out = coeff.data();
+  const __m256d offset = _mm256_set1_pd(shift);
+  const bool one_scale = scale.size() == 1;
+  const __m256d common = _mm256_set1_pd(scale[0]);
+  for (core::Index k = 0; k < h; ++k) {
+    const auto row = static_cast<std::size_t>(k * dim);
+    core::Index d = 0;
+    for (; d + 4 <= dim && row + static_cast<std::size_t>(d) + 4 <= count; d += 4) {
+      const __m256d x = _mm256_add_pd(
+          _mm256_cvtepi32_pd(_mm_loadu_si128(reinterpret_cast<const __m128i*>(codes + row + d))),
+          offset);
+      const __m256d s = one_scale ? common : _mm256_loadu_pd(scale.data() + d);
+      alignas(32) double q[4];
+      _mm256_store_pd(q, _mm256_div_pd(x, s));
+      for (int j = 0; j < 4; ++j) out[(d + j) * stride + k] = q[j];
+    }
+    for (; d < dim; ++d) {
+      const std::size_t i = row + static_cast<std::size_t>(d);
+      out[d * stride + k] = i < count
+                                ? (static_cast<double>(codes[i]) + shift) /
+                                      (one_scale ? scale[0] : scale[static_cast<std::size_t>(d)])
+                                : 0.0;
+    }
+  }
+}
+
+#endif  // LRFT_X86_KERNELS
+
 }  // namespace quantize_kernels
+
+/// The decoder's inverse quantization: coeff(k, d) = (codes[k * D + d] + min_token) / scale_d
+/// for the first `count` codes of a frequency-major H x D chunk (count <= H * D), 0 for the
+/// rest; `scale` holds 1 or D values. The same divisions on every path; runs the kernel of
+/// core::active_isa().
+inline void dequantize_codes(const char32_t* codes, std::size_t count, std::int64_t min_token,
+                             std::span<const double> scale, Eigen::Ref<core::Chunk<double>> coeff) {
+  const auto shift = static_cast<double>(min_token);
+#if defined(LRFT_X86_KERNELS)
+  if (core::active_isa() >= core::Isa::avx2) {
+    quantize_kernels::dequantize_avx2(codes, count, shift, scale, coeff);
+    return;
+  }
+#endif
+  quantize_kernels::dequantize_sse2(codes, count, shift, scale, coeff);
+}
 
 /// scale_and_round and to_code_points in one pass: `out` (resized to H * D) gets the code
 /// points of rint(coeff * scale_d), frequency-major, when every one is finite and below the
