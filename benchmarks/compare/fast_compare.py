@@ -1,7 +1,9 @@
 #!/usr/bin/python3
 """Times FAST encode, decode and BPE training with the reference pipeline (scipy + numpy as
 UniversalActionProcessor runs them, Hugging Face tokenizers through its npm binding) and with
-lrft (Google Benchmark, one core) on the same data, and prints per-chunk times and ratios.
+lrft (Google Benchmark, one core) on the same data, and prints per-chunk times and ratios: one chunk
+per call on one core, and whole batches (numpy/scipy on the batch, Hugging Face's encodeBatch
+and decodeBatch, lrft's encode_batch and decode_batch) on every core.
 
 The Python processor calls Hugging Face tokenizers through its Python binding; here the BPE
 step runs in the npm binding of the same Rust library (timed inside node, per chunk), so the
@@ -71,7 +73,10 @@ const job = JSON.parse(fs.readFileSync(0, "utf8"));
     return out;
   });
   fs.writeFileSync(job.decoded, JSON.stringify(texts));
-  process.stdout.write(JSON.stringify({ train_s, encode_s, decode_s, ids }));
+  // The batch calls (the Rust library spreads a batch over every core).
+  const [encode_batch_s] = await fastest(async () => tok.encodeBatch(job.strings));
+  const [decode_batch_s] = await fastest(async () => tok.decodeBatch(ids, false));
+  process.stdout.write(JSON.stringify({ train_s, encode_s, decode_s, encode_batch_s, decode_batch_s, ids }));
 })().catch((e) => { console.error(e); process.exit(1); });
 """
 
@@ -99,6 +104,24 @@ def reference_strings(chunks, scale, min_token):
     return out
 
 
+def reference_strings_batched(chunks, scale, min_token):
+    # UniversalActionProcessor.__call__ on the whole batch: one DCT and one rounding for all
+    # chunks, then a string per chunk.
+    coeff = np.around(dct(chunks, axis=1, norm="ortho") * scale)
+    codes = np.maximum(coeff.reshape(len(chunks), -1) - min_token, 0).astype(int)
+    return ["".join(map(chr, row)) for row in codes]
+
+
+def reference_decode_batched(texts, h, d, scale, min_token):
+    # UniversalActionProcessor.decode of a batch: the code points per text, one IDCT for all.
+    coeffs = np.zeros((len(texts), h, d))
+    for i, text in enumerate(texts):
+        coeff = np.array(list(map(ord, text))) + min_token
+        if coeff.size == h * d:
+            coeffs[i] = coeff.reshape(h, d)
+    return idct(coeffs / scale, axis=1, norm="ortho")
+
+
 def reference_decode(texts, h, d, scale, min_token):
     # UniversalActionProcessor.decode after the BPE decode.
     out = []
@@ -114,7 +137,8 @@ def reference_decode(texts, h, d, scale, min_token):
 
 
 def run_node(job, env):
-    # The Hugging Face side of one job (NODE above): its timings and ids.
+    # The Hugging Face side of one job (NODE above): its timings and ids. Node runs on every
+    # core; its per-chunk calls are single-threaded, its batch calls use them all.
     return json.loads(subprocess.run(["node", "-e", NODE], input=json.dumps(job), env=env, check=True,
                                      capture_output=True, text=True).stdout)
 
@@ -141,11 +165,12 @@ def alternate(reference, ours):
     return best
 
 
-def time_reference_decode(job, h, d, scale, min_token):
+def time_reference_decode(job, h, d, scale, min_token, batched=False):
     # The numpy/scipy decode of the texts the job's Hugging Face decode wrote, in seconds.
     with open(job["decoded"], encoding="utf-8") as f:
         texts = json.load(f)
-    return fastest(lambda: reference_decode(texts, h, d, scale, min_token))[0]
+    decode = reference_decode_batched if batched else reference_decode
+    return fastest(lambda: decode(texts, h, d, scale, min_token))[0]
 
 
 def write_processor_config(directory, h, d, scale, min_token):
@@ -156,20 +181,29 @@ def write_processor_config(directory, h, d, scale, min_token):
                    "time_horizon": h, "vocab_size": 30000}, f)
 
 
-def lrft_times(bench, compare_dir, tokenizer="tok", pattern="BM_Compare(Encode|Decode)", repeat=None):
+def lrft_times(bench, compare_dir, tokenizer="tok", pattern=None, repeat=None):
     # Per-item times of the benchmarks matching pattern, the fastest of `repeat` (REPEAT)
-    # repetitions each.
+    # repetitions each. By default the per-chunk encode and decode, on core 0 alone, and the
+    # batch calls, on every core.
+    if pattern is None:
+        times = lrft_times(bench, compare_dir, tokenizer, "BM_Compare(Encode|Decode)$", repeat)
+        times.update(lrft_times(bench, compare_dir, tokenizer, "BM_Compare(Encode|Decode)Batch", repeat))
+        return times
     env = dict(os.environ, LRFT_COMPARE_DIR=compare_dir, LRFT_COMPARE_TOKENIZER=tokenizer)
-    text = subprocess.run([bench, "--benchmark_filter=" + pattern, "--benchmark_format=json",
-                           "--benchmark_min_time=0.3", f"--benchmark_repetitions={repeat or REPEAT}"], env=env,
-                          check=True, capture_output=True, text=True).stdout
+    pin = [] if pattern.endswith("Batch") else ["taskset", "-c", "0"]
+    text = subprocess.run(pin + [bench, "--benchmark_filter=" + pattern, "--benchmark_format=json",
+                                 "--benchmark_min_time=0.3", f"--benchmark_repetitions={repeat or REPEAT}"],
+                          env=env, check=True, capture_output=True, text=True).stdout
     times = {}
     for b in json.loads(text)["benchmarks"]:
         if b.get("run_type") == "aggregate":
             continue
         unit = {"ns": 1e-9, "us": 1e-6, "ms": 1e-3, "s": 1.0}[b["time_unit"]]
         name = b["name"].split("/")[0]
-        times[name] = min(times.get(name, float("inf")), b["cpu_time" if CPU else "real_time"] * unit)
+        # The batch benchmarks run on every core: their wall time, whatever CPU says, per chunk.
+        batch = name.endswith("Batch")
+        per_item = b["real_time" if batch or not CPU else "cpu_time"] * unit / (b["batch_chunks"] if batch else 1)
+        times[name] = min(times.get(name, float("inf")), per_item)
     return times
 
 
@@ -198,10 +232,14 @@ def run_shape(args, h, d, n, rng):
         job = dict(job, train_file=None)
 
         def reference_round():
-            # The reference's encode and decode with the HF-default vocabulary, both parts.
+            # The reference's encode and decode with the HF-default vocabulary, both parts, per
+            # chunk and batched.
             py_encode = fastest(lambda: reference_strings(sample, scale, min_token))[0] / n
+            py_encode_batch = fastest(lambda: reference_strings_batched(sample, scale, min_token))[0] / n
             times = run_node(job, env)
-            return dict(times, py_encode=py_encode, py_decode=time_reference_decode(job, h, d, scale, min_token) / n)
+            return dict(times, py_encode=py_encode, py_encode_batch=py_encode_batch,
+                        py_decode=time_reference_decode(job, h, d, scale, min_token) / n,
+                        py_decode_batch=time_reference_decode(job, h, d, scale, min_token, True) / n)
 
         node, ours = alternate(reference_round, lambda: lrft_times(args.bench, tmp))
         py_encode, py_decode = node["py_encode"], node["py_decode"]
@@ -232,10 +270,12 @@ def run_shape(args, h, d, n, rng):
 
         def plus_round():
             times = run_node(plus_job, env)
-            return dict(times, py_decode=time_reference_decode(plus_job, h, d, scale, plus_min) / n)
+            return dict(times, py_decode=time_reference_decode(plus_job, h, d, scale, plus_min) / n,
+                        py_decode_batch=time_reference_decode(plus_job, h, d, scale, plus_min, True) / n)
 
         node_plus, ours_plus = alternate(plus_round, lambda: lrft_times(args.bench, tmp, tokenizer="plus"))
         py_decode_plus = node_plus["py_decode"]
+        py_decode_plus_batch = node_plus["py_decode_batch"]
     ref_encode = py_encode + node["encode_s"] / n
     ref_decode = py_decode + node["decode_s"] / n
     rows = [
@@ -245,6 +285,18 @@ def run_shape(args, h, d, n, rng):
         ("decode / chunk (FAST vocab 1024)", py_decode + node_fast["decode_s"] / n, ours_fast["BM_CompareDecode"]),
         ("encode / chunk (FAST+ layout, HF vocab)", py_encode + node_plus["encode_s"] / n, ours_plus["BM_CompareEncode"]),
         ("decode / chunk (FAST+ layout, HF vocab)", py_decode_plus + node_plus["decode_s"] / n, ours_plus["BM_CompareDecode"]),
+        ("encode / chunk, batched (HF-default)", node["py_encode_batch"] + node["encode_batch_s"] / n,
+         ours["BM_CompareEncodeBatch"]),
+        ("decode / chunk, batched (HF-default)", node["py_decode_batch"] + node["decode_batch_s"] / n,
+         ours["BM_CompareDecodeBatch"]),
+        ("encode / chunk, batched (FAST 1024)", node["py_encode_batch"] + node_fast["encode_batch_s"] / n,
+         ours_fast["BM_CompareEncodeBatch"]),
+        ("decode / chunk, batched (FAST 1024)", node["py_decode_batch"] + node_fast["decode_batch_s"] / n,
+         ours_fast["BM_CompareDecodeBatch"]),
+        ("encode / chunk, batched (FAST+ layout)", node["py_encode_batch"] + node_plus["encode_batch_s"] / n,
+         ours_plus["BM_CompareEncodeBatch"]),
+        ("decode / chunk, batched (FAST+ layout)", py_decode_plus_batch + node_plus["decode_batch_s"] / n,
+         ours_plus["BM_CompareDecodeBatch"]),
         (f"train ({args.train_chunks} chunks, HF defaults)", train_s, ours["BM_CompareTrainDefaults"]),
         (f"lrft fit ({args.train_chunks} chunks, FAST options) vs HF train", train_s, fit["BM_CompareFit"]),
     ]

@@ -168,6 +168,30 @@ void BM_CompareDecode(benchmark::State& state) {
   state.SetItemsProcessed(static_cast<std::int64_t>(state.iterations()));
 }
 
+// The whole batch per call, on every core (encode_batch and decode_batch with threads = 0; each
+// call's workers start with empty word caches). Items: chunks; the counter batch_chunks gives
+// the per-chunk time to benchmarks/compare.
+void BM_CompareEncodeBatch(benchmark::State& state) {
+  const auto& d = compare_data();
+  for (auto _ : state) {
+    const auto results = d.tok->encode_batch(d.chunks);
+    benchmark::DoNotOptimize(results.data());
+  }
+  state.counters["batch_chunks"] = static_cast<double>(d.chunks.size());
+  state.SetItemsProcessed(static_cast<std::int64_t>(state.iterations() * d.chunks.size()));
+}
+
+void BM_CompareDecodeBatch(benchmark::State& state) {
+  const auto& d = compare_data();
+  const lrft::core::ChunkShape shape{d.chunks[0].rows(), d.chunks[0].cols()};
+  for (auto _ : state) {
+    const auto results = d.tok->decode_batch(d.ids, shape);
+    benchmark::DoNotOptimize(results.data());
+  }
+  state.counters["batch_chunks"] = static_cast<double>(d.chunks.size());
+  state.SetItemsProcessed(static_cast<std::int64_t>(state.iterations() * d.chunks.size()));
+}
+
 // Hugging Face's train(files) uses BpeTrainer's defaults; so does this.
 void BM_CompareTrainDefaults(benchmark::State& state) {
   const auto& d = compare_data();
@@ -211,6 +235,8 @@ void BM_CompareFit(benchmark::State& state) {
       ->Iterations(1);
   benchmark::RegisterBenchmark("BM_CompareEncode", BM_CompareEncode);
   benchmark::RegisterBenchmark("BM_CompareDecode", BM_CompareDecode);
+  benchmark::RegisterBenchmark("BM_CompareEncodeBatch", BM_CompareEncodeBatch)->UseRealTime();
+  benchmark::RegisterBenchmark("BM_CompareDecodeBatch", BM_CompareDecodeBatch)->UseRealTime();
   benchmark::RegisterBenchmark("BM_CompareTrainDefaults", BM_CompareTrainDefaults)
       ->Unit(benchmark::kMillisecond)
       ->Iterations(3);
