@@ -1,7 +1,8 @@
 #pragma once
 /// \file
 /// Reading and writing NumPy .npy files (format versions 1-3, little-endian float32, float64,
-/// int32, int64 and bool, C order), the format of recorded action datasets.
+/// int32, int64 and bool, C order), the format of recorded action datasets; written as float32,
+/// float64, int32 or bool.
 
 #include "lrft/core/errors.hpp"
 #include "lrft/core/json_io.hpp"
@@ -10,6 +11,7 @@
 #include <cstdint>
 #include <cstring>
 #include <filesystem>
+#include <fstream>
 #include <numeric>
 #include <span>
 #include <string>
@@ -128,53 +130,67 @@ inline std::string npy_header_value(std::string_view header, std::string_view ke
   }
   array.data.resize(count);
   const char* p = bytes.data() + offset;
-  for (std::size_t i = 0; i < count; ++i, p += item) {
-    if (array.dtype == "<f8") {
-      double v;
-      std::memcpy(&v, p, 8);
-      array.data[i] = v;
-    } else if (array.dtype == "<f4") {
-      float v;
-      std::memcpy(&v, p, 4);
+  // One loop per dtype, the element type known in it.
+  auto widen = [&]<typename T>(T) {
+    for (std::size_t i = 0; i < count; ++i) {
+      T v;
+      std::memcpy(&v, p + i * sizeof(T), sizeof(T));
       array.data[i] = static_cast<double>(v);
-    } else if (array.dtype == "<i8") {
-      std::int64_t v;
-      std::memcpy(&v, p, 8);
-      array.data[i] = static_cast<double>(v);
-    } else if (array.dtype == "<u8") {
-      std::uint64_t v;
-      std::memcpy(&v, p, 8);
-      array.data[i] = static_cast<double>(v);
-    } else if (array.dtype == "<i4") {
-      std::int32_t v;
-      std::memcpy(&v, p, 4);
-      array.data[i] = static_cast<double>(v);
-    } else if (array.dtype == "<u4") {
-      std::uint32_t v;
-      std::memcpy(&v, p, 4);
-      array.data[i] = static_cast<double>(v);
-    } else if (array.dtype == "|i1") {
-      array.data[i] = static_cast<double>(static_cast<signed char>(*p));
-    } else {
-      array.data[i] = static_cast<double>(static_cast<unsigned char>(*p));
     }
+  };
+  if (array.dtype == "<f8") {
+    widen(double{});
+  } else if (array.dtype == "<f4") {
+    widen(float{});
+  } else if (array.dtype == "<i8") {
+    widen(std::int64_t{});
+  } else if (array.dtype == "<u8") {
+    widen(std::uint64_t{});
+  } else if (array.dtype == "<i4") {
+    widen(std::int32_t{});
+  } else if (array.dtype == "<u4") {
+    widen(std::uint32_t{});
+  } else if (array.dtype == "|i1") {
+    widen(static_cast<signed char>(0));
+  } else {
+    widen(static_cast<unsigned char>(0));
   }
   return array;
 }
 
-/// Reads a .npy file; throws FileError naming the file on any problem.
-[[nodiscard]] inline NpyArray read_npy(const std::filesystem::path& path) {
-  return parse_npy(read_text_file(path), path.string());
+namespace detail {
+
+// The bytes of a file, read in blocks; throws FileError as read_text_file does.
+inline std::string read_binary_file(const std::filesystem::path& path) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in) throw FileError(path.string(), "", "cannot open for reading");
+  std::string bytes;
+  std::vector<char> block(std::size_t{1} << 16);
+  while (in.read(block.data(), static_cast<std::streamsize>(block.size())) || in.gcount() > 0) {
+    bytes.append(block.data(), static_cast<std::size_t>(in.gcount()));
+  }
+  if (in.bad()) throw FileError(path.string(), "", "read error");
+  return bytes;
 }
 
-/// The bytes of a .npy file (version 1.0) holding `data` with `shape`, as float64 or float32.
-[[nodiscard]] inline std::string format_npy(std::span<const std::size_t> shape,
-                                            std::span<const double> data, bool as_float32 = false) {
-  const std::size_t count =
+}  // namespace detail
+
+/// Reads a .npy file; throws FileError naming the file on any problem.
+[[nodiscard]] inline NpyArray read_npy(const std::filesystem::path& path) {
+  return parse_npy(detail::read_binary_file(path), path.string());
+}
+
+namespace detail {
+
+// The header of a .npy file (version 1.0) of `descr` and `shape`, for `count` elements, padded
+// so that the data starts on a 64-byte boundary; throws unless the shape holds `count`.
+inline std::string npy_header(std::span<const std::size_t> shape, std::string_view descr,
+                              std::size_t count, const char* caller) {
+  const std::size_t expected =
       std::accumulate(shape.begin(), shape.end(), std::size_t{1}, std::multiplies<>());
-  if (count != data.size()) {
-    throw InvalidArgument("format_npy: shape holds " + std::to_string(count) +
-                          " elements but data has " + std::to_string(data.size()));
+  if (expected != count) {
+    throw InvalidArgument(std::string(caller) + ": shape holds " + std::to_string(expected) +
+                          " elements but data has " + std::to_string(count));
   }
   std::string shape_text = "(";
   for (std::size_t i = 0; i < shape.size(); ++i) {
@@ -183,7 +199,7 @@ inline std::string npy_header_value(std::string_view header, std::string_view ke
     if (i + 1 < shape.size()) shape_text += " ";
   }
   shape_text += ")";
-  std::string header = std::string("{'descr': '") + (as_float32 ? "<f4" : "<f8") +
+  std::string header = "{'descr': '" + std::string(descr) +
                        "', 'fortran_order': False, 'shape': " + shape_text + ", }";
   // Pad so that the data starts on a 64-byte boundary, ending the header with a newline.
   const std::size_t unpadded = 10 + header.size() + 1;
@@ -195,11 +211,21 @@ inline std::string npy_header_value(std::string_view header, std::string_view ke
   bytes += static_cast<char>(header.size() & 0xff);
   bytes += static_cast<char>((header.size() >> 8) & 0xff);
   bytes += header;
+  return bytes;
+}
+
+}  // namespace detail
+
+/// The bytes of a .npy file (version 1.0) holding `data` with `shape`, as float64 or float32.
+[[nodiscard]] inline std::string format_npy(std::span<const std::size_t> shape,
+                                            std::span<const double> data, bool as_float32 = false) {
+  std::string bytes =
+      detail::npy_header(shape, as_float32 ? "<f4" : "<f8", data.size(), "format_npy");
   const std::size_t item = as_float32 ? 4 : 8;
   const std::size_t start = bytes.size();
-  bytes.resize(start + count * item);
+  bytes.resize(start + data.size() * item);
   char* p = bytes.data() + start;
-  for (std::size_t i = 0; i < count; ++i, p += item) {
+  for (std::size_t i = 0; i < data.size(); ++i, p += item) {
     if (as_float32) {
       const auto v = static_cast<float>(data[i]);
       std::memcpy(p, &v, 4);
@@ -210,10 +236,41 @@ inline std::string npy_header_value(std::string_view header, std::string_view ke
   return bytes;
 }
 
+/// The bytes of a .npy file (version 1.0) holding int32 `data` with `shape` ('<i4').
+[[nodiscard]] inline std::string format_npy_int32(std::span<const std::size_t> shape,
+                                                  std::span<const std::int32_t> data) {
+  std::string bytes = detail::npy_header(shape, "<i4", data.size(), "format_npy_int32");
+  const std::size_t start = bytes.size();
+  bytes.resize(start + data.size() * 4);
+  if (!data.empty()) std::memcpy(bytes.data() + start, data.data(), data.size() * 4);
+  return bytes;
+}
+
+/// The bytes of a .npy file (version 1.0) holding booleans with `shape` ('|b1'): each element
+/// of `data` is written as 1 when non-zero, else 0.
+[[nodiscard]] inline std::string format_npy_bool(std::span<const std::size_t> shape,
+                                                 std::span<const std::uint8_t> data) {
+  std::string bytes = detail::npy_header(shape, "|b1", data.size(), "format_npy_bool");
+  for (const std::uint8_t v : data) bytes += static_cast<char>(v != 0 ? 1 : 0);
+  return bytes;
+}
+
 /// Writes a .npy file atomically (see format_npy).
 inline void write_npy(const std::filesystem::path& path, std::span<const std::size_t> shape,
                       std::span<const double> data, bool as_float32 = false) {
   write_file_atomic(path, format_npy(shape, data, as_float32));
+}
+
+/// Writes an int32 .npy file atomically (see format_npy_int32).
+inline void write_npy_int32(const std::filesystem::path& path, std::span<const std::size_t> shape,
+                            std::span<const std::int32_t> data) {
+  write_file_atomic(path, format_npy_int32(shape, data));
+}
+
+/// Writes a boolean .npy file atomically (see format_npy_bool).
+inline void write_npy_bool(const std::filesystem::path& path, std::span<const std::size_t> shape,
+                           std::span<const std::uint8_t> data) {
+  write_file_atomic(path, format_npy_bool(shape, data));
 }
 
 }  // namespace lrft::core
