@@ -11,12 +11,15 @@
 
 #include <nlohmann/json.hpp>
 
+#include <algorithm>
 #include <cmath>
 #include <filesystem>
 #include <fstream>
 #include <istream>
+#include <ostream>
 #include <stdexcept>
 #include <string>
+#include <string_view>
 #include <vector>
 
 namespace lrft::cli {
@@ -83,40 +86,64 @@ inline nlohmann::json chunk_to_json(const core::ActionChunk& chunk) {
   return rows;
 }
 
-/// Action chunks from a .npy file (float32/float64, N x H x D; N x D reads as N chunks of H = 1)
-/// or a JSON Lines file of {"actions": [[D numbers] x H]}; all chunks must share one shape.
+/// The action chunks of a .npy file (float32/float64, N x H x D; N x D reads as N chunks of
+/// H = 1), read at once and handed out one by one, so that a dataset is held once, not twice.
+class NpyChunks {
+ public:
+  /// Reads `path`; throws FileError for another dtype or rank, or a zero extent.
+  explicit NpyChunks(const std::filesystem::path& path)
+      : path_(path.string()), array_(core::read_npy(path)) {
+    if (array_.dtype != "<f4" && array_.dtype != "<f8") {
+      throw core::FileError(path_, "descr", "expected float32 or float64, got " + array_.dtype);
+    }
+    if (array_.shape.size() != 3 && array_.shape.size() != 2) {
+      throw core::FileError(path_, "shape", "expected N x H x D (or N x D)");
+    }
+    n_ = array_.shape[0];
+    h_ = array_.shape.size() == 3 ? array_.shape[1] : 1;
+    d_ = array_.shape.back();
+    if (n_ == 0 || h_ == 0 || d_ == 0) throw core::FileError(path_, "shape", "has a zero extent");
+  }
+
+  /// The number of chunks, N.
+  [[nodiscard]] std::size_t size() const noexcept { return n_; }
+
+  /// Chunk `i` into `chunk` (resized to H x D); throws FileError for a value that is not finite.
+  void get(std::size_t i, core::ActionChunk& chunk) const {
+    chunk.resize(static_cast<core::Index>(h_), static_cast<core::Index>(d_));
+    const double* values = array_.data.data() + i * h_ * d_;
+    for (std::size_t t = 0; t < h_; ++t) {
+      for (std::size_t k = 0; k < d_; ++k) {
+        const double v = values[t * d_ + k];
+        if (!std::isfinite(v)) {
+          throw core::FileError(path_, "",
+                                "chunk " + std::to_string(i) + ", step " + std::to_string(t) +
+                                    ", dimension " + std::to_string(k) + " is not finite");
+        }
+        chunk(static_cast<core::Index>(t), static_cast<core::Index>(k)) = v;
+      }
+    }
+  }
+
+ private:
+  std::string path_;
+  core::NpyArray array_;
+  std::size_t n_ = 0, h_ = 0, d_ = 0;
+};
+
+/// Whether a path names a .npy file (by its extension).
+inline bool is_npy(const std::filesystem::path& path) {
+  return path.extension() == ".npy";
+}
+
+/// Action chunks from a .npy file (see NpyChunks) or a JSON Lines file of
+/// {"actions": [[D numbers] x H]}; all chunks must share one shape.
 inline std::vector<core::ActionChunk> read_action_chunks(const std::filesystem::path& path) {
   std::vector<core::ActionChunk> chunks;
-  if (path.extension() == ".npy") {
-    const auto array = core::read_npy(path);
-    if (array.dtype != "<f4" && array.dtype != "<f8") {
-      throw core::FileError(path.string(), "descr",
-                            "expected float32 or float64, got " + array.dtype);
-    }
-    if (array.shape.size() != 3 && array.shape.size() != 2) {
-      throw core::FileError(path.string(), "shape", "expected N x H x D (or N x D)");
-    }
-    const std::size_t n = array.shape[0];
-    const std::size_t h = array.shape.size() == 3 ? array.shape[1] : 1;
-    const std::size_t d = array.shape.back();
-    if (n == 0 || h == 0 || d == 0)
-      throw core::FileError(path.string(), "shape", "has a zero extent");
-    chunks.reserve(n);
-    for (std::size_t i = 0; i < n; ++i) {
-      core::ActionChunk chunk(static_cast<core::Index>(h), static_cast<core::Index>(d));
-      for (std::size_t t = 0; t < h; ++t) {
-        for (std::size_t k = 0; k < d; ++k) {
-          const double v = array.data[(i * h + t) * d + k];
-          if (!std::isfinite(v)) {
-            throw core::FileError(path.string(), "",
-                                  "chunk " + std::to_string(i) + ", step " + std::to_string(t) +
-                                      ", dimension " + std::to_string(k) + " is not finite");
-          }
-          chunk(static_cast<core::Index>(t), static_cast<core::Index>(k)) = v;
-        }
-      }
-      chunks.push_back(std::move(chunk));
-    }
+  if (is_npy(path)) {
+    const NpyChunks npy(path);
+    chunks.resize(npy.size());
+    for (std::size_t i = 0; i < npy.size(); ++i) npy.get(i, chunks[i]);
     return chunks;
   }
   std::ifstream in(path);
@@ -143,25 +170,127 @@ inline std::vector<core::ActionChunk> read_action_chunks(const std::filesystem::
   return chunks;
 }
 
-/// Reads JSON Lines from io.in, calls `handle(json, line_number)` for each non-blank line and
-/// prints the JSON it returns. Stops at the first line that is not JSON or that `handle`
-/// rejects (throws), reporting "line N: ..." on io.err; returns the exit status.
-template <typename Handler>
-int for_each_json_line(Io io, Handler&& handle) {
-  std::string text;
-  std::size_t number = 0;
-  while (std::getline(io.in, text)) {
-    ++number;
-    if (text.find_first_not_of(" \t\r") == std::string::npos) continue;
-    nlohmann::json line;
-    try {
-      line = nlohmann::json::parse(text);
-    } catch (const nlohmann::json::exception& e) {  // syntax, or a number overflow (out_of_range)
-      io.err << "line " << number << ": malformed JSON: " << e.what() << "\n";
-      return 1;
+/// Reads the lines of a stream in blocks, as std::getline splits them (the last one may lack
+/// its newline), without a copy or an allocation per line once warm. Before it waits for more
+/// input than the stream holds it flushes `flush_before_wait`, so that a program that writes a
+/// line and waits for the reply (a coprocess) gets it, as it did when std::cin, tied to
+/// std::cout, flushed it before every line.
+class LineReader {
+ public:
+  explicit LineReader(std::istream& in, std::ostream* flush_before_wait = nullptr)
+      : in_(*in.rdbuf()), flush_(flush_before_wait) {}
+
+  /// The next line, without its newline; false at the end of the input. The view lasts until
+  /// the next call.
+  bool next(std::string_view& line) {
+    while (true) {
+      const auto newline = buffer_.find('\n', scan_);
+      if (newline != std::string::npos) {
+        line = std::string_view(buffer_).substr(start_, newline - start_);
+        start_ = scan_ = newline + 1;
+        return true;
+      }
+      scan_ = buffer_.size();
+      if (eof_) {
+        if (start_ == buffer_.size()) return false;
+        line = std::string_view(buffer_).substr(start_);
+        start_ = scan_ = buffer_.size();
+        return true;
+      }
+      refill();
     }
+  }
+
+ private:
+  void refill() {
+    buffer_.erase(0, start_);
+    scan_ -= start_;
+    start_ = 0;
+    constexpr std::streamsize kBlock = 1 << 16;
+    std::streamsize available = in_.in_avail();
+    if (available <= 0) {
+      if (flush_ != nullptr) flush_->flush();
+      if (std::char_traits<char>::eq_int_type(in_.sgetc(), std::char_traits<char>::eof())) {
+        eof_ = true;
+        return;
+      }
+      available = in_.in_avail();
+    }
+    if (available <= 0) {  // a stream that does not say what it holds: up to the newline
+      while (true) {
+        const auto c = in_.sbumpc();
+        if (std::char_traits<char>::eq_int_type(c, std::char_traits<char>::eof())) {
+          eof_ = true;
+          return;
+        }
+        buffer_ += std::char_traits<char>::to_char_type(c);
+        if (buffer_.back() == '\n') return;
+      }
+    }
+    const auto old = buffer_.size();
+    const auto n = std::min(available, kBlock);
+    buffer_.resize(old + static_cast<std::size_t>(n));
+    const auto got = in_.sgetn(buffer_.data() + old, n);
+    buffer_.resize(old + static_cast<std::size_t>(std::max<std::streamsize>(got, 0)));
+    if (got <= 0) eof_ = true;
+  }
+
+  std::streambuf& in_;
+  std::ostream* flush_;
+  std::string buffer_;
+  std::size_t start_ = 0;  // where the next line starts
+  std::size_t scan_ = 0;   // how far from start_ no newline was found
+  bool eof_ = false;
+};
+
+/// The file at `path`, opened into `file`, or `standard` when `path` is empty.
+inline std::istream& input_stream(const std::string& path, std::ifstream& file,
+                                  std::istream& standard) {
+  if (path.empty()) return standard;
+  file.open(path, std::ios::binary);
+  if (!file) throw core::FileError(path, "", "cannot open for reading");
+  return file;
+}
+
+/// Prints `text` and a newline, unless `text` is empty.
+inline void print_line(std::ostream& out, std::string& text) {
+  if (text.empty()) return;
+  text += '\n';
+  out.write(text.data(), static_cast<std::streamsize>(text.size()));
+}
+
+/// Whether a line holds only blanks (spaces, tabs, carriage returns): it is skipped.
+inline bool blank_line(std::string_view text) {
+  return text.find_first_not_of(" \t\r") == std::string_view::npos;
+}
+
+/// Parses one line of JSON Lines; a line that is not JSON (a syntax error, a number no double
+/// holds) throws LineError "line N: malformed JSON: ...".
+inline nlohmann::json parse_json_line(std::string_view text, std::size_t number) {
+  try {
+    return nlohmann::json::parse(text);
+  } catch (const nlohmann::json::exception& e) {  // syntax, or a number overflow (out_of_range)
+    throw LineError(number, std::string("malformed JSON: ") + e.what());
+  }
+}
+
+/// Reads lines from io.in and calls `handle(text, line_number, reply)` for each non-blank one;
+/// what it appends to `reply` (cleared first) is printed as one line (nothing when it appends
+/// nothing). Stops at the first line
+/// that `handle` rejects (throws), reporting "line N: ..." on io.err (a LineError as it is);
+/// returns the exit status.
+template <typename Handler>
+int for_each_line(Io io, Handler&& handle) {
+  LineReader reader(io.in, &io.out);
+  std::string_view text;
+  std::string reply;
+  std::size_t number = 0;
+  while (reader.next(text)) {
+    ++number;
+    if (blank_line(text)) continue;
     try {
-      io.out << handle(line, number).dump() << "\n";
+      reply.clear();
+      handle(text, number, reply);
     } catch (const LineError& e) {
       io.err << e.what() << "\n";
       return 1;
@@ -169,9 +298,20 @@ int for_each_json_line(Io io, Handler&& handle) {
       io.err << "line " << number << ": " << e.what() << "\n";
       return 1;
     }
+    print_line(io.out, reply);
   }
   io.out.flush();
   return 0;
+}
+
+/// Reads JSON Lines from io.in, calls `handle(json, line_number)` for each non-blank line and
+/// prints the JSON it returns. Stops at the first line that is not JSON or that `handle`
+/// rejects (throws), reporting "line N: ..." on io.err; returns the exit status.
+template <typename Handler>
+int for_each_json_line(Io io, Handler&& handle) {
+  return for_each_line(io, [&](std::string_view text, std::size_t number, std::string& reply) {
+    reply += handle(parse_json_line(text, number), number).dump();
+  });
 }
 
 }  // namespace lrft::cli

@@ -29,6 +29,10 @@ void print_help(std::ostream& out) {
 }  // namespace
 
 int main(int argc, char** argv) {
+  // std::cin and std::cout with their own buffers, not character by character through C's
+  // stdio: the JSON Lines subcommands read their input in blocks (cli/io.hpp, LineReader, which
+  // flushes std::cout before it waits for input). Nothing in lrft writes to C's stdout.
+  std::ios::sync_with_stdio(false);
   const std::vector<std::string> args(argv + 1, argv + argc);
   if (args.empty() || args[0] == "--help" || args[0] == "-h" || args[0] == "help") {
     print_help(args.empty() ? std::cerr : std::cout);

@@ -5,6 +5,7 @@
 #include "cli/args.hpp"
 #include "cli/command.hpp"
 #include "cli/io.hpp"
+#include "cli/json_fast.hpp"
 
 #include <lrft/core/errors.hpp>
 #include <lrft/core/json_io.hpp>
@@ -19,6 +20,8 @@
 #include <span>
 #include <string>
 #include <string_view>
+#include <utility>
+#include <vector>
 
 namespace lrft::cli {
 
@@ -74,6 +77,79 @@ inline core::Index positive_from_json(const nlohmann::json& line, const char* fi
   return static_cast<core::Index>(line.at(field).get<std::int64_t>());
 }
 
+/// The fields of a score line as the fast reader (cli/json_fast.hpp) reads them.
+struct ScoreLine {
+  core::TokenIds pred, target;
+  std::vector<double> actions;  // target_actions, row after row
+  core::Index rows = 0, cols = 0;
+  std::int32_t horizon = 0, dim = 0;
+  bool has_pred = false, has_target = false, has_actions = false, has_horizon = false,
+       has_dim = false;
+};
+
+/// A score line in one of its two common shapes, every field well formed, none twice, nothing
+/// that the full reader would reject; false for anything else (the full reader then reports it).
+inline bool read_score_line(std::string_view text, ScoreLine& s) {
+  s.has_pred = s.has_target = s.has_actions = s.has_horizon = s.has_dim = false;
+  json_fast::Cursor c(text);
+  if (!c.eat('{')) return false;
+  auto positive = [&](std::int32_t& v, bool& seen) {
+    if (seen || !c.int32(v) || v <= 0 || v > 1'000'000) return false;
+    seen = true;
+    return true;
+  };
+  do {
+    std::string_view key;
+    if (!c.key(key)) return false;
+    bool ok = false;
+    if (key == "pred" && !s.has_pred) {
+      ok = s.has_pred = c.int32_array(s.pred);
+    } else if (key == "target" && !s.has_target) {
+      ok = s.has_target = c.int32_array(s.target);
+    } else if (key == "target_actions" && !s.has_actions) {
+      ok = s.has_actions = c.number_rows(s.actions, s.rows, s.cols);
+    } else if (key == "horizon") {
+      ok = positive(s.horizon, s.has_horizon);
+    } else if (key == "dim") {
+      ok = positive(s.dim, s.has_dim);
+    }
+    if (!ok) return false;
+  } while (c.eat(','));
+  if (!c.eat('}') || !c.at_end() || !s.has_pred) return false;
+  if (s.has_actions) {
+    return !s.has_target && (!s.has_horizon || s.horizon == s.rows) &&
+           (!s.has_dim || s.dim == s.cols);
+  }
+  return s.has_target && s.has_horizon && s.has_dim;
+}
+
+/// Appends a reward breakdown as the JSON object of a score reply, keys sorted (as
+/// nlohmann::json::dump prints it).
+template <typename Breakdown>
+void append_breakdown(std::string& out, const Breakdown& b) {
+  out += "{\"coefficients\":";
+  if (b.coefficients >= 0) {
+    json_fast::append_int(out, b.coefficients);
+  } else {
+    out += "null";
+  }
+  out += ",\"ctar\":";
+  json_fast::append_double(out, b.ctar);
+  out += ",\"error\":";
+  if (b.error) {
+    out += nlohmann::json(std::string(core::to_string(*b.error))).dump();
+  } else {
+    out += "null";
+  }
+  out += ",\"fcr\":";
+  json_fast::append_double(out, b.fcr);
+  out += ",\"qacr\":";
+  json_fast::append_double(out, b.qacr);
+  out += ",\"reward\":";
+  json_fast::append_double(out, b.total);
+  out += b.valid ? ",\"valid\":true}" : ",\"valid\":false}";
+}
+
 }  // namespace detail
 
 /// `lrft score --tokenizer DIR [--config reward.json]`: JSON Lines of completions -> rewards.
@@ -102,7 +178,34 @@ inline int score_main(std::span<const std::string> argv, Io io) {
   const Reward process_reward(tokenizer, options);
   Reward::Workspace workspace;
   tokenizer::FastTokenizer::Scratch encode_scratch;
-  return for_each_json_line(io, [&](const nlohmann::json& line, std::size_t number) {
+  core::TokenIds encoded_target;
+  core::ActionChunk target_chunk;
+  detail::ScoreLine fast;
+  // The target from actions (encoded with the tokenizer) or from ids (decoded).
+  auto target_from_actions = [&](core::ActionChunk chunk, std::size_t number) {
+    if (auto encoded = tokenizer.encode_into(chunk, encoded_target, encode_scratch); !encoded) {
+      throw LineError(number, "target_actions: " + encoded.error().message);
+    }
+    return process_reward.make_target(encoded_target, std::move(chunk));
+  };
+  auto target_from_ids = [&](core::TokenSpan ids, core::ChunkShape shape, std::size_t number) {
+    auto decoded = process_reward.decode_target(ids, shape, workspace);
+    if (!decoded) throw LineError(number, decoded.error().message);
+    return std::move(*decoded);
+  };
+  return for_each_line(io, [&](std::string_view text, std::size_t number, std::string& reply) {
+    if (detail::read_score_line(text, fast)) {
+      std::optional<Reward::Target> target;
+      if (fast.has_actions) {
+        json_fast::fill_chunk(fast.actions, fast.rows, fast.cols, target_chunk);
+        target = target_from_actions(target_chunk, number);
+      } else {
+        target = target_from_ids(fast.target, {fast.horizon, fast.dim}, number);
+      }
+      detail::append_breakdown(reply, process_reward.score(fast.pred, *target, workspace));
+      return;
+    }
+    const auto line = parse_json_line(text, number);
     if (!line.is_object()) throw LineError(number, "expected a JSON object");
     for (const auto& item : line.items()) {
       const auto& key = item.key();
@@ -124,28 +227,14 @@ inline int score_main(std::span<const std::string> argv, Io io) {
       if (line.contains("dim") && detail::positive_from_json(line, "dim", number) != chunk.cols()) {
         throw LineError(number, "\"dim\" disagrees with target_actions");
       }
-      core::TokenIds ids;
-      if (auto encoded = tokenizer.encode_into(chunk, ids, encode_scratch); !encoded) {
-        throw LineError(number, "target_actions: " + encoded.error().message);
-      }
-      target = process_reward.make_target(std::move(ids), std::move(chunk));
+      target = target_from_actions(std::move(chunk), number);
     } else {
       const auto ids = detail::ids_from_json(line, "target", number);
       const core::ChunkShape shape{detail::positive_from_json(line, "horizon", number),
                                    detail::positive_from_json(line, "dim", number)};
-      auto decoded = process_reward.decode_target(ids, shape, workspace);
-      if (!decoded) throw LineError(number, decoded.error().message);
-      target = std::move(*decoded);
+      target = target_from_ids(ids, shape, number);
     }
-    const auto b = process_reward.score(pred, *target, workspace);
-    return nlohmann::json{
-        {"valid", b.valid},
-        {"fcr", b.fcr},
-        {"qacr", b.qacr},
-        {"ctar", b.ctar},
-        {"reward", b.total},
-        {"error", b.error ? nlohmann::json(core::to_string(*b.error)) : nlohmann::json()},
-        {"coefficients", b.coefficients >= 0 ? nlohmann::json(b.coefficients) : nlohmann::json()}};
+    detail::append_breakdown(reply, process_reward.score(pred, *target, workspace));
   });
 }
 
