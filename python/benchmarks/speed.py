@@ -40,6 +40,17 @@ def main():
     completions = [ids[(i * 7) % 1024] for i in range(1024)]
     texts = ["".join(f"<robot_action_{k}>" for k in c) for c in completions]
     column = [targets[i // 8] for i in range(1024)]
+    # One call at a time against the library's own time per chunk (a one-thread batch call,
+    # whose conversions are per batch): the difference is what a call costs.
+    n_calls = 2000
+    one_encode = best(lambda: [tok.encode(c) for c in test[:n_calls // 2]] and
+                      [tok.encode(c) for c in test[:n_calls // 2]]) / n_calls
+    one_decode = best(lambda: [tok.decode(v) for v in ids[:n_calls // 2]] and
+                      [tok.decode(v) for v in ids[:n_calls // 2]]) / n_calls
+    batch_encode = best(lambda: tok.encode_batch(test, threads=1)) / len(test)
+    batch_decode = best(lambda: tok.decode_batch(ids, threads=1)) / len(ids)
+    print(f"encode, one call: {one_encode * 1e6:.2f} us (one-thread batch: {batch_encode * 1e6:.2f} us per chunk)")
+    print(f"decode, one call: {one_decode * 1e6:.2f} us (one-thread batch: {batch_decode * 1e6:.2f} us per chunk)")
     for threads in (1, 0):
         print(f"threads={threads}")
         print(f"  encode_batch, 1024 chunks: {best(lambda: tok.encode_batch(test, threads=threads)) * 1e3:.2f} ms")

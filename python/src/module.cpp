@@ -191,6 +191,14 @@ core::TokenIds to_ids(py::handle obj, const std::string& name) {
   out.reserve(seq.size());
   std::size_t i = 0;
   for (const py::handle item : seq) {
+    if (PyLong_CheckExact(item.ptr())) {  // the common case, without the generic checks below
+      int overflow = 0;
+      const long long value = PyLong_AsLongLongAndOverflow(item.ptr(), &overflow);
+      if (overflow == 0) {
+        out.push_back(checked_id(value, name, i++));
+        continue;
+      }
+    }
     if (!is_index_like(item)) {
       throw py::type_error(name + "[" + std::to_string(i) + "] must be an int token id, got " +
                            type_name(item));

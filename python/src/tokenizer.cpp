@@ -44,6 +44,14 @@ void chunk_to(const core::ActionChunk& chunk, double* out) {
   Eigen::Map<RowMajorChunk>(out, chunk.rows(), chunk.cols()) = chunk;
 }
 
+// The calling thread's buffers for single encode, decode and check calls, kept across calls
+// (and tokenizers: the word cache empties itself when another tokenizer uses it), so that one
+// call allocates nothing once warm.
+FastTokenizer::Scratch& thread_scratch() {
+  thread_local FastTokenizer::Scratch scratch;
+  return scratch;
+}
+
 std::string fit_text(std::size_t i) {
   return "chunks[" + std::to_string(i) + "]";
 }
@@ -225,12 +233,9 @@ void bind_tokenizer(py::module_& m) {
             const auto a = require_float64(chunk, "chunk", 2);
             const core::ActionChunk c = chunk_from(a);
             core::TokenIds ids;
-            core::Result<void> r;
-            {
-              py::gil_scoped_release release;
-              FastTokenizer::Scratch scratch;
-              r = t.encode_into(c, ids, scratch);
-            }
+            // One call's work is a few microseconds: it keeps the GIL (releasing and taking it
+            // back would cost a good part of that) and this thread's buffers and word cache.
+            const core::Result<void> r = t.encode_into(c, ids, thread_scratch());
             if (!r) {
               throw py::value_error("chunk: " + std::string(core::to_string(r.error().code)) +
                                     ": " + r.error().message);
@@ -285,12 +290,7 @@ void bind_tokenizer(py::module_& m) {
             const core::ChunkShape shape = to_shape(shape_obj, t.shape(), "decode");
             const DecodeOptions options = decode_options(mode);
             core::ActionChunk out;
-            core::Result<void> r;
-            {
-              py::gil_scoped_release release;
-              FastTokenizer::Scratch scratch;
-              r = t.decode_into(ids, shape, out, scratch, options);
-            }
+            const core::Result<void> r = t.decode_into(ids, shape, out, thread_scratch(), options);
             if (!r) raise_decode_error(core::to_string(r.error().code), r.error().message);
             return chunk_to_numpy(out);
           },
@@ -347,8 +347,7 @@ void bind_tokenizer(py::module_& m) {
              const std::string& mode) {
             const core::TokenIds ids = to_ids(ids_obj, "ids");
             const core::ChunkShape shape = to_shape(shape_obj, t.shape(), "check");
-            FastTokenizer::Scratch scratch;
-            return FormatCheck::from(t.check(ids, shape, scratch, decode_options(mode)));
+            return FormatCheck::from(t.check(ids, shape, thread_scratch(), decode_options(mode)));
           },
           py::arg("ids"), py::arg("shape") = py::none(), py::kw_only(), py::arg("mode") = "strict",
           "The format check of action-token ids: a FormatCheck (truthy when they decode to a valid "
