@@ -7,15 +7,15 @@
 //                  axis=0, norm="ortho")
 //
 // on random shapes (H from 1 to 400, D from 1 to 40, odd sizes, both sides of the DCT's split
-// horizon and of the AVX-512 kernels' limit), random values over many magnitudes, values sitting
+// horizon and of the DCT kernels' limit), random values over many magnitudes, values sitting
 // at or a few ulps from the rounding ties (x.5 after scaling, positive and negative, up to
 // 2^52), and chunks whose DCT coefficients are built to sit on those ties.
 //
 // What must agree, and how (docs/tokenizer.md, "Compatibility guarantees"):
 // - quantization of the same coefficients (scale_and_round in double and in float, against
 //   np.around on float64 and float32): bit for bit, the sign of zero included; the code points
-//   (to_code_points, and the one-pass detail::quantize_to_code_points where the compiler targets
-//   AVX-512) equal Python's, and lrft fails exactly where Python's chr() or the tokenizer would
+//   (to_code_points, and the one-pass detail::quantize_to_code_points with the kernels of the
+//   machine's best instruction set) equal Python's, and lrft fails exactly where Python's chr() or the tokenizer would
 //   raise, or where a -inf coefficient becomes the code point 0 in Python (lrft rejects any
 //   non-finite coefficient: non_finite);
 // - the transforms (dct_ortho and idct_ortho in double, as encode and decode use them, and in
@@ -133,13 +133,6 @@ constexpr double kFloatDctTolerance = 1e-5;
 // Chunks whose largest value times H passes this are left out of the transform checks: there
 // an intermediate of either algorithm may overflow where the other's does not.
 constexpr double kOverflowGuard = 1e290;
-
-constexpr bool kFusedQuantization =
-#if defined(__AVX512F__)
-    true;
-#else
-    false;
-#endif
 
 // The CI count of inputs per test (LRFT_DIFFERENTIAL_INPUTS overrides it).
 constexpr std::size_t kDctCiInputs = 100;
@@ -462,7 +455,7 @@ struct Stats {
   std::size_t code_chunks_valid = 0;
   std::size_t code_chunks_rejected = 0;
   std::size_t negative_infinity_rejected = 0;
-  std::size_t one_pass = 0;  // chunks whose code points the one-pass AVX-512 path gave
+  std::size_t one_pass = 0;  // chunks whose code points the one-pass quantization gave
   std::size_t encoded_values = 0;
   std::size_t near_ties = 0;      // coefficients inside the band around a tie
   std::size_t coarse_values = 0;  // coefficients whose band spans half a step or more
@@ -540,7 +533,7 @@ class Checker {
       ++stats_.one_pass;
       if (ref.flag_x != 1) fail("the one-pass quantization accepts what Python rejects");
       expect_codes(core_ok(), fused, ref.codes_x, 1, "quantize_to_code_points");
-    } else if (kFusedQuantization && ref.flag_x == 1 && ref.codes_x.maxCoeff() < 0xD800 &&
+    } else if (ref.flag_x == 1 && ref.codes_x.maxCoeff() < 0xD800 &&
                std::abs(c.min_token) < 0xD800) {
       fail("the one-pass quantization declined a chunk below the surrogates");
     }
