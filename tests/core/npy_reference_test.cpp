@@ -6,6 +6,10 @@
 #include <gtest/gtest.h>
 #include <nlohmann/json.hpp>
 
+#include <cstdint>
+#include <string>
+#include <vector>
+
 namespace lrft::core {
 namespace {
 
@@ -43,6 +47,30 @@ print(json.dumps({"shape": list(y.shape), "values": y.ravel().tolist(), "dtype":
       EXPECT_EQ(a.data[i], expected) << name << " " << i;
     }
   }
+}
+
+// numpy reads the int32 and bool files lrft writes (the ids and the validity of `lrft encode
+// --out ids.npy` and `lrft decode --valid`).
+TEST(NpyReference, NumpyReadsInt32AndBool) {
+  testing_support::TempDir dir;
+  const std::vector<std::size_t> shape = {2, 3};
+  write_npy_int32(dir / "ids.npy", shape, std::vector<std::int32_t>{7, -1, 2147483647, -5, 0, 1});
+  write_npy_bool(dir / "valid.npy", std::vector<std::size_t>{4},
+                 std::vector<std::uint8_t>{1, 0, 2, 0});
+  const std::string out = testing_support::run_python(
+      R"(
+import json, sys
+import numpy as np
+d = sys.stdin.read().strip()
+i = np.load(f"{d}/ids.npy")
+b = np.load(f"{d}/valid.npy")
+print(json.dumps({"ids": [i.dtype.str, list(i.shape), i.ravel().tolist()],
+                  "valid": [b.dtype.str, list(b.shape), b.tolist()]}))
+)",
+      dir.path().string());
+  const auto j = nlohmann::json::parse(out);
+  EXPECT_EQ(j["ids"], nlohmann::json::parse(R"(["<i4", [2, 3], [7, -1, 2147483647, -5, 0, 1]])"));
+  EXPECT_EQ(j["valid"], nlohmann::json::parse(R"(["|b1", [4], [true, false, true, false]])"));
 }
 
 }  // namespace
