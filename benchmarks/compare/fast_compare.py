@@ -53,12 +53,13 @@ const job = JSON.parse(fs.readFileSync(0, "utf8"));
   tok = Tokenizer.fromFile(job.tokenizer);
   // The fastest of job.repeat timed passes of work() (the machine may be shared), and what the
   // last pass returned.
-  const fastest = async (work) => {
+  const wall = () => Number(process.hrtime.bigint()) / 1e9;
+  const fastest = async (work, clock = now) => {
     let best = Infinity, value = null;
     for (let r = 0; r < job.repeat; ++r) {
-      const t = now();
+      const t = clock();
       value = await work();
-      best = Math.min(best, now() - t);
+      best = Math.min(best, clock() - t);
     }
     return [best, value];
   };
@@ -73,9 +74,9 @@ const job = JSON.parse(fs.readFileSync(0, "utf8"));
     return out;
   });
   fs.writeFileSync(job.decoded, JSON.stringify(texts));
-  // The batch calls (the Rust library spreads a batch over every core).
-  const [encode_batch_s] = await fastest(async () => tok.encodeBatch(job.strings));
-  const [decode_batch_s] = await fastest(async () => tok.decodeBatch(ids, false));
+  // The batch calls (the Rust library spreads a batch over every core): wall time, always.
+  const [encode_batch_s] = await fastest(async () => tok.encodeBatch(job.strings), wall);
+  const [decode_batch_s] = await fastest(async () => tok.decodeBatch(ids, false), wall);
   process.stdout.write(JSON.stringify({ train_s, encode_s, decode_s, encode_batch_s, decode_batch_s, ids }));
 })().catch((e) => { console.error(e); process.exit(1); });
 """
@@ -143,13 +144,15 @@ def run_node(job, env):
                                      capture_output=True, text=True).stdout)
 
 
-def fastest(work):
-    # The fastest of REPEAT timed calls of work(), in seconds, and what the last call returned.
+def fastest(work, clock_fn=None):
+    # The fastest of REPEAT timed calls of work(), in seconds, and what the last call returned
+    # (clock_fn: the clock, by default CPU or wall time as asked; the batched parts take wall).
+    clock_fn = clock_fn or clock
     best, value = float("inf"), None
     for _ in range(REPEAT):
-        t0 = clock()
+        t0 = clock_fn()
         value = work()
-        best = min(best, clock() - t0)
+        best = min(best, clock_fn() - t0)
     return best, value
 
 
@@ -169,8 +172,9 @@ def time_reference_decode(job, h, d, scale, min_token, batched=False):
     # The numpy/scipy decode of the texts the job's Hugging Face decode wrote, in seconds.
     with open(job["decoded"], encoding="utf-8") as f:
         texts = json.load(f)
-    decode = reference_decode_batched if batched else reference_decode
-    return fastest(lambda: decode(texts, h, d, scale, min_token))[0]
+    if batched:
+        return fastest(lambda: reference_decode_batched(texts, h, d, scale, min_token), time.perf_counter)[0]
+    return fastest(lambda: reference_decode(texts, h, d, scale, min_token))[0]
 
 
 def write_processor_config(directory, h, d, scale, min_token):
@@ -235,7 +239,8 @@ def run_shape(args, h, d, n, rng):
             # The reference's encode and decode with the HF-default vocabulary, both parts, per
             # chunk and batched.
             py_encode = fastest(lambda: reference_strings(sample, scale, min_token))[0] / n
-            py_encode_batch = fastest(lambda: reference_strings_batched(sample, scale, min_token))[0] / n
+            py_encode_batch = fastest(lambda: reference_strings_batched(sample, scale, min_token),
+                                      time.perf_counter)[0] / n
             times = run_node(job, env)
             return dict(times, py_encode=py_encode, py_encode_batch=py_encode_batch,
                         py_decode=time_reference_decode(job, h, d, scale, min_token) / n,
@@ -322,7 +327,7 @@ def main():
     parser.add_argument("--chunks", type=int, default=2000, help="chunks timed for encode and decode")
     parser.add_argument("--train-chunks", type=int, default=10000, help="chunks in the training corpus")
     parser.add_argument("--shapes", default="10x7,50x14", help="comma-separated HxD shapes")
-    parser.add_argument("--cpu-time", action="store_true", help="CPU time on both sides rather than wall time (for a loaded machine)")
+    parser.add_argument("--cpu-time", action="store_true", help="CPU time on both sides rather than wall time (for a loaded machine); the batched rows stay wall time")
     parser.add_argument("--repeat", type=int, default=3, help="timed passes per measurement on both sides; the fastest counts")
     parser.add_argument("--rounds", type=int, default=3, help="turns the two sides take at encode and decode; the fastest counts")
     args = parser.parse_args()
