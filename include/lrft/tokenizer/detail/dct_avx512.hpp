@@ -69,16 +69,7 @@ LRFT_TARGET_AVX512 void dct_split_kernel(const DctBases<double>& b, Eigen::Index
   const Eigen::Index terms = h - half;
   alignas(64) double sums[C][8 * P];
   alignas(64) double differences[C][8 * P];
-  for (int j = 0; j < C; ++j) {
-    for (Eigen::Index n = 0; n < half; ++n) {
-      sums[j][n] = x[j][n] + x[j][h - 1 - n];
-      differences[j][n] = x[j][n] - x[j][h - 1 - n];
-    }
-    if (terms > half) {
-      sums[j][half] = x[j][half];
-      differences[j][half] = 0.0;
-    }
-  }
+  for (int j = 0; j < C; ++j) symmetric_inputs(x[j], h, sums[j], differences[j]);
   __m512d even[P][C];
   __m512d odd[P][C];
   accumulate_halves<P, C>(

@@ -117,6 +117,21 @@ struct DctBases {
   }
 };
 
+/// The symmetric DCT-II's inputs of one column x (H = h, from kDctSplitHorizon), the same in
+/// every kernel: sums[n] = x[n] + x[h-1-n] and differences[n] = x[n] - x[h-1-n] for n < h/2,
+/// and for odd h also sums[h/2] = x[h/2], differences[h/2] = 0.
+inline void symmetric_inputs(const double* x, Eigen::Index h, double* sums, double* differences) {
+  const Eigen::Index half = h / 2;
+  for (Eigen::Index n = 0; n < half; ++n) {
+    sums[n] = x[n] + x[h - 1 - n];
+    differences[n] = x[n] - x[h - 1 - n];
+  }
+  if (h % 2 == 1) {
+    sums[half] = x[half];
+    differences[half] = 0.0;
+  }
+}
+
 /// DctBases cached per H: H <= kDirect in a lock-free table of pointers filled once; larger H
 /// in a map under a mutex.
 template <typename Scalar>

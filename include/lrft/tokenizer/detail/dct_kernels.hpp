@@ -146,14 +146,7 @@ void columns(const DctBases<double>& b, Eigen::Index h, const double* const* x, 
         odd_in[j][i] = i < half ? x[j][2 * i + 1] : 0.0;  // odd H: no frequency H
       }
     } else {
-      for (Eigen::Index n = 0; n < half; ++n) {
-        even_in[j][n] = x[j][n] + x[j][h - 1 - n];
-        odd_in[j][n] = x[j][n] - x[j][h - 1 - n];
-      }
-      if (terms > half) {
-        even_in[j][half] = x[j][half];
-        odd_in[j][half] = 0.0;
-      }
+      symmetric_inputs(x[j], h, even_in[j], odd_in[j]);
     }
     even_values[j] = even_in[j];
     odd_values[j] = odd_in[j];
