@@ -15,9 +15,9 @@
 // - quantization of the same coefficients (scale_and_round in double and in float, against
 //   np.around on float64 and float32): bit for bit, the sign of zero included; the code points
 //   (to_code_points, and the one-pass detail::quantize_to_code_points with the kernels of the
-//   machine's best instruction set) equal Python's, and lrft fails exactly where Python's chr() or the tokenizer would
-//   raise, or where a -inf coefficient becomes the code point 0 in Python (lrft rejects any
-//   non-finite coefficient: non_finite);
+//   machine's best instruction set) equal Python's, and lrft fails exactly where Python's chr() or
+//   the tokenizer would raise, or where a -inf coefficient becomes the code point 0 in Python (lrft
+//   rejects any non-finite coefficient: non_finite);
 // - the transforms (dct_ortho and idct_ortho in double, as encode and decode use them, and in
 //   float against scipy's float32 transform): lrft computes them as products with a basis,
 //   scipy with pocketfft's FFT, so the two round differently and no bitwise equality is
