@@ -91,7 +91,7 @@ TEST(CliJsonFast, NumbersReadAsTheFullReaderReadsThem) {
     const double v = mantissa(rng) * std::pow(10.0, exponent(rng));
     char buffer[64];
     std::snprintf(buffer, sizeof buffer, "%.17g", v);
-    for (const std::string text : {std::string(buffer), nlohmann::json(v).dump()}) {
+    for (const std::string& text : {std::string(buffer), nlohmann::json(v).dump()}) {
       const auto fast = fast_number(text);
       ASSERT_TRUE(fast.has_value()) << text;
       EXPECT_EQ(bits(*fast), bits(nlohmann::json::parse(text).get<double>())) << text;
