@@ -7,10 +7,9 @@
 // in docs/grpo.md (std::exp, one token at a time, no packets, no fast paths), for every loss
 // type, KL estimator and mask shape: the sign-unified surrogate, the zero-advantage rows, the
 // prefix-mask paths and the batch-wide sums must give the transcription's values to rounding.
-// Also: the division-free packet exp within 1 ulp of std::exp for every packet type compiled in,
-// and a non-finite log-prob named in every array under every estimator.
+// Also: a non-finite log-prob named in every array under every estimator. (The exponentials'
+// kernels are tested in tests/core/exp_kernels_test.cpp.)
 #include <lrft/core/rng.hpp>
-#include <lrft/rl/detail/packet_exp.hpp>
 #include <lrft/rl/grpo_loss.hpp>
 
 #include "support/grpo_batches.hpp"
@@ -18,7 +17,6 @@
 #include <gtest/gtest.h>
 
 #include <algorithm>
-#include <bit>
 #include <cmath>
 #include <cstdint>
 #include <limits>
@@ -31,96 +29,6 @@ namespace lrft::rl::grpo_loss_kernel_test {
 namespace {
 
 using core::Index;
-
-// ---------------------------------------------------------------- packet exp
-
-// Distance in units in the last place between two finite doubles or equal specials.
-std::int64_t ulp_distance(double a, double b) {
-  if (a == b) return 0;
-  if (std::isnan(a) || std::isnan(b)) return std::numeric_limits<std::int64_t>::max();
-  const auto ordered = [](double x) {
-    const auto bits = std::bit_cast<std::int64_t>(x);
-    return bits < 0 ? std::numeric_limits<std::int64_t>::min() - bits : bits;
-  };
-  const std::int64_t d = ordered(a) - ordered(b);
-  return d < 0 ? -d : d;
-}
-
-// exp of every value through packets of type Packet (a plain double is the scalar fallback).
-template <typename Packet>
-std::vector<double> exp_through(const std::vector<double>& xs) {
-  namespace ei = Eigen::internal;
-  constexpr int kLanes = ei::unpacket_traits<Packet>::size;
-  std::vector<double> out(xs.size());
-  for (std::size_t i = 0; i < xs.size(); i += kLanes) {
-    alignas(64) double in[kLanes] = {};
-    alignas(64) double res[kLanes] = {};
-    for (int k = 0; k < kLanes && i + static_cast<std::size_t>(k) < xs.size(); ++k)
-      in[k] = xs[i + static_cast<std::size_t>(k)];
-    ei::pstoreu(res, detail::packet_exp(ei::ploadu<Packet>(in)));
-    for (int k = 0; k < kLanes && i + static_cast<std::size_t>(k) < xs.size(); ++k)
-      out[i + static_cast<std::size_t>(k)] = res[k];
-  }
-  return out;
-}
-
-template <typename Packet>
-void expect_exp_within_one_ulp(const char* name) {
-  core::Rng rng(11);
-  std::vector<double> xs = {0.0,
-                            -0.0,
-                            1.0,
-                            -1.0,
-                            0.5 * std::log(2.0),
-                            -0.5 * std::log(2.0),
-                            1e-300,
-                            -1e-300,
-                            std::log(2.0) * 1023.5,
-                            709.78,
-                            -708.39,
-                            -708.4,
-                            -720.0,
-                            -740.0,
-                            -745.0,
-                            -745.13};
-  for (int i = 0; i < 20000; ++i) xs.push_back(rng.uniform(-1.0, 1.0));
-  for (int i = 0; i < 20000; ++i) xs.push_back(rng.uniform(-40.0, 40.0));
-  for (int i = 0; i < 20000; ++i) xs.push_back(rng.uniform(-745.0, 709.7));
-  for (int n = -1074; n <= 1023; ++n) xs.push_back(n * std::log(2.0));  // reduction boundaries
-  const std::vector<double> got = exp_through<Packet>(xs);
-  std::int64_t worst = 0;
-  for (std::size_t i = 0; i < xs.size(); ++i) {
-    const std::int64_t d = ulp_distance(got[i], std::exp(xs[i]));
-    worst = std::max(worst, d);
-    ASSERT_LE(d, 1) << name << ": exp(" << xs[i] << ") = " << got[i] << ", std::exp "
-                    << std::exp(xs[i]);
-  }
-  // Overflow, underflow and specials exactly.
-  const double inf = std::numeric_limits<double>::infinity();
-  const std::vector<double> special = {709.79, 710.0,  1e300,
-                                       inf,    -745.2, -800.0,
-                                       -1e300, -inf,   std::numeric_limits<double>::quiet_NaN()};
-  const std::vector<double> s = exp_through<Packet>(special);
-  for (std::size_t i = 0; i < 4; ++i) EXPECT_EQ(s[i], inf) << name << " exp(" << special[i] << ")";
-  for (std::size_t i = 4; i < 8; ++i) {
-    EXPECT_EQ(s[i], 0.0) << name << " exp(" << special[i] << ")";
-    EXPECT_FALSE(std::signbit(s[i])) << name;
-  }
-  EXPECT_TRUE(std::isnan(s[8])) << name;
-}
-
-TEST(GrpoLossExp, WithinOneUlpOfStdExpForEveryPacketType) {
-  expect_exp_within_one_ulp<double>("scalar");
-#if defined(EIGEN_VECTORIZE_SSE2)
-  expect_exp_within_one_ulp<Eigen::internal::Packet2d>("Packet2d");
-#endif
-#if defined(EIGEN_VECTORIZE_AVX)
-  expect_exp_within_one_ulp<Eigen::internal::Packet4d>("Packet4d");
-#endif
-#if defined(EIGEN_VECTORIZE_AVX512)
-  expect_exp_within_one_ulp<Eigen::internal::Packet8d>("Packet8d");
-#endif
-}
 
 // ---------------------------------------------------------------- the scalar transcription
 

@@ -1,5 +1,5 @@
-// The GRPO loss's token kernel and packet exp compiled with -march=native (the native test
-// kind, tests/CMakeLists.txt), so that the AVX2 and AVX-512 paths of rl/detail/packet_exp.hpp
+// The GRPO loss's token kernel compiled with -march=native (the native test
+// kind, tests/CMakeLists.txt), so that the widest Eigen packets of rl/detail/grpo_loss_kernel.hpp
 // run wherever the build machine has them; see grpo_loss_kernel_cases.hpp.
 #include "rl/grpo_loss_kernel_cases.hpp"
 

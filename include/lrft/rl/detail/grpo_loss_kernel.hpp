@@ -6,10 +6,10 @@
 /// sequence ratios, one ratio per completion. A non-finite input shows in the sums, and is then
 /// located (locate_non_finite) for the error message.
 
+#include "lrft/core/detail/exp_kernels.hpp"
 #include "lrft/core/errors.hpp"
 #include "lrft/core/result.hpp"
 #include "lrft/core/types.hpp"
-#include "lrft/rl/detail/packet_exp.hpp"
 #include "lrft/rl/grpo_loss_types.hpp"
 #include "lrft/rl/grpo_options.hpp"
 
@@ -36,6 +36,19 @@ using ConstSegment = Eigen::Map<const Eigen::Array<Scalar, Eigen::Dynamic, 1>>;
 template <typename Scalar>
 using Segment = Eigen::Map<Eigen::Array<Scalar, Eigen::Dynamic, 1>>;
 
+/// exp of every value of a tile: core::detail::exp_into in double (the kernel of the CPU's
+/// instruction set, the same bits on every one), Eigen's exp of the build's flags in float.
+template <typename Scalar>
+LossTileArray<Scalar> tile_exp(const LossTileArray<Scalar>& x) {
+  if constexpr (std::is_same_v<Scalar, double>) {
+    LossTileArray<Scalar> out(x.size());
+    core::detail::exp_into(x.data(), out.data(), static_cast<std::size_t>(x.size()));
+    return out;
+  } else {
+    return x.exp();
+  }
+}
+
 /// The KL estimator k and its derivative dk / dlogp on one tile; diff = ref - logp.
 template <KlKind Kind, typename Scalar>
 void kl_tile(const LossTileArray<Scalar>& diff, LossTileArray<Scalar>& k,
@@ -47,12 +60,12 @@ void kl_tile(const LossTileArray<Scalar>& diff, LossTileArray<Scalar>& k,
     k = Scalar(0.5) * diff.square();
     dk = -diff;
   } else if constexpr (Kind == KlKind::k3) {
-    const LossTileArray<Scalar> e = diff.exp();
+    const LossTileArray<Scalar> e = tile_exp<Scalar>(diff);
     k = e - diff - Scalar(1);
     dk = Scalar(1) - e;
   } else if constexpr (Kind == KlKind::low_var_kl) {
     const LossTileArray<Scalar> c = diff.max(Scalar(-20)).min(Scalar(20));
-    const LossTileArray<Scalar> e = c.exp();
+    const LossTileArray<Scalar> e = tile_exp<Scalar>(c);
     const LossTileArray<Scalar> raw = e - c - Scalar(1);
     k = raw.max(Scalar(-10)).min(Scalar(10));
     dk = (diff.abs() <= Scalar(20) && raw.abs() <= Scalar(10)).select(Scalar(1) - e, Scalar(0));
@@ -97,17 +110,6 @@ core::Result<void> locate_non_finite(const GrpoBatch<Scalar>& b, core::Index i, 
 #pragma GCC diagnostic ignored "-Wignored-attributes"
 #endif
 
-/// exp of a packet: packet_exp for double (no division; Eigen's pexp for double divides once
-/// per packet), Eigen's pexp for float (already a polynomial).
-template <typename Scalar, typename Packet>
-EIGEN_STRONG_INLINE Packet token_exp(const Packet& x) {
-  if constexpr (std::is_same_v<Scalar, double>) {
-    return packet_exp(x);
-  } else {
-    return Eigen::internal::pexp(x);
-  }
-}
-
 /// The per-row constants of the token kernel, as packets.
 template <typename Packet>
 struct TokenRowConsts {
@@ -143,8 +145,16 @@ template <KlKind Kind>
 inline constexpr bool kKlCarriesCheck =
     Kind == KlKind::k1 || Kind == KlKind::k2 || Kind == KlKind::k3 || Kind == KlKind::abs;
 
-/// One packet of tokens of the fused token-ratio kernel: everything in registers (no
-/// division: packet_exp), the gradient returned in `grad`, the sums accumulated. kPolicy: the
+/// low_var_kl's clamp of ref - logp to [-20, 20] (NaN stays NaN).
+template <typename Scalar, typename Packet>
+EIGEN_STRONG_INLINE Packet low_var_clamp(const Packet& diff) {
+  namespace ei = Eigen::internal;
+  return ei::pmin(ei::pmax(diff, ei::pset1<Packet>(Scalar(-20))), ei::pset1<Packet>(Scalar(20)));
+}
+
+/// One packet of tokens of the fused token-ratio kernel: everything in registers, the gradient
+/// returned in `grad`, the sums accumulated; its exponentials come computed (`ratio` and `e`,
+/// TileExps: the ratio, and e of the k3 and low_var_kl estimators). kPolicy: the
 /// surrogate computed (none where the row's advantage is 0: the surrogate and its gradient are
 /// 0 and are skipped). With clipped_extras, the log-ratio is clamped to [-L, L] first (no
 /// gradient where |log-ratio| > L) and the surrogate is capped at `cap` (no gradient above it).
@@ -158,8 +168,9 @@ inline constexpr bool kKlCarriesCheck =
 /// is the surrogate's value itself. So one branch-free kernel serves both signs.
 template <KlKind Kind, Surrogate kPolicy, bool kAllOn, typename Scalar, typename Packet>
 EIGEN_STRONG_INLINE void token_packet(const Packet& lp, const Packet& old, const Packet& ref,
-                                      const Packet& on, const TokenRowConsts<Packet>& c,
-                                      TokenSums<Packet>& s, Packet& grad) {
+                                      const Packet& on, const Packet& ratio, const Packet& e,
+                                      const TokenRowConsts<Packet>& c, TokenSums<Packet>& s,
+                                      Packet& grad) {
   namespace ei = Eigen::internal;
   const Packet zero = ei::pzero(lp);
   const Packet one = ei::pset1<Packet>(Scalar(1));
@@ -176,7 +187,6 @@ EIGEN_STRONG_INLINE void token_packet(const Packet& lp, const Packet& old, const
   s.check = ei::padd(s.check, keep(log_ratio));
   Packet total = zero;
   if constexpr (kPolicy == Surrogate::clipped) {
-    const Packet ratio = token_exp<Scalar>(log_ratio);
     const Packet signed_ratio = ei::pmul(c.sgn, ratio);
     const Packet pg = ei::pmul(c.neg_abs_adv, ei::pmin(signed_ratio, c.sgn_bound));
     const Packet flow = ei::pcmp_le(signed_ratio, c.sgn_bound);
@@ -185,8 +195,6 @@ EIGEN_STRONG_INLINE void token_packet(const Packet& lp, const Packet& old, const
     s.clipped = ei::padd(s.clipped, keep(ei::pandnot(one, flow)));
     total = ei::pmul(c.w, ei::pand(flow, pg));
   } else if constexpr (kPolicy == Surrogate::clipped_extras) {
-    const Packet clamped = ei::pmin(ei::pmax(log_ratio, ei::pnegate(c.clamp)), c.clamp);
-    const Packet ratio = token_exp<Scalar>(clamped);
     const Packet signed_ratio = ei::pmul(c.sgn, ratio);
     const Packet unbounded = ei::pmul(c.neg_abs_adv, ei::pmin(signed_ratio, c.sgn_bound));
     const Packet pg = ei::pmin(unbounded, c.cap);
@@ -211,14 +219,11 @@ EIGEN_STRONG_INLINE void token_packet(const Packet& lp, const Packet& old, const
       k = ei::pmul(ei::pset1<Packet>(Scalar(0.5)), ei::pmul(diff, diff));
       dk = ei::pnegate(diff);
     } else if constexpr (Kind == KlKind::k3) {
-      const Packet e = token_exp<Scalar>(diff);
       k = ei::psub(ei::psub(e, diff), one);
       dk = ei::psub(one, e);
     } else if constexpr (Kind == KlKind::low_var_kl) {
       s.check = ei::padd(s.check, keep(diff));
-      const Packet cl =
-          ei::pmin(ei::pmax(diff, ei::pset1<Packet>(Scalar(-20))), ei::pset1<Packet>(Scalar(20)));
-      const Packet e = token_exp<Scalar>(cl);
+      const Packet cl = low_var_clamp<Scalar>(diff);
       const Packet raw = ei::psub(ei::psub(e, cl), one);
       k = ei::pmin(ei::pmax(raw, ei::pset1<Packet>(Scalar(-10))), ei::pset1<Packet>(Scalar(10)));
       const Packet inside = ei::pand(ei::pcmp_le(ei::pabs(diff), ei::pset1<Packet>(Scalar(20))),
@@ -236,7 +241,69 @@ EIGEN_STRONG_INLINE void token_packet(const Packet& lp, const Packet& old, const
   grad = keep(total);
 }
 
-/// One completion (row i) of the loss with token ratios, fused into one pass over its tokens.
+/// The exponentials of a tile of a row's tokens (kLossTile of them at most, a whole number of
+/// packets), for token_packet: `ratio`, exp of the log-ratio (clamped to [-L, L] with
+/// clipped_extras) where the row has a surrogate, and `e`, exp of ref - logp (clamped to
+/// [-20, 20] for low_var_kl) for the k3 and low_var_kl estimators. In double they come from
+/// core::detail::exp_into, the kernel of the CPU's instruction set (the same bits on every one);
+/// in float from Eigen's packet exp of the build's flags. Lanes past the row's end take the
+/// arguments 0 (as the padded tail's logp, old and ref are 0).
+template <KlKind Kind, Surrogate kPolicy, typename Scalar, typename Packet>
+struct TileExps {
+  static constexpr bool kRatio = kPolicy != Surrogate::none;
+  static constexpr bool kE = Kind == KlKind::k3 || Kind == KlKind::low_var_kl;
+  alignas(64) Scalar ratio[kRatio ? kLossTile : 1];
+  alignas(64) Scalar e[kE ? kLossTile : 1];
+
+  /// Fills lanes [0, lanes) for tokens t0 .. t0 + lanes - 1 of the row; `load(row, t)` gives
+  /// the packet of a row's tokens from t on (zeros past its end).
+  template <typename Load>
+  EIGEN_STRONG_INLINE void fill(const Scalar* lp_row, const Scalar* old_row, const Scalar* ref_row,
+                                core::Index t0, core::Index lanes, const Packet& clamp,
+                                const Load& load) {
+    namespace ei = Eigen::internal;
+    constexpr core::Index kLanes = ei::unpacket_traits<Packet>::size;
+    if constexpr (kRatio || kE) {
+      for (core::Index k = 0; k < lanes; k += kLanes) {
+        const Packet lp = load(lp_row, t0 + k);
+        if constexpr (kRatio) {
+          const Packet log_ratio = ei::psub(lp, load(old_row, t0 + k));
+          if constexpr (kPolicy == Surrogate::clipped_extras) {
+            ei::pstore(ratio + k, ei::pmin(ei::pmax(log_ratio, ei::pnegate(clamp)), clamp));
+          } else {
+            ei::pstore(ratio + k, log_ratio);
+          }
+        }
+        if constexpr (kE) {
+          const Packet diff = ei::psub(load(ref_row, t0 + k), lp);
+          if constexpr (Kind == KlKind::low_var_kl) {
+            ei::pstore(e + k, low_var_clamp<Scalar>(diff));
+          } else {
+            ei::pstore(e + k, diff);
+          }
+        }
+      }
+      exp_in_place(ratio, kRatio ? lanes : 0);
+      exp_in_place(e, kE ? lanes : 0);
+    }
+  }
+
+ private:
+  static EIGEN_STRONG_INLINE void exp_in_place(Scalar* x, core::Index lanes) {
+    if (lanes == 0) return;
+    if constexpr (std::is_same_v<Scalar, double>) {
+      core::detail::exp_into(x, x, static_cast<std::size_t>(lanes));
+    } else {
+      namespace ei = Eigen::internal;
+      constexpr core::Index kLanes = ei::unpacket_traits<Packet>::size;
+      for (core::Index k = 0; k < lanes; k += kLanes)
+        ei::pstore(x + k, ei::pexp(ei::pload<Packet>(x + k)));
+    }
+  }
+};
+
+/// One completion (row i) of the loss with token ratios, fused into one pass over its tokens,
+/// a tile of kLossTile tokens at a time (the tile's exponentials first, TileExps).
 /// When its mask is a prefix of ones of length `count` (`prefix`), the packets below count are
 /// all on (no selects), at most one packet is mixed, and the padding packets are skipped (their
 /// gradient is zeroed up front); otherwise every packet takes the general kernel. Either way
@@ -248,6 +315,7 @@ EIGEN_STRONG_INLINE void token_row(const GrpoBatch<Scalar>& b, core::Index i,
                                    TokenSums<Packet>& sums, core::Index count, bool prefix) {
   namespace ei = Eigen::internal;
   constexpr core::Index kLanes = ei::unpacket_traits<Packet>::size;
+  static_assert(kLossTile % kLanes == 0);
   const core::Index t_count = b.logp.cols();
   const Scalar* lp_row = b.logp.row(i).data();
   const Scalar* old_row = b.old_logp.row(i).data();
@@ -255,51 +323,54 @@ EIGEN_STRONG_INLINE void token_row(const GrpoBatch<Scalar>& b, core::Index i,
   const Scalar* m_row = b.mask.row(i).data();
   const Packet one = ei::pset1<Packet>(Scalar(1));
   const Packet zero = ei::pzero(one);
+  // The packet of a row's tokens from t on; past the row's end, zeros (the tail, whose lanes
+  // are masked out).
+  const auto load = [t_count](const Scalar* row, core::Index t) {
+    if (t + kLanes <= t_count) return ei::ploadu<Packet>(row + t);
+    alignas(64) Scalar tail[kLanes] = {};
+    for (core::Index k = 0; t + k < t_count; ++k) tail[k] = row[t + k];
+    return ei::pload<Packet>(tail);
+  };
   // A local copy, so that the running sums stay in registers (`sums` is reached by reference).
   TokenSums<Packet> s = sums;
   s.pg = zero;
   s.k = zero;
   Packet g = zero;
   Packet ref = zero;
-  core::Index t = 0;
-  core::Index general_end = t_count;
-  if (prefix) {
-    if (grad != nullptr) {
-      core::Index z = 0;
-      for (; z + kLanes <= t_count; z += kLanes) ei::pstoreu(grad + z, zero);
-      for (; z < t_count; ++z) grad[z] = Scalar(0);
-    }
-    for (; t + kLanes <= count; t += kLanes) {
-      if constexpr (Kind != KlKind::none) ref = ei::ploadu<Packet>(ref_row + t);
-      token_packet<Kind, kPolicy, true, Scalar>(ei::ploadu<Packet>(lp_row + t),
-                                                ei::ploadu<Packet>(old_row + t), ref, one, c, s, g);
-      if (grad != nullptr) ei::pstoreu(grad + t, g);
-    }
-    general_end = count;
+  const core::Index end = prefix ? count : t_count;  // the packets from `end` on are skipped
+  if (prefix && grad != nullptr) {
+    core::Index z = 0;
+    for (; z + kLanes <= t_count; z += kLanes) ei::pstoreu(grad + z, zero);
+    for (; z < t_count; ++z) grad[z] = Scalar(0);
   }
-  for (; t < general_end; t += kLanes) {
-    if (t + kLanes <= t_count) {
-      if constexpr (Kind != KlKind::none) ref = ei::ploadu<Packet>(ref_row + t);
-      token_packet<Kind, kPolicy, false, Scalar>(
-          ei::ploadu<Packet>(lp_row + t), ei::ploadu<Packet>(old_row + t), ref,
-          ei::pcmp_eq(ei::ploadu<Packet>(m_row + t), one), c, s, g);
-      if (grad != nullptr) ei::pstoreu(grad + t, g);
-    } else {  // the tail, padded with masked-out lanes
-      alignas(64) Scalar lp_tail[kLanes] = {}, old_tail[kLanes] = {}, ref_tail[kLanes] = {},
-                         m_tail[kLanes] = {}, g_tail[kLanes] = {};
-      const core::Index n = t_count - t;
-      for (core::Index k = 0; k < n; ++k) {
-        lp_tail[k] = lp_row[t + k];
-        old_tail[k] = old_row[t + k];
-        if constexpr (Kind != KlKind::none) ref_tail[k] = ref_row[t + k];
-        m_tail[k] = m_row[t + k];
-      }
-      token_packet<Kind, kPolicy, false, Scalar>(
-          ei::pload<Packet>(lp_tail), ei::pload<Packet>(old_tail), ei::pload<Packet>(ref_tail),
-          ei::pcmp_eq(ei::pload<Packet>(m_tail), one), c, s, g);
-      ei::pstore(g_tail, g);
-      if (grad != nullptr) {
-        for (core::Index k = 0; k < n; ++k) grad[t + k] = g_tail[k];
+  TileExps<Kind, kPolicy, Scalar, Packet> exps;
+  for (core::Index t0 = 0; t0 < end; t0 += kLossTile) {
+    const core::Index tile_end = std::min(t0 + kLossTile, end);
+    const core::Index lanes = (tile_end - t0 + kLanes - 1) / kLanes * kLanes;
+    exps.fill(lp_row, old_row, ref_row, t0, lanes, c.clamp, load);
+    for (core::Index t = t0; t < tile_end; t += kLanes) {
+      const Packet ratio = exps.kRatio ? ei::pload<Packet>(exps.ratio + (t - t0)) : zero;
+      const Packet e = exps.kE ? ei::pload<Packet>(exps.e + (t - t0)) : zero;
+      if constexpr (Kind != KlKind::none) ref = load(ref_row, t);
+      if (prefix && t + kLanes <= count) {
+        token_packet<Kind, kPolicy, true, Scalar>(ei::ploadu<Packet>(lp_row + t),
+                                                  ei::ploadu<Packet>(old_row + t), ref, one, ratio,
+                                                  e, c, s, g);
+        if (grad != nullptr) ei::pstoreu(grad + t, g);
+      } else if (t + kLanes <= t_count) {
+        token_packet<Kind, kPolicy, false, Scalar>(
+            ei::ploadu<Packet>(lp_row + t), ei::ploadu<Packet>(old_row + t), ref,
+            ei::pcmp_eq(ei::ploadu<Packet>(m_row + t), one), ratio, e, c, s, g);
+        if (grad != nullptr) ei::pstoreu(grad + t, g);
+      } else {  // the tail, padded with masked-out lanes
+        token_packet<Kind, kPolicy, false, Scalar>(load(lp_row, t), load(old_row, t), ref,
+                                                   ei::pcmp_eq(load(m_row, t), one), ratio, e, c, s,
+                                                   g);
+        if (grad != nullptr) {
+          alignas(64) Scalar g_tail[kLanes];
+          ei::pstore(g_tail, g);
+          for (core::Index k = 0; t + k < t_count; ++k) grad[t + k] = g_tail[k];
+        }
       }
     }
   }
