@@ -11,12 +11,15 @@
 /// on normalized chunks; H is the target's horizon. With several gripper dimensions all must
 /// agree (the indicator of the paper applied to the gripper vector).
 
+#include "lrft/core/detail/exp_kernels.hpp"
 #include "lrft/core/errors.hpp"
 #include "lrft/core/types.hpp"
 
+#include <algorithm>
 #include <cmath>
 #include <span>
 #include <string>
+#include <type_traits>
 
 namespace lrft::reward {
 
@@ -54,25 +57,53 @@ template <typename Scalar = double, typename PredDerived, typename TargetDerived
   const Scalar threshold = static_cast<Scalar>(params.gripper_threshold);
   const core::Index pose_count =
       dims.default_pose ? d - 1 : static_cast<core::Index>(dims.pose.size());
+  // A tile of steps at a time: their distances first, a dimension at a time (contiguous in a
+  // column-major chunk), then their
+  // exponentials in one call (in double the kernel of the CPU's instruction set,
+  // core/detail/exp_kernels.hpp, within 1 ulp of std::exp), then the sum, step by step.
+  constexpr core::Index kTile = 64;
+  Scalar arg[kTile];
+  Scalar decay[kTile];
+  bool same[kTile];
   Scalar sum = 0;
-  for (core::Index t = 0; t < h; ++t) {
-    Scalar l1 = 0;
-    for (core::Index k = 0; k < pose_count; ++k) {
-      const core::Index j = dims.default_pose ? k : dims.pose[static_cast<std::size_t>(k)];
-      l1 += std::abs(static_cast<Scalar>(pred(t, j)) - static_cast<Scalar>(target(t, j)));
+  for (core::Index t0 = 0; t0 < h; t0 += kTile) {
+    const core::Index n = std::min(kTile, h - t0);
+    // Each step's sum adds its dimensions in order, and then arg = -alpha * (l1 / |pose|):
+    // the same operations as step by step, a column segment at a time (Eigen's packets).
+    Eigen::Map<Eigen::Array<Scalar, Eigen::Dynamic, 1>> l1(arg, n);
+    l1.setZero();
+    for (core::Index i = 0; i < pose_count; ++i) {
+      const core::Index j = dims.default_pose ? i : dims.pose[static_cast<std::size_t>(i)];
+      l1 += (pred.col(j).segment(t0, n).template cast<Scalar>() -
+             target.col(j).segment(t0, n).template cast<Scalar>())
+                .array()
+                .abs();
     }
-    const Scalar dist = pose_count > 0 ? l1 / static_cast<Scalar>(pose_count) : Scalar(0);
-    bool same = true;
-    if (dims.default_gripper) {
-      same = (static_cast<Scalar>(pred(t, d - 1)) > threshold) ==
-             (static_cast<Scalar>(target(t, d - 1)) > threshold);
+    if (pose_count > 0) {
+      l1 = -alpha * (l1 / static_cast<Scalar>(pose_count));
     } else {
-      for (const core::Index j : dims.gripper) {
-        same = same && ((static_cast<Scalar>(pred(t, j)) > threshold) ==
-                        (static_cast<Scalar>(target(t, j)) > threshold));
-      }
+      l1 = -alpha * Scalar(0);
     }
-    sum += beta * std::exp(-alpha * dist) + (Scalar(1) - beta) * (same ? Scalar(1) : Scalar(0));
+    const auto agree = [&](core::Index j) {
+      for (core::Index k = 0; k < n; ++k) {
+        same[k] = same[k] && ((static_cast<Scalar>(pred(t0 + k, j)) > threshold) ==
+                              (static_cast<Scalar>(target(t0 + k, j)) > threshold));
+      }
+    };
+    std::fill(same, same + n, true);
+    if (dims.default_gripper) {
+      agree(d - 1);
+    } else {
+      for (const core::Index j : dims.gripper) agree(j);
+    }
+    if constexpr (std::is_same_v<Scalar, double>) {
+      core::detail::exp_into(arg, decay, static_cast<std::size_t>(n));
+    } else {
+      for (core::Index k = 0; k < n; ++k) decay[k] = std::exp(arg[k]);
+    }
+    for (core::Index k = 0; k < n; ++k) {
+      sum += beta * decay[k] + (Scalar(1) - beta) * (same[k] ? Scalar(1) : Scalar(0));
+    }
   }
   return sum / static_cast<Scalar>(h);
 }
