@@ -1,7 +1,7 @@
 // The tokenizer's fast paths give exactly the ids and chunks of the plain ones: the word cache
-// (hit, miss, full, reused across tokenizers), the min-tree merge loop and the whole-word
-// passes against the naive merge rule (support_bpe.hpp), encode_code_points against encode,
-// and decode's per-token code point table against decoding the bytes.
+// (hit, miss, full, reused across tokenizers), the scan loop of short words, the min-tree merge
+// loop and the whole-word passes against the naive merge rule (support_bpe.hpp), encode_code_points
+// against encode, and decode's per-token code point table against decoding the bytes.
 #include "support/chunks.hpp"
 #include "support_bpe.hpp"
 
@@ -154,6 +154,38 @@ TEST(BpeFastPaths, TrainedMergesInNonMonotoneOrdersMergeAsTheNaiveRule) {
     for (int i = 0; i < 20; ++i) {
       const std::string text = fast_like_text(rng, 1 + 20 * i, 70, 30);
       EXPECT_EQ(tok.encode(text), naive_encode(tok, text)) << "variant " << variant << ": " << text;
+    }
+  }
+}
+
+TEST(BpeFastPaths, WordsOfEveryLengthAroundTheScanLoopMergeAsTheNaiveRule) {
+  // Words shorter than 16 symbols merge by scans of their pairs' ranks (merge_short), longer
+  // ones by the min-tree, after passes that may leave them shorter than 16: every length from 1
+  // to 48 (FAST-like texts, mostly letters, so mostly one word), with monotone and shuffled
+  // merges, each text encoded twice (a miss, then a hit of the word cache); and
+  // one-character words, which take their character's token without the cache.
+  const auto corpus = fast_corpus(21, 300, 60, 70, 30);
+  BpeTrainerOptions options;
+  options.vocab_size = 500;
+  const BpeTokenizer trained = train_bpe(corpus, options);
+  ASSERT_TRUE(trained.monotone_merges());
+  auto shuffled = trained.merges();
+  std::mt19937 rng(22);
+  std::shuffle(shuffled.begin(), shuffled.end(), rng);
+  const auto unordered = BpeTokenizer::from_vocab_and_merges(trained.vocab(), shuffled);
+  ASSERT_FALSE(unordered.monotone_merges());
+  for (const BpeTokenizer* tok : {&trained, &unordered}) {
+    BpeTokenizer::Scratch scratch;  // one scratch: the second pass is served by the cache
+    TokenIds ids;
+    for (int pass = 0; pass < 2; ++pass) {
+      std::mt19937 words(23);
+      for (int length = 1; length <= 48; ++length) {
+        for (int k = 0; k < 8; ++k) {
+          const std::string word = fast_like_text(words, length, 70, 30);
+          tok->encode(word, ids, scratch);
+          EXPECT_EQ(ids, naive_encode(*tok, word)) << "length " << length << ": " << word;
+        }
+      }
     }
   }
 }

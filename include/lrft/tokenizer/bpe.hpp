@@ -262,6 +262,12 @@ class BpeTokenizer {
 
   // One pre-token: from the word cache, or merged (detail/bpe_merge.hpp) and then cached.
   void encode_word(std::span<const char32_t> cps, core::TokenIds& out, Scratch& scratch) const {
+    // A word of one character that is one token in every context (detail/bpe_tables.hpp,
+    // char_ids; most of a FAST string's words are): that token, without the cache.
+    if (cps.size() == 1 && cps[0] < tables_.char_ids.size() && tables_.char_ids[cps[0]] >= 0) {
+      out.push_back(tables_.char_ids[cps[0]]);
+      return;
+    }
     if (cps.size() > detail::WordCache::kMaxWordLength) {
       detail::merge_word(tables_, cps, out, scratch);
       return;

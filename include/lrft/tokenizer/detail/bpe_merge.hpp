@@ -53,6 +53,7 @@ struct MergeBuffers {
 };
 
 inline constexpr std::size_t kPassWordLength = 16;  // words from here start with passes
+inline constexpr std::size_t kScanWordLength = 16;  // shorter words merge by scans (merge_short)
 inline constexpr std::size_t kPassYield = 2;        // passes go on while they merge this many pairs
 inline constexpr std::size_t kPassWindow = 16;      // on average over about this many passes
 
@@ -64,6 +65,48 @@ inline void to_symbols(std::span<const std::uint32_t> ids, std::vector<MergeSymb
     symbols[static_cast<std::size_t>(i)] =
         MergeSymbol{ids[static_cast<std::size_t>(i)], i - 1, i + 1 < n ? i + 1 : -1, 1};
   }
+}
+
+// The ids of the live symbols, appended to `out`.
+inline void append_symbols(std::span<const MergeSymbol> symbols, core::TokenIds& out) {
+  for (const MergeSymbol& s : symbols) {
+    if (s.len != 0) out.push_back(static_cast<core::TokenId>(s.id));
+  }
+}
+
+// merge_bytes for a word of fewer than kScanWordLength symbols (before or after its passes):
+// the same merges, each time the current pair of lowest (rank, position), found by a scan of
+// the pairs' ranks in place of the min-tree (for so few, cheaper than its upkeep). Leaves the
+// merged word in `ids`.
+inline void merge_short(const BpeTables& t, std::vector<std::uint32_t>& ids) {
+  constexpr std::uint32_t kNone = std::numeric_limits<std::uint32_t>::max();
+  std::uint32_t rank[kScanWordLength];    // of the pair (w[i], w[i + 1]), kNone if none
+  std::uint32_t result[kScanWordLength];  // the token it makes
+  std::uint32_t* w = ids.data();
+  std::size_t n = ids.size();
+  const auto look = [&](std::size_t i) {
+    const auto* m = t.pairs.find(w[i], w[i + 1]);
+    rank[i] = m == nullptr ? kNone : m->rank;
+    result[i] = m == nullptr ? 0 : m->id;
+  };
+  for (std::size_t i = 0; i + 1 < n; ++i) look(i);
+  while (n >= 2) {
+    std::size_t best = 0;
+    for (std::size_t i = 1; i + 1 < n; ++i) {
+      if (rank[i] < rank[best]) best = i;  // the leftmost of equal ranks
+    }
+    if (rank[best] == kNone) break;
+    w[best] = result[best];
+    for (std::size_t i = best + 1; i + 1 < n; ++i) w[i] = w[i + 1];
+    for (std::size_t i = best + 1; i + 2 < n; ++i) {
+      rank[i] = rank[i + 1];
+      result[i] = result[i + 1];
+    }
+    --n;
+    if (best + 1 < n) look(best);
+    if (best > 0) look(best - 1);
+  }
+  ids.resize(n);
 }
 
 // word.rs merge_all without dropout: a min-queue on (rank, pos).
@@ -179,8 +222,14 @@ inline void merge_lowest_ranks(const BpeTables& t, std::vector<std::uint32_t>& i
 // entries, O(log n) per merge. (Positions fit the low 32 bits: a word of 2^32 symbols would
 // need 64 GiB of them.) With monotone merges, a long word's lowest ranks go first in
 // whole-word passes (merge_lowest_ranks).
-inline void merge_bytes(const BpeTables& t, MergeBuffers& scratch, bool lone_lead) {
+inline void merge_bytes(const BpeTables& t, MergeBuffers& scratch, bool lone_lead,
+                        core::TokenIds& out) {
   if (t.monotone) merge_lowest_ranks(t, scratch.ids, scratch.narrow_ids, lone_lead);
+  if (scratch.ids.size() < kScanWordLength) {
+    merge_short(t, scratch.ids);
+    out.insert(out.end(), scratch.ids.begin(), scratch.ids.end());
+    return;
+  }
   const auto& ids = scratch.ids;
   auto& symbols = scratch.symbols;
   to_symbols(ids, symbols);
@@ -218,6 +267,7 @@ inline void merge_bytes(const BpeTables& t, MergeBuffers& scratch, bool lone_lea
       tree.set(prev, key(symbols[prev].id, left.id, prev));
     }
   }
+  append_symbols(symbols, out);
 }
 
 // One pre-token's ids, appended to `out`: the vocabulary's token for the whole word
@@ -299,14 +349,12 @@ inline void merge_word(const BpeTables& t, std::span<const char32_t> cps, core::
   }
   if (pending) ids.push_back(static_cast<std::uint32_t>(*t.unk_id));
   if (ids.size() >= 2 && all_bytes) {
-    merge_bytes(t, scratch, lone_lead);
-  } else {
-    to_symbols(ids, scratch.symbols);
-    if (ids.size() >= 2) merge_all(t, scratch.symbols, scratch.queue);
+    merge_bytes(t, scratch, lone_lead, out);
+    return;
   }
-  for (const MergeSymbol& s : scratch.symbols) {
-    if (s.len != 0) out.push_back(static_cast<core::TokenId>(s.id));
-  }
+  to_symbols(ids, scratch.symbols);
+  if (ids.size() >= 2) merge_all(t, scratch.symbols, scratch.queue);
+  append_symbols(scratch.symbols, out);
 }
 
 }  // namespace lrft::tokenizer::detail
