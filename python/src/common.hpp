@@ -71,6 +71,9 @@ py::array_t<T, py::array::c_style> require_typed(py::handle obj, const char* nam
 /// ValueError on values outside int32.
 core::TokenIds to_ids(py::handle obj, const std::string& name);
 
+/// to_ids into `out` (cleared first), whose storage a caller can keep across calls.
+void to_ids(py::handle obj, const std::string& name, core::TokenIds& out);
+
 /// None, or one token id (TypeError on another type, ValueError outside int32).
 std::optional<core::TokenId> optional_id(py::handle obj, const char* name);
 

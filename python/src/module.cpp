@@ -137,6 +137,12 @@ py::array require_array(py::handle obj, const char* name) {
 
 core::TokenIds to_ids(py::handle obj, const std::string& name) {
   core::TokenIds out;
+  to_ids(obj, name, out);
+  return out;
+}
+
+void to_ids(py::handle obj, const std::string& name, core::TokenIds& out) {
+  out.clear();
   if (is_array_like(obj)) {
     const py::array a = require_array(obj, name.c_str());
     const char kind = a.dtype().kind();
@@ -180,7 +186,7 @@ core::TokenIds to_ids(py::handle obj, const std::string& name) {
         throw py::type_error(name + ": unsupported integer dtype " +
                              std::string(py::str(a.dtype())));
     }
-    return out;
+    return;
   }
   if (!py::isinstance<py::list>(obj) && !py::isinstance<py::tuple>(obj)) {
     throw py::type_error(name +
@@ -212,7 +218,6 @@ core::TokenIds to_ids(py::handle obj, const std::string& name) {
     out.push_back(checked_id(value, name, i));
     ++i;
   }
-  return out;
 }
 
 std::optional<core::TokenId> optional_id(py::handle obj, const char* name) {

@@ -52,6 +52,17 @@ FastTokenizer::Scratch& thread_scratch() {
   return scratch;
 }
 
+// The calling thread's ids and chunk for single encode, decode and check calls, kept across
+// calls like thread_scratch, so that a warm call allocates only what it returns.
+struct CallBuffers {
+  core::TokenIds ids;
+  core::ActionChunk chunk;
+};
+CallBuffers& thread_buffers() {
+  thread_local CallBuffers buffers;
+  return buffers;
+}
+
 std::string fit_text(std::size_t i) {
   return "chunks[" + std::to_string(i) + "]";
 }
@@ -231,16 +242,16 @@ void bind_tokenizer(py::module_& m) {
           "encode",
           [](const FastTokenizer& t, py::handle chunk) {
             const auto a = require_float64(chunk, "chunk", 2);
-            const core::ActionChunk c = chunk_from(a);
-            core::TokenIds ids;
             // One call's work is a few microseconds: it keeps the GIL (releasing and taking it
             // back would cost a good part of that) and this thread's buffers and word cache.
-            const core::Result<void> r = t.encode_into(c, ids, thread_scratch());
+            CallBuffers& b = thread_buffers();
+            b.chunk = Eigen::Map<const RowMajorChunk>(a.data(), a.shape(0), a.shape(1));
+            const core::Result<void> r = t.encode_into(b.chunk, b.ids, thread_scratch());
             if (!r) {
               throw py::value_error("chunk: " + std::string(core::to_string(r.error().code)) +
                                     ": " + r.error().message);
             }
-            return ids_to_list(ids);
+            return ids_to_list(b.ids);
           },
           py::arg("chunk"), "Encodes an H x D float64 array into a list of token ids.")
       .def(
@@ -286,13 +297,14 @@ void bind_tokenizer(py::module_& m) {
           "decode",
           [](const FastTokenizer& t, py::handle ids_obj, py::handle shape_obj,
              const std::string& mode) {
-            const core::TokenIds ids = to_ids(ids_obj, "ids");
+            CallBuffers& b = thread_buffers();
+            to_ids(ids_obj, "ids", b.ids);
             const core::ChunkShape shape = to_shape(shape_obj, t.shape(), "decode");
             const DecodeOptions options = decode_options(mode);
-            core::ActionChunk out;
-            const core::Result<void> r = t.decode_into(ids, shape, out, thread_scratch(), options);
+            const core::Result<void> r =
+                t.decode_into(b.ids, shape, b.chunk, thread_scratch(), options);
             if (!r) raise_decode_error(core::to_string(r.error().code), r.error().message);
-            return chunk_to_numpy(out);
+            return chunk_to_numpy(b.chunk);
           },
           py::arg("ids"), py::arg("shape") = py::none(), py::kw_only(), py::arg("mode") = "strict",
           "Decodes token ids into an H x D float64 array; raises lrft.DecodeError (a ValueError, "
@@ -345,9 +357,10 @@ void bind_tokenizer(py::module_& m) {
           "check",
           [](const FastTokenizer& t, py::handle ids_obj, py::handle shape_obj,
              const std::string& mode) {
-            const core::TokenIds ids = to_ids(ids_obj, "ids");
+            CallBuffers& b = thread_buffers();
+            to_ids(ids_obj, "ids", b.ids);
             const core::ChunkShape shape = to_shape(shape_obj, t.shape(), "check");
-            return FormatCheck::from(t.check(ids, shape, thread_scratch(), decode_options(mode)));
+            return FormatCheck::from(t.check(b.ids, shape, thread_scratch(), decode_options(mode)));
           },
           py::arg("ids"), py::arg("shape") = py::none(), py::kw_only(), py::arg("mode") = "strict",
           "The format check of action-token ids: a FormatCheck (truthy when they decode to a valid "
