@@ -1,5 +1,9 @@
-// FAST quantization: scale and round half to even, shift to code points, UTF-8; and back.
+// FAST quantization: scale and round half to even, shift to code points, UTF-8; and back. The
+// public two-step functions (BM_Quantize, BM_Dequantize: portable C++, the compiler's flags),
+// and the kernels that FastTokenizer runs, chosen at run time by the CPU
+// (BM_QuantizeKernel, BM_DequantizeKernel: detail/quantize_kernels.hpp, no UTF-8).
 #include <lrft/tokenizer/dct.hpp>
+#include <lrft/tokenizer/detail/quantize_kernels.hpp>
 #include <lrft/tokenizer/quantize.hpp>
 
 #include "support/chunks.hpp"
@@ -62,5 +66,39 @@ void BM_Dequantize(benchmark::State& state) {
   state.SetItemsProcessed(static_cast<std::int64_t>(state.iterations()));
 }
 BENCHMARK(BM_Dequantize)->Args({10, 7})->Args({50, 14});
+
+void BM_QuantizeKernel(benchmark::State& state) {
+  const auto pool = coefficient_pool(state.range(0), state.range(1));
+  const std::vector<double> scale{10.0};
+  std::vector<char32_t> codes;
+  std::size_t i = 0;
+  for (auto _ : state) {
+    const bool done = lrft::tokenizer::detail::quantize_to_code_points(pool[i++ % pool.size()],
+                                                                       scale, -354, codes);
+    benchmark::DoNotOptimize(done);
+    benchmark::DoNotOptimize(codes.data());
+  }
+  state.SetItemsProcessed(static_cast<std::int64_t>(state.iterations()));
+}
+BENCHMARK(BM_QuantizeKernel)->Args({10, 7})->Args({50, 14});
+
+void BM_DequantizeKernel(benchmark::State& state) {
+  const auto pool = coefficient_pool(state.range(0), state.range(1));
+  const std::vector<double> scale{10.0};
+  std::vector<std::vector<char32_t>> code_pool;
+  for (const auto& c : pool) {
+    code_pool.emplace_back();
+    (void)lrft::tokenizer::detail::quantize_to_code_points(c, scale, -354, code_pool.back());
+  }
+  Eigen::MatrixXd coeff(state.range(0), state.range(1));
+  std::size_t i = 0;
+  for (auto _ : state) {
+    const auto& codes = code_pool[i++ % code_pool.size()];
+    lrft::tokenizer::detail::dequantize_codes(codes.data(), codes.size(), -354, scale, coeff);
+    benchmark::DoNotOptimize(coeff.data());
+  }
+  state.SetItemsProcessed(static_cast<std::int64_t>(state.iterations()));
+}
+BENCHMARK(BM_DequantizeKernel)->Args({10, 7})->Args({50, 14});
 
 }  // namespace
