@@ -49,7 +49,7 @@ TEST(Npy, RejectsMalformedFiles) {
   std::string complex = good;
   complex.replace(complex.find("<f8"), 3, "<c8");
   EXPECT_THROW((void)parse_npy(complex, "x.npy"), FileError);
-  EXPECT_THROW(format_npy(shape, std::vector<double>{1.0}), InvalidArgument);
+  EXPECT_THROW((void)format_npy(shape, std::vector<double>{1.0}), InvalidArgument);
 }
 
 TEST(Npy, FuzzedHeadersNeverCrash) {

@@ -27,7 +27,16 @@
 #include <type_traits>
 #include <vector>
 
-#if !defined(__SANITIZE_ADDRESS__)
+// AddressSanitizer's build: GCC says so by __SANITIZE_ADDRESS__, clang by __has_feature.
+#if defined(__SANITIZE_ADDRESS__)
+#define LRFT_TEST_ADDRESS_SANITIZER 1
+#elif defined(__has_feature)
+#if __has_feature(address_sanitizer)
+#define LRFT_TEST_ADDRESS_SANITIZER 1
+#endif
+#endif
+
+#if !defined(LRFT_TEST_ADDRESS_SANITIZER)
 // Counts the allocations of the calling thread while enabled (the sanitizer build keeps its own
 // allocator, and the test that reads the counter is compiled out there).
 namespace {
@@ -661,7 +670,7 @@ TEST(FormatConstraint, StateIsAPlainValue) {
   EXPECT_EQ(s.tokens(), 1);
 }
 
-#if !defined(__SANITIZE_ADDRESS__)
+#if !defined(LRFT_TEST_ADDRESS_SANITIZER)
 TEST(FormatConstraint, QueriesAndUpdatesAllocateNothing) {
   for (const FastTokenizer* tok : {&fast_fit_vocabulary(), &hf_style_vocabulary()}) {
     const auto v = static_cast<TokenId>(tok->vocab_size());

@@ -156,7 +156,9 @@ TEST(QuantizeKernels, FastEncodeAndDecodeEqualThePlainPipeline) {
   // UTF-8 text) with the baseline's; its decode against the baseline's decode, bit for bit.
   std::mt19937 rng(11);
   std::normal_distribution<double> step(0.0, 0.05);
-  for (const auto& [h, d] : {std::pair{10, 7}, std::pair{50, 14}}) {
+  for (const auto& shape : {std::pair{10, 7}, std::pair{50, 14}}) {
+    const int h = shape.first;  // not a structured binding: the lambda below captures it
+    const int d = shape.second;
     std::vector<lrft::core::ActionChunk> chunks;
     for (int c = 0; c < 120; ++c) {
       lrft::core::ActionChunk chunk(h, d);

@@ -314,7 +314,8 @@ EIGEN_STRONG_INLINE void token_row(const GrpoBatch<Scalar>& b, core::Index i,
                                    const TokenRowConsts<Packet>& c, Scalar* grad,
                                    TokenSums<Packet>& sums, core::Index count, bool prefix) {
   namespace ei = Eigen::internal;
-  constexpr core::Index kLanes = ei::unpacket_traits<Packet>::size;
+  // static: the lambda below reads it without a capture (clang requires one for a local)
+  static constexpr core::Index kLanes = ei::unpacket_traits<Packet>::size;
   static_assert(kLossTile % kLanes == 0);
   const core::Index t_count = b.logp.cols();
   const Scalar* lp_row = b.logp.row(i).data();
