@@ -1,7 +1,9 @@
 // Fuzz target: the command line's JSON inputs, read by the subcommands' own entry points
 // (examples/cli): `score`, `encode` and `decode` (JSON Lines on stdin), `grpo` (one JSON batch
-// on stdin) and `metrics` (a success-matrix file), with the fuzz tokenizer's directory. The
-// first byte picks the command (and decode's mode and shape), the rest is the input.
+// on stdin) and `metrics` (a success-matrix file). score, encode and decode run with the fuzz
+// tokenizer passed loaded (what --tokenizer would load from its directory), so that an input
+// costs what its lines cost. The first byte picks the command (and decode's mode and shape),
+// the rest is the input.
 //
 // Invariants:
 //  - score, encode, decode: no exception escapes (a bad line is reported, status 1); status 0
@@ -69,19 +71,19 @@ LRFT_FUZZ_TARGET(cli_jsonl_fuzzer) {
   if (size < 1) return 0;
   const std::uint8_t selector = data[0];
   const std::string input(lrft::fuzz::as_text(data + 1, size - 1));
-  const std::string tokenizer = lrft::fuzz::fast_tokenizer_dir().string();
-  const auto vocab = lrft::fuzz::fast_tokenizer().vocab_size();
+  const auto& tokenizer = lrft::fuzz::fast_tokenizer();
+  const auto vocab = tokenizer.vocab_size();
   std::istringstream in(input);
   std::ostringstream out;
   std::ostringstream err;
   const cli::Io io{in, out, err};
   switch (selector % 5) {
     case 0: {  // score
-      const std::vector<std::string> argv = {"--tokenizer", tokenizer, "--decode",
+      const std::vector<std::string> argv = {"--decode",
                                              selector & 0x80 ? "pad_or_truncate" : "strict"};
       int status = -1;
       try {
-        status = cli::score_main(argv, io);
+        status = cli::score_main(argv, io, &tokenizer);
       } catch (...) {
         LRFT_FUZZ_CHECK(!"lrft score let an exception escape");
       }
@@ -107,13 +109,14 @@ LRFT_FUZZ_TARGET(cli_jsonl_fuzzer) {
       const long long h = 1 + (selector >> 3) % 8;
       const long long d = 1 + (selector >> 6);
       const std::vector<std::string> argv =
-          encode ? std::vector<std::string>{"--tokenizer", tokenizer}
-                 : std::vector<std::string>{
-                       "--tokenizer", tokenizer,         "--horizon", std::to_string(h),
-                       "--dim",       std::to_string(d), "--mode",    modes[(selector >> 3) % 4]};
+          encode ? std::vector<std::string>{}
+                 : std::vector<std::string>{"--horizon", std::to_string(h),
+                                            "--dim",     std::to_string(d),
+                                            "--mode",    modes[(selector >> 3) % 4]};
       int status = -1;
       try {
-        status = encode ? cli::encode_main(argv, io) : cli::decode_main(argv, io);
+        status = encode ? cli::encode_main(argv, io, &tokenizer)
+                        : cli::decode_main(argv, io, &tokenizer);
       } catch (...) {
         LRFT_FUZZ_CHECK(!"lrft encode / decode let an exception escape");
       }

@@ -1,16 +1,16 @@
-// Fuzz target: the trainer's demonstration file (demos.bin, examples/trainer/dataset.hpp:
-// load_demos). The first byte's low bit wraps the rest in the magic line and its correct
-// checksum line (so that the fuzzer reaches the header and the payload); otherwise the rest is
-// the whole file. Invariants: loading either succeeds or throws core::FileError, nothing else;
-// loaded demos have as many observations as actions, and round-trip: save_demos then load_demos
-// gives the same episodes, bit for bit.
+// Fuzz target: the trainer's demonstration file (demos.bin, examples/trainer/dataset.hpp),
+// read in memory by parse_demos, which load_demos runs on the file's bytes. The first byte's
+// low bit wraps the rest in the magic line and its correct checksum line (so that the fuzzer
+// reaches the header and the payload); otherwise the rest is the whole file. Invariants:
+// parsing either succeeds or throws core::FileError, nothing else; parsed demos have as many
+// observations as actions, and round-trip: format_demos (what save_demos writes) then
+// parse_demos gives the same episodes, bit for bit.
 
 #include "fuzz_target.hpp"
 
 #include "trainer/dataset.hpp"
 
 #include <lrft/core/errors.hpp>
-#include <lrft/core/json_io.hpp>
 
 #include <cstdint>
 #include <cstring>
@@ -40,22 +40,20 @@ LRFT_FUZZ_TARGET(demos_fuzzer) {
   const std::string file = data[0] & 1 ? std::string("lrft-demos 1\nfnv1a64 ") +
                                              lrft::examples::policy::fingerprint(rest) + "\n" + rest
                                        : rest;
-  static const auto path = lrft::fuzz::scratch_dir() / "demos.bin";
-  static const auto again_path = lrft::fuzz::scratch_dir() / "demos-again.bin";
-  core::write_file_atomic(path, file);
+  // In memory: load_demos and save_demos are parse_demos and format_demos around one read or
+  // one atomic write of the file.
   std::vector<trainer::Demo> demos;
   try {
-    demos = trainer::load_demos(path);
+    demos = trainer::parse_demos(file, "demos.bin");
   } catch (const core::FileError&) {
     return 0;
   }
   for (const auto& d : demos) LRFT_FUZZ_CHECK(d.observations.size() == d.actions.size());
-  trainer::save_demos(again_path, demos);
   std::vector<trainer::Demo> again;
   try {
-    again = trainer::load_demos(again_path);
+    again = trainer::parse_demos(trainer::format_demos(demos), "demos-again.bin");
   } catch (const core::FileError&) {
-    LRFT_FUZZ_CHECK(!"save_demos wrote a file load_demos refuses");
+    LRFT_FUZZ_CHECK(!"format_demos wrote bytes parse_demos refuses");
   }
   LRFT_FUZZ_CHECK(again.size() == demos.size());
   for (std::size_t i = 0; i < demos.size(); ++i) LRFT_FUZZ_CHECK(same(again[i], demos[i]));

@@ -1,7 +1,6 @@
 #pragma once
 // The FAST tokenizer the fuzz targets decode with: fitted once per process on seeded random
-// 6 x 3 chunks (a 400-token vocabulary), and saved once as a tokenizer directory for the targets
-// that load one the way the command line does.
+// 6 x 3 chunks (a 400-token vocabulary).
 
 #include "fuzz_target.hpp"
 
@@ -11,7 +10,6 @@
 
 #include <cstdint>
 #include <cstring>
-#include <filesystem>
 #include <limits>
 #include <vector>
 
@@ -30,16 +28,6 @@ namespace lrft::fuzz {
     return tokenizer::FastTokenizer::fit(chunks, tokenizer::FastFitOptions{.vocab_size = 400});
   }();
   return tok;
-}
-
-/// The tokenizer saved as a Hugging Face directory (written on first use).
-[[nodiscard]] inline const std::filesystem::path& fast_tokenizer_dir() {
-  static const std::filesystem::path dir = [] {
-    auto path = scratch_dir() / "fast-tokenizer";
-    fast_tokenizer().save(path);
-    return path;
-  }();
-  return dir;
 }
 
 /// Reads the fuzz input as a little stream of values.

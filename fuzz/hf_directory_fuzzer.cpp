@@ -1,4 +1,6 @@
-// Fuzz target: a whole FAST tokenizer directory (read_hf_directory, FastTokenizer::load).
+// Fuzz target: a whole FAST tokenizer directory, in memory: parse_hf_directory and
+// FastTokenizer::from_hf_directory (read_hf_directory and FastTokenizer::load run them on the
+// files' texts).
 //
 // Input: a flags byte, then the files' texts separated by NUL bytes: processor_config.json,
 // tokenizer.json, tokenizer_config.json, special_tokens_map.json (a flag bit drops each of the
@@ -9,7 +11,6 @@
 #include "fuzz_target.hpp"
 
 #include <lrft/core/errors.hpp>
-#include <lrft/core/json_io.hpp>
 #include <lrft/tokenizer/fast.hpp>
 #include <lrft/tokenizer/hf_io.hpp>
 
@@ -34,27 +35,18 @@ LRFT_FUZZ_TARGET(hf_directory_fuzzer) {
     parts[i] = rest.substr(at, end - at);
     at = end + 1;
   }
-  static const fs::path dir = lrft::fuzz::scratch_dir() / "hf";
-  std::error_code ec;
-  fs::remove_all(dir, ec);
-  fs::create_directories(dir);
-  const std::array<const char*, 4> names = {"processor_config.json", "tokenizer.json",
-                                            "tokenizer_config.json", "special_tokens_map.json"};
-  for (std::size_t i = 0; i < parts.size(); ++i) {
-    if (i >= 2 && (flags & (1U << i)) == 0) continue;
-    if (i < 2 && (flags & 0xC0) == (i == 0 ? 0x40 : 0x80)) continue;
-    core::write_file_atomic(dir / names[i], std::string(parts[i]));
-  }
-
-  try {
-    const auto hf = tk::read_hf_directory(dir);
-    (void)hf;
-  } catch (const core::FileError&) {
-    return 0;
-  }
+  // In memory: read_hf_directory and FastTokenizer::load are parse_hf_directory and
+  // from_hf_directory around reading the files.
+  auto text = [&](std::size_t i) -> std::optional<std::string_view> {
+    if (i >= 2 && (flags & (1U << i)) == 0) return std::nullopt;
+    if (i < 2 && (flags & 0xC0) == (i == 0 ? 0x40 : 0x80)) return std::nullopt;
+    return parts[i];
+  };
+  const fs::path dir = "hf";
   std::optional<tk::FastTokenizer> tok;
   try {
-    tok.emplace(tk::FastTokenizer::load(dir));
+    tok.emplace(tk::FastTokenizer::from_hf_directory(
+        tk::parse_hf_directory({text(0), text(1), text(2), text(3)}, dir), dir));
   } catch (const core::FileError&) {
     return 0;
   }

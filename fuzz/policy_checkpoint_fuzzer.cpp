@@ -1,5 +1,7 @@
-// Fuzz target: the policy checkpoint (examples/policy/checkpoint.hpp: load_checkpoint), which
-// the trainer reads for its mid-stage and per-unit checkpoints (with the tokenizer fingerprint).
+// Fuzz target: the policy checkpoint (examples/policy/checkpoint.hpp), which the trainer reads
+// for its mid-stage and per-unit checkpoints (with the tokenizer fingerprint), read in memory by
+// parse_checkpoint (load_checkpoint runs it on the file's bytes; save_checkpoint writes what
+// format_checkpoint makes).
 //
 // Input: a mode byte, then
 //  - mode 0: the rest is the whole file; mode 1: the rest is the body, given the magic line and
@@ -8,17 +10,16 @@
 //    saved, then edited: mode 2 replaces its JSON header line by the rest (keeping the payload),
 //    mode 3 overwrites bytes of it at the offsets the rest names; the checksum line is refreshed
 //    unless the mode byte's bit 7 is set.
-// Invariants: loading (float32 and float64, with and without the expected fingerprint) either
+// Invariants: parsing (float32 and float64, with and without the expected fingerprint) either
 // succeeds or throws core::FileError, nothing else; an unedited checkpoint loads; a loaded one
 // has finite parameters of its layout's size, as many words as its config's word_vocab, moments
-// of the same size when it has an optimizer, and round-trips through save_checkpoint.
+// of the same size when it has an optimizer, and round-trips through format_checkpoint.
 
 #include "fuzz_target.hpp"
 
 #include "policy/checkpoint.hpp"
 
 #include <lrft/core/errors.hpp>
-#include <lrft/core/json_io.hpp>
 
 #include <cstdint>
 #include <cstring>
@@ -37,12 +38,12 @@ std::string with_checksum(std::string_view body) {
 }
 
 template <typename Scalar>
-void load_and_check(const std::filesystem::path& path, bool must_load) {
+void load_and_check(std::string_view file, bool must_load) {
   namespace core = lrft::core;
   for (const std::string_view expected : {std::string_view(), std::string_view("0123abcd")}) {
     policy::Checkpoint<Scalar> c;
     try {
-      c = policy::load_checkpoint<Scalar>(path, expected);
+      c = policy::parse_checkpoint<Scalar>(file, "policy.ckpt", expected);
     } catch (const core::FileError&) {
       LRFT_FUZZ_CHECK(!must_load || !expected.empty());
       continue;
@@ -57,13 +58,13 @@ void load_and_check(const std::filesystem::path& path, bool must_load) {
       LRFT_FUZZ_CHECK(c.second_moment.size() == layout.size);
     }
     if (!expected.empty()) continue;
-    const auto again_path = path.string() + ".again";
     const auto p = c.policy();
     std::optional<policy::AdamW<Scalar>> opt;
     if (c.optimizer_options) opt.emplace(c.optimizer());
-    policy::save_checkpoint(again_path, p, opt ? &*opt : nullptr, c.tokenizer_fingerprint, c.words,
-                            c.metadata);
-    const auto again = policy::load_checkpoint<Scalar>(again_path);
+    const auto again = policy::parse_checkpoint<Scalar>(
+        policy::format_checkpoint(p, opt ? &*opt : nullptr, c.tokenizer_fingerprint, c.words,
+                                  c.metadata),
+        "policy-again.ckpt");
     LRFT_FUZZ_CHECK(again.config == c.config);
     LRFT_FUZZ_CHECK(again.parameters == c.parameters);
     LRFT_FUZZ_CHECK(again.metadata == c.metadata);
@@ -79,7 +80,6 @@ LRFT_FUZZ_TARGET(policy_checkpoint_fuzzer) {
   const std::uint8_t mode = data[0];
   std::size_t at = 1;
   auto next = [&]() -> std::uint8_t { return at < size ? data[at++] : 0; };
-  static const auto path = lrft::fuzz::scratch_dir() / "policy.ckpt";
   std::string file;
   bool must_load = false;
   switch (mode % 4) {
@@ -108,9 +108,8 @@ LRFT_FUZZ_TARGET(policy_checkpoint_fuzzer) {
       const auto vocabulary = policy::WordVocabulary::from_words(words);
       std::optional<policy::AdamW<float>> opt;
       if (next() & 1) opt.emplace(p.parameter_count(), policy::AdamWOptions{});
-      policy::save_checkpoint(path, p, opt ? &*opt : nullptr, "0123abcd", vocabulary,
-                              {{"step", 3}});
-      file = lrft::core::read_text_file(path);
+      file = policy::format_checkpoint(p, opt ? &*opt : nullptr, "0123abcd", vocabulary,
+                                       {{"step", 3}});
       const std::size_t line2 = file.find('\n', file.find('\n') + 1);
       std::string body = file.substr(line2 + 1);
       if (mode % 4 == 2) {
@@ -137,8 +136,7 @@ LRFT_FUZZ_TARGET(policy_checkpoint_fuzzer) {
       break;
     }
   }
-  lrft::core::write_file_atomic(path, file);
-  load_and_check<float>(path, must_load);
-  load_and_check<double>(path, false);
+  load_and_check<float>(file, must_load);
+  load_and_check<double>(file, false);
   return 0;
 }

@@ -7,6 +7,7 @@
 #include "cli/command.hpp"
 #include "cli/io.hpp"
 #include "cli/json_fast.hpp"
+#include "cli/tokenizer_option.hpp"
 
 #include <lrft/core/errors.hpp>
 #include <lrft/tokenizer/fast.hpp>
@@ -107,10 +108,12 @@ inline void ids_from_json_line(const nlohmann::json& line, std::size_t number,
 }
 
 /// `lrft decode`: one {"valid", "actions"} line per {"ids"} line of io.in (or per row of
-/// --ids). Throws UsageError for a bad command line, other exceptions for a missing tokenizer
-/// or file.
-inline int decode_main(std::span<const std::string> argv, Io io) {
-  const Args args(argv, {"tokenizer", "horizon", "dim", "mode", "ids", "out", "valid"},
+/// --ids). With `preloaded` given, it is the tokenizer and --tokenizer is not taken. Throws
+/// UsageError for a bad command line, other exceptions for a missing tokenizer or file.
+inline int decode_main(std::span<const std::string> argv, Io io,
+                       const tokenizer::FastTokenizer* preloaded = nullptr) {
+  TokenizerOption tokenizer_option(preloaded);
+  const Args args(argv, tokenizer_option.options({"horizon", "dim", "mode", "ids", "out", "valid"}),
                   {"help", "float32"});
   if (args.flag("help")) {
     io.out << kDecodeUsage;
@@ -126,7 +129,7 @@ inline int decode_main(std::span<const std::string> argv, Io io) {
   if ((args.flag("float32") || args.has("valid")) && !npy_out) {
     throw UsageError("--float32 and --valid go with --out chunks.npy");
   }
-  const auto tok = tokenizer::FastTokenizer::load(args.required("tokenizer"));
+  const tokenizer::FastTokenizer& tok = tokenizer_option.get(args);
   const auto& scale = tok.scale();
   if (scale.size() != 1 && static_cast<long long>(scale.size()) != d) {
     throw UsageError("--dim " + std::to_string(d) + " disagrees with the tokenizer's " +
@@ -216,7 +219,8 @@ inline int decode_main(std::span<const std::string> argv, Io io) {
 
 /// The `lrft decode` subcommand.
 [[nodiscard]] inline Command decode_command() {
-  return {"decode", "decode FAST token ids (JSON Lines) to action chunks", decode_main,
+  return {"decode", "decode FAST token ids (JSON Lines) to action chunks",
+          [](std::span<const std::string> argv, Io io) { return decode_main(argv, io); },
           kDecodeUsage};
 }
 

@@ -7,6 +7,7 @@
 #include "cli/command.hpp"
 #include "cli/io.hpp"
 #include "cli/json_fast.hpp"
+#include "cli/tokenizer_option.hpp"
 
 #include <lrft/core/errors.hpp>
 #include <lrft/tokenizer/fast.hpp>
@@ -51,14 +52,17 @@ inline void write_padded_ids(const std::string& path, const std::vector<core::To
 }
 
 /// `lrft encode`: one {"ids"} line per {"actions"} line of io.in (or per chunk of --actions).
-/// Throws UsageError for a bad command line, other exceptions for a missing tokenizer or file.
-inline int encode_main(std::span<const std::string> argv, Io io) {
-  const Args args(argv, {"tokenizer", "actions", "out"}, {"help"});
+/// With `preloaded` given, it is the tokenizer and --tokenizer is not taken. Throws UsageError
+/// for a bad command line, other exceptions for a missing tokenizer or file.
+inline int encode_main(std::span<const std::string> argv, Io io,
+                       const tokenizer::FastTokenizer* preloaded = nullptr) {
+  TokenizerOption tokenizer_option(preloaded);
+  const Args args(argv, tokenizer_option.options({"actions", "out"}), {"help"});
   if (args.flag("help")) {
     io.out << kEncodeUsage;
     return 0;
   }
-  const auto tok = tokenizer::FastTokenizer::load(args.required("tokenizer"));
+  const tokenizer::FastTokenizer& tok = tokenizer_option.get(args);
   const std::string actions = args.get("actions", "");
   const std::string out_path = args.get("out", "");
   const bool npy_out = !out_path.empty() && is_npy(out_path);
@@ -125,7 +129,8 @@ inline int encode_main(std::span<const std::string> argv, Io io) {
 
 /// The `lrft encode` subcommand.
 [[nodiscard]] inline Command encode_command() {
-  return {"encode", "encode action chunks (JSON Lines) to FAST token ids", encode_main,
+  return {"encode", "encode action chunks (JSON Lines) to FAST token ids",
+          [](std::span<const std::string> argv, Io io) { return encode_main(argv, io); },
           kEncodeUsage};
 }
 

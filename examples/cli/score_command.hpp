@@ -6,6 +6,7 @@
 #include "cli/command.hpp"
 #include "cli/io.hpp"
 #include "cli/json_fast.hpp"
+#include "cli/tokenizer_option.hpp"
 
 #include <lrft/core/errors.hpp>
 #include <lrft/core/json_io.hpp>
@@ -153,9 +154,12 @@ void append_breakdown(std::string& out, const Breakdown& b) {
 }  // namespace detail
 
 /// `lrft score --tokenizer DIR [--config reward.json]`: JSON Lines of completions -> rewards.
-/// Throws UsageError for a bad command line, other exceptions for bad files.
-inline int score_main(std::span<const std::string> argv, Io io) {
-  const Args args(argv, {"tokenizer", "config", "decode"}, {"help"});
+/// With `preloaded` given, it is the tokenizer and --tokenizer is not taken. Throws UsageError
+/// for a bad command line, other exceptions for bad files.
+inline int score_main(std::span<const std::string> argv, Io io,
+                      const tokenizer::FastTokenizer* preloaded = nullptr) {
+  TokenizerOption tokenizer_option(preloaded);
+  const Args args(argv, tokenizer_option.options({"config", "decode"}), {"help"});
   if (args.flag("help")) {
     io.out << kScoreUsage;
     return 0;
@@ -173,7 +177,7 @@ inline int score_main(std::span<const std::string> argv, Io io) {
       throw UsageError(std::string("--decode: ") + e.what());
     }
   }
-  const auto tokenizer = tokenizer::FastTokenizer::load(args.required("tokenizer"));
+  const tokenizer::FastTokenizer& tokenizer = tokenizer_option.get(args);
   using Reward = reward::ProcessReward<tokenizer::FastTokenizer>;
   const Reward process_reward(tokenizer, options);
   Reward::Workspace workspace;
@@ -240,7 +244,8 @@ inline int score_main(std::span<const std::string> argv, Io io) {
 
 /// The `lrft score` subcommand.
 [[nodiscard]] inline Command score_command() {
-  return {"score", "score completions with the process reward (FCR, QACR, CTAR)", score_main,
+  return {"score", "score completions with the process reward (FCR, QACR, CTAR)",
+          [](std::span<const std::string> argv, Io io) { return score_main(argv, io); },
           "(see lrft score --help)\n"};
 }
 

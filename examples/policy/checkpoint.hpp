@@ -151,15 +151,15 @@ Eigen::Matrix<Scalar, Eigen::Dynamic, 1> read_vector(std::string_view bytes, std
 
 }  // namespace detail
 
-/// Saves `policy` (and `optimizer`'s state when non-null) with the tokenizer fingerprint, the
-/// word vocabulary and the caller's `metadata` to `path`, atomically: a reader sees the old
-/// file or the new one. Throws FileError when the file cannot be written, InvalidArgument when
-/// the vocabulary does not fit the config or the parameters are not finite.
+/// The bytes of a checkpoint of `policy` (and `optimizer`'s state when non-null) with the
+/// tokenizer fingerprint, the word vocabulary and the caller's `metadata`: what save_checkpoint
+/// writes. Throws InvalidArgument when the vocabulary does not fit the config or the parameters
+/// are not finite.
 template <typename Scalar>
-void save_checkpoint(const std::filesystem::path& path, const TransformerPolicy<Scalar>& policy,
-                     const AdamW<Scalar>* optimizer, std::string_view tokenizer_fingerprint,
-                     const WordVocabulary& words,
-                     const nlohmann::json& metadata = nlohmann::json::object()) {
+[[nodiscard]] std::string format_checkpoint(
+    const TransformerPolicy<Scalar>& policy, const AdamW<Scalar>* optimizer,
+    std::string_view tokenizer_fingerprint, const WordVocabulary& words,
+    const nlohmann::json& metadata = nlohmann::json::object()) {
   static_assert(std::is_same_v<Scalar, float> || std::is_same_v<Scalar, double>);
   if (words.size() != policy.config().word_vocab) {
     throw core::InvalidArgument("save_checkpoint: the word vocabulary has " +
@@ -196,25 +196,35 @@ void save_checkpoint(const std::filesystem::path& path, const TransformerPolicy<
   std::string file = "lrft-policy-checkpoint " + std::to_string(kCheckpointVersion) + "\n";
   file += "fnv1a64 " + fingerprint(body) + "\n";
   file += body;
-  core::write_file_atomic(path, file);
+  return file;
 }
 
-/// Loads a checkpoint saved by save_checkpoint (of either dtype, converted to Scalar). With
-/// `expected_tokenizer_fingerprint` non-empty, a checkpoint made with another tokenizer is
-/// refused. Throws FileError naming `path` and the field for a missing, truncated, corrupted,
-/// unsupported or mismatched file.
+/// Saves what format_checkpoint makes of its arguments to `path`, atomically: a reader sees the
+/// old file or the new one. Throws FileError when the file cannot be written, InvalidArgument
+/// when the vocabulary does not fit the config or the parameters are not finite.
 template <typename Scalar>
-Checkpoint<Scalar> load_checkpoint(const std::filesystem::path& path,
-                                   std::string_view expected_tokenizer_fingerprint = {}) {
-  const std::string file = path.string();
-  const std::string text = core::read_text_file(path);
-  const std::string magic = "lrft-policy-checkpoint ";
+void save_checkpoint(const std::filesystem::path& path, const TransformerPolicy<Scalar>& policy,
+                     const AdamW<Scalar>* optimizer, std::string_view tokenizer_fingerprint,
+                     const WordVocabulary& words,
+                     const nlohmann::json& metadata = nlohmann::json::object()) {
+  core::write_file_atomic(
+      path, format_checkpoint(policy, optimizer, tokenizer_fingerprint, words, metadata));
+}
+
+/// Reads the bytes of a checkpoint (`text`, as format_checkpoint makes them; of either dtype,
+/// converted to Scalar), naming `file` in its errors. With `expected_tokenizer_fingerprint`
+/// non-empty, a checkpoint made with another tokenizer is refused. Throws FileError naming
+/// `file` and the field for a truncated, corrupted, unsupported or mismatched checkpoint.
+template <typename Scalar>
+Checkpoint<Scalar> parse_checkpoint(std::string_view text, const std::string& file,
+                                    std::string_view expected_tokenizer_fingerprint = {}) {
+  const std::string_view magic = "lrft-policy-checkpoint ";
   if (text.compare(0, magic.size(), magic) != 0) {
     throw core::FileError(file, "", "not an lrft policy checkpoint (bad magic line)");
   }
   const std::size_t line1 = text.find('\n');
   if (line1 == std::string::npos) throw core::FileError(file, "", "truncated (no version line)");
-  const std::string version = text.substr(magic.size(), line1 - magic.size());
+  const std::string version(text.substr(magic.size(), line1 - magic.size()));
   if (version != std::to_string(kCheckpointVersion)) {
     throw core::FileError(file, "version",
                           "unsupported checkpoint version '" + version +
@@ -227,8 +237,8 @@ Checkpoint<Scalar> load_checkpoint(const std::filesystem::path& path,
       text.compare(line1 + 1, sum_prefix.size(), sum_prefix) != 0) {
     throw core::FileError(file, "checksum", "truncated or malformed checksum line");
   }
-  const std::string stored_sum = text.substr(line1 + 1 + sum_prefix.size(), 16);
-  const std::string_view body = std::string_view(text).substr(line2 + 1);
+  const std::string_view stored_sum = text.substr(line1 + 1 + sum_prefix.size(), 16);
+  const std::string_view body = text.substr(line2 + 1);
   if (fingerprint(body) != stored_sum) {
     throw core::FileError(file, "checksum",
                           "checksum mismatch: the file is truncated or corrupted");
@@ -314,6 +324,16 @@ Checkpoint<Scalar> load_checkpoint(const std::filesystem::path& path,
   r.reject_unknown();
   if (!out.parameters.allFinite()) throw core::FileError(file, "", "non-finite parameters");
   return out;
+}
+
+/// Loads a checkpoint saved by save_checkpoint (parse_checkpoint of the file's bytes). Throws
+/// FileError naming `path` and the field for a missing, truncated, corrupted, unsupported or
+/// mismatched file.
+template <typename Scalar>
+Checkpoint<Scalar> load_checkpoint(const std::filesystem::path& path,
+                                   std::string_view expected_tokenizer_fingerprint = {}) {
+  return parse_checkpoint<Scalar>(core::read_text_file(path), path.string(),
+                                  expected_tokenizer_fingerprint);
 }
 
 }  // namespace lrft::examples::policy

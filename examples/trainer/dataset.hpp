@@ -98,10 +98,10 @@ namespace detail {
 inline constexpr std::string_view kDemoMagic = "lrft-demos 1\n";
 }  // namespace detail
 
-/// Writes demonstrations atomically: a magic line, an FNV-1a 64 checksum line, a JSON header
+/// The bytes of a demonstration file: a magic line, an FNV-1a 64 checksum line, a JSON header
 /// line (per episode: task, robot, instruction, seed, success, steps) and the observations and
 /// actions as little-endian float64, episode after episode.
-inline void save_demos(const std::filesystem::path& path, std::span<const Demo> demos) {
+[[nodiscard]] inline std::string format_demos(std::span<const Demo> demos) {
   nlohmann::json header = nlohmann::json::array();
   std::string payload;
   for (const Demo& d : demos) {
@@ -119,25 +119,27 @@ inline void save_demos(const std::filesystem::path& path, std::span<const Demo> 
     }
   }
   const std::string body = header.dump() + "\n" + payload;
-  core::write_file_atomic(
-      path, std::string(detail::kDemoMagic) + "fnv1a64 " + policy::fingerprint(body) + "\n" + body);
+  return std::string(detail::kDemoMagic) + "fnv1a64 " + policy::fingerprint(body) + "\n" + body;
 }
 
-/// Reads a file written by save_demos; throws core::FileError naming the file (and the field)
-/// when it is missing, not a demonstration file, truncated or corrupted.
-[[nodiscard]] inline std::vector<Demo> load_demos(const std::filesystem::path& path) {
-  const std::string file = path.string();
-  if (!std::filesystem::exists(path))
-    throw core::FileError(file, "", "demonstration file not found");
-  const std::string text = core::read_text_file(path);
+/// Writes format_demos(demos) to `path` atomically; throws core::FileError naming the file when
+/// it cannot be written.
+inline void save_demos(const std::filesystem::path& path, std::span<const Demo> demos) {
+  core::write_file_atomic(path, format_demos(demos));
+}
+
+/// Reads the bytes of a demonstration file (`text`, as format_demos makes them), naming `file`
+/// in its errors; throws core::FileError naming the field when it is not a demonstration file,
+/// truncated or corrupted.
+[[nodiscard]] inline std::vector<Demo> parse_demos(std::string_view text, const std::string& file) {
   if (text.compare(0, detail::kDemoMagic.size(), detail::kDemoMagic) != 0) {
     throw core::FileError(file, "", "not an lrft demonstration file (bad magic line)");
   }
   const std::size_t sum_end = text.find('\n', detail::kDemoMagic.size());
   if (sum_end == std::string::npos) throw core::FileError(file, "", "truncated (no checksum line)");
-  const std::string sum_line =
+  const std::string_view sum_line =
       text.substr(detail::kDemoMagic.size(), sum_end - detail::kDemoMagic.size());
-  const std::string_view body(text.data() + sum_end + 1, text.size() - sum_end - 1);
+  const std::string_view body = text.substr(sum_end + 1);
   if (sum_line.rfind("fnv1a64 ", 0) != 0 || sum_line.substr(8) != policy::fingerprint(body)) {
     throw core::FileError(file, "fnv1a64", "checksum mismatch: the file is corrupted or truncated");
   }
@@ -182,6 +184,14 @@ inline void save_demos(const std::filesystem::path& path, std::span<const Demo> 
   }
   if (at != body.size()) throw core::FileError(file, "", "trailing bytes after the last episode");
   return demos;
+}
+
+/// Reads a file written by save_demos; throws core::FileError naming the file (and the field)
+/// when it is missing, not a demonstration file, truncated or corrupted.
+[[nodiscard]] inline std::vector<Demo> load_demos(const std::filesystem::path& path) {
+  if (!std::filesystem::exists(path))
+    throw core::FileError(path.string(), "", "demonstration file not found");
+  return parse_demos(core::read_text_file(path), path.string());
 }
 
 /// The normalizers of a run: one for the observation state, one per robot for its actions.

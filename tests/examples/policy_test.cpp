@@ -548,6 +548,33 @@ TEST(Checkpoint, RoundTripsAndResumedTrainingEqualsUninterrupted) {
   EXPECT_THROW((void)bare.optimizer(), InvalidArgument);
 }
 
+// save_checkpoint writes format_checkpoint's bytes and load_checkpoint parses the file's bytes:
+// in memory, the same checkpoint, and errors name the file given.
+TEST(Checkpoint, InMemoryBytesAreTheFile) {
+  lrft::testing_support::TempDir dir;
+  const auto path = dir / "policy.ckpt";
+  CheckpointFixture a;
+  a.train(2);
+  save_checkpoint(path, a.policy, &a.adam, "fp", a.words, {{"stage", 1}});
+  const std::string bytes = format_checkpoint(a.policy, &a.adam, "fp", a.words, {{"stage", 1}});
+  EXPECT_EQ(bytes, lrft::testing_support::read_file(path));
+  const auto parsed = parse_checkpoint<float>(bytes, "in-memory.ckpt", "fp");
+  const auto loaded = load_checkpoint<float>(path, "fp");
+  EXPECT_EQ(parsed.parameters, loaded.parameters);
+  EXPECT_EQ(parsed.first_moment, loaded.first_moment);
+  EXPECT_EQ(parsed.second_moment, loaded.second_moment);
+  EXPECT_EQ(parsed.metadata, loaded.metadata);
+  EXPECT_EQ(parsed.optimizer_step, loaded.optimizer_step);
+  try {
+    (void)parse_checkpoint<float>(std::string_view(bytes).substr(0, bytes.size() - 1),
+                                  "in-memory.ckpt");
+    ADD_FAILURE() << "a truncated checkpoint parsed";
+  } catch (const FileError& e) {
+    EXPECT_EQ(e.file(), "in-memory.ckpt");
+    EXPECT_NE(std::string(e.what()).find("checksum"), std::string::npos) << e.what();
+  }
+}
+
 std::string error_of(const std::filesystem::path& path, std::string_view expected_fp = {}) {
   try {
     (void)load_checkpoint<float>(path, expected_fp);

@@ -174,6 +174,30 @@ TEST(TrainerData, DemoFileRoundTripsAndRejectsCorruption) {
   EXPECT_THROW((void)load_demos(dir.path() / "missing.bin"), lrft::core::FileError);
 }
 
+// save_demos writes format_demos' bytes and load_demos parses the file's bytes: in memory, the
+// same episodes, and errors name the file given.
+TEST(TrainerData, DemoBytesAreTheFile) {
+  TempDir dir;
+  const auto* task = *lrft::sim::find_task("widowx_stack_cube");
+  const std::vector<Demo> demos = {record_demo(*task, 6, 0.1)};
+  const auto path = dir.path() / "demos.bin";
+  save_demos(path, demos);
+  const std::string bytes = format_demos(demos);
+  EXPECT_EQ(bytes, read(path));
+  const auto parsed = parse_demos(bytes, "in-memory.bin");
+  ASSERT_EQ(parsed.size(), 1U);
+  EXPECT_EQ(parsed[0].instruction, demos[0].instruction);
+  EXPECT_EQ(parsed[0].observations, demos[0].observations);
+  EXPECT_EQ(parsed[0].actions, demos[0].actions);
+  try {
+    (void)parse_demos(std::string_view(bytes).substr(0, bytes.size() - 8), "in-memory.bin");
+    FAIL() << "truncated demonstrations parsed";
+  } catch (const lrft::core::FileError& e) {
+    EXPECT_EQ(e.file(), "in-memory.bin");
+    EXPECT_NE(std::string(e.what()).find("checksum"), std::string::npos) << e.what();
+  }
+}
+
 // A checksummed header whose step count overflows the byte count (found by fuzz/demos_fuzzer).
 TEST(TrainerData, DemoFileWithAHugeStepCountIsTruncatedNotAnAllocation) {
   TempDir dir;

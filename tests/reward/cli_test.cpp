@@ -136,9 +136,19 @@ TEST(ScoreCommand, ScoresAgainstIdsAndActions) {
   core::TokenIds cut(target_ids.begin(), target_ids.end() - 1);
   const nlohmann::json invalid = {
       {"pred", cut}, {"target", target_ids}, {"horizon", 10}, {"dim", 7}};
-  const auto r = run(run_score, {"--tokenizer", (dir / "tok").string()},
-                     same.dump() + "\n" + from_actions.dump() + "\n" + invalid.dump() + "\n");
+  const std::string input = same.dump() + "\n" + from_actions.dump() + "\n" + invalid.dump() + "\n";
+  const auto r = run(run_score, {"--tokenizer", (dir / "tok").string()}, input);
   ASSERT_EQ(r.status, 0) << r.err;
+  // With the tokenizer passed loaded (as a program running many commands, or the fuzz target,
+  // does): the same lines, and no --tokenizer beside it.
+  const auto preloaded = [&](std::vector<std::string> args) {
+    return run([&](const auto& a, Io io) { return score_main(a, io, &tok); }, std::move(args),
+               input);
+  };
+  const auto loaded = preloaded({});
+  ASSERT_EQ(loaded.status, 0) << loaded.err;
+  EXPECT_EQ(loaded.out, r.out);
+  EXPECT_THROW((void)preloaded({"--tokenizer", (dir / "tok").string()}), UsageError);
   std::istringstream lines(r.out);
   std::string line;
   std::vector<nlohmann::json> out;

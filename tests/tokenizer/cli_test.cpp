@@ -166,6 +166,25 @@ TEST_F(Cli, EncodeThenDecodeRoundTrips) {
     ++n;
   }
   EXPECT_EQ(n, 20);
+
+  // With the tokenizer passed loaded (as a program running many commands, or the fuzz target,
+  // does): the same lines, and no --tokenizer beside it.
+  const auto loaded = lrft::tokenizer::FastTokenizer::load(tok());
+  const auto enc_loaded = run(
+      [&](const auto& args, lrft::cli::Io io) { return lrft::cli::encode_main(args, io, &loaded); },
+      {}, input);
+  ASSERT_EQ(enc_loaded.status, 0) << enc_loaded.err;
+  EXPECT_EQ(enc_loaded.out, enc.out);
+  const auto decode_loaded = [&](std::vector<std::string> args) {
+    return run(
+        [&](const auto& a, lrft::cli::Io io) { return lrft::cli::decode_main(a, io, &loaded); },
+        std::move(args), enc.out);
+  };
+  const auto dec_loaded = decode_loaded({"--horizon", "4", "--dim", "3"});
+  ASSERT_EQ(dec_loaded.status, 0) << dec_loaded.err;
+  EXPECT_EQ(dec_loaded.out, dec.out);
+  EXPECT_THROW((void)decode_loaded({"--tokenizer", tok(), "--horizon", "4", "--dim", "3"}),
+               lrft::cli::UsageError);
 }
 
 TEST_F(Cli, DecodeReportsInvalidIdsPerLine) {

@@ -5,6 +5,8 @@
 
 #include <gtest/gtest.h>
 
+#include <filesystem>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -136,6 +138,44 @@ TEST(HfIo, MalformedProcessorConfigNamesTheField) {
   expect_file_error(with(""), "processor_config.json", "");
   std::filesystem::remove(dir / "processor_config.json");
   expect_file_error([&] { (void)FastTokenizer::load(dir.path()); }, "processor_config.json", "");
+}
+
+// read_hf_directory reads the files' texts and parses them with parse_hf_directory; in memory,
+// the same tokenizer, and a missing required text is a FileError naming that file.
+TEST(HfIo, DirectoryParsesFromTheFilesTexts) {
+  TempDir dir;
+  fitted().save(dir.path());
+  const std::string processor = read_file(dir / "processor_config.json");
+  const std::string tokenizer = read_file(dir / "tokenizer.json");
+  const std::string config = read_file(dir / "tokenizer_config.json");
+  const std::filesystem::path where = "in-memory";
+  const auto tok = FastTokenizer::from_hf_directory(
+      parse_hf_directory({processor, tokenizer, config, std::nullopt}, where), where);
+  const auto loaded = FastTokenizer::load(dir.path());
+  EXPECT_EQ(tok.min_token(), loaded.min_token());
+  EXPECT_EQ(tok.scale(), loaded.scale());
+  EXPECT_EQ(tok.vocab_size(), loaded.vocab_size());
+  for (const auto& chunk : uniform_chunks(20, 5, 3, 4, FillOrder::by_row)) {
+    const auto ids = tok.encode(chunk);
+    const auto expected = loaded.encode(chunk);
+    ASSERT_TRUE(ids && expected);
+    EXPECT_EQ(*ids, *expected);
+  }
+  expect_file_error(
+      [&] {
+        (void)parse_hf_directory({processor, std::nullopt, {}, {}}, where);
+      },
+      (where / "tokenizer.json").string(), "");
+  expect_file_error(
+      [&] {
+        (void)parse_hf_directory({std::nullopt, tokenizer, {}, {}}, where);
+      },
+      (where / "processor_config.json").string(), "");
+  expect_file_error(
+      [&] {
+        (void)parse_hf_directory({processor, tokenizer, "[]", {}}, where);
+      },
+      (where / "tokenizer_config.json").string(), "");
 }
 
 TEST(HfIo, MalformedTokenizerFilesAreFileErrors) {

@@ -143,13 +143,19 @@ class FastTokenizer {
 
   /// Loads a directory in the Hugging Face layout (hf_io.hpp); throws FileError.
   [[nodiscard]] static FastTokenizer load(const std::filesystem::path& hf_directory) {
-    HfDirectory dir = read_hf_directory(hf_directory);
-    const std::string source = (hf_directory / "processor_config.json").string();
+    return from_hf_directory(read_hf_directory(hf_directory), hf_directory);
+  }
+
+  /// The tokenizer of a directory already read (read_hf_directory) or parsed from its files'
+  /// texts (parse_hf_directory); a processor config that does not fit the vocabulary throws
+  /// FileError naming `hf_directory`'s processor_config.json.
+  [[nodiscard]] static FastTokenizer from_hf_directory(HfDirectory dir,
+                                                       const std::filesystem::path& hf_directory) {
     try {
       return FastTokenizer(std::move(dir.tokenizer), std::move(dir.processor),
                            dir.tokenizer_config);
     } catch (const core::InvalidArgument& e) {
-      throw core::FileError(source, "scale", e.what());
+      throw core::FileError((hf_directory / "processor_config.json").string(), "scale", e.what());
     }
   }
 

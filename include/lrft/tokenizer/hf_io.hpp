@@ -27,6 +27,7 @@
 #include <filesystem>
 #include <optional>
 #include <string>
+#include <string_view>
 #include <vector>
 
 namespace lrft::tokenizer {
@@ -148,31 +149,69 @@ struct HfDirectory {
   BpeTokenizer tokenizer;            ///< tokenizer.json.
 };
 
-/// Reads a FAST tokenizer directory. tokenizer.json and processor_config.json are required;
-/// tokenizer_config.json and special_tokens_map.json are read when present. Throws FileError.
+/// The texts of a FAST tokenizer directory's four files; std::nullopt for a file that is absent.
+struct HfDirectoryTexts {
+  std::optional<std::string_view> processor_config;    ///< processor_config.json (required).
+  std::optional<std::string_view> tokenizer;           ///< tokenizer.json (required).
+  std::optional<std::string_view> tokenizer_config;    ///< tokenizer_config.json.
+  std::optional<std::string_view> special_tokens_map;  ///< special_tokens_map.json.
+};
+
+/// Parses the files of a FAST tokenizer directory from their texts, naming each as a file of
+/// `directory` in its errors: what read_hf_directory does once it has read them. tokenizer.json
+/// and processor_config.json are required; tokenizer_config.json and special_tokens_map.json are
+/// parsed when present. Throws FileError.
+[[nodiscard]] inline HfDirectory parse_hf_directory(const HfDirectoryTexts& texts,
+                                                    const std::filesystem::path& directory) {
+  auto required = [&](const std::optional<std::string_view>& text, const char* name) {
+    const std::string path = (directory / name).string();
+    if (!text) throw core::FileError(path, "", "not found");
+    return core::parse_json(*text, path);
+  };
+  const std::string processor_path = (directory / "processor_config.json").string();
+  ProcessorConfig processor = parse_processor_config(
+      required(texts.processor_config, "processor_config.json"), processor_path);
+  TokenizerConfig tokenizer_config;
+  if (texts.tokenizer_config) {
+    const std::string config_path = (directory / "tokenizer_config.json").string();
+    tokenizer_config =
+        parse_tokenizer_config(core::parse_json(*texts.tokenizer_config, config_path), config_path);
+  }
+  if (texts.special_tokens_map) {
+    const std::string special_path = (directory / "special_tokens_map.json").string();
+    if (!core::parse_json(*texts.special_tokens_map, special_path).is_object())
+      throw core::FileError(special_path, "", "expected a JSON object");
+  }
+  BpeTokenizer tokenizer = BpeTokenizer::from_json(required(texts.tokenizer, "tokenizer.json"),
+                                                   (directory / "tokenizer.json").string());
+  return HfDirectory{std::move(processor), tokenizer_config, std::move(tokenizer)};
+}
+
+/// Reads a FAST tokenizer directory: its files' texts, then parse_hf_directory. tokenizer.json
+/// and processor_config.json are required; tokenizer_config.json and special_tokens_map.json are
+/// read when present. Throws FileError.
 [[nodiscard]] inline HfDirectory read_hf_directory(const std::filesystem::path& directory) {
   if (!std::filesystem::is_directory(directory)) {
     throw core::FileError(directory.string(), "", "not a directory");
   }
-  const auto processor_path = directory / "processor_config.json";
-  ProcessorConfig processor =
-      parse_processor_config(core::read_json_file(processor_path), processor_path.string());
-  TokenizerConfig tokenizer_config;
-  const auto config_path = directory / "tokenizer_config.json";
-  if (std::filesystem::exists(config_path)) {
-    tokenizer_config =
-        parse_tokenizer_config(core::read_json_file(config_path), config_path.string());
-  }
-  const auto special_path = directory / "special_tokens_map.json";
-  if (std::filesystem::exists(special_path)) {
-    const auto special = core::read_json_file(special_path);
-    if (!special.is_object())
-      throw core::FileError(special_path.string(), "", "expected a JSON object");
-  }
-  const auto tokenizer_path = directory / "tokenizer.json";
-  BpeTokenizer tokenizer =
-      BpeTokenizer::from_json(core::read_json_file(tokenizer_path), tokenizer_path.string());
-  return HfDirectory{std::move(processor), tokenizer_config, std::move(tokenizer)};
+  // Every file is read before any is parsed: a missing or unreadable file is reported before a
+  // malformed one.
+  auto read = [&](const char* name, bool required) -> std::optional<std::string> {
+    const auto path = directory / name;
+    if (!required && !std::filesystem::exists(path)) return std::nullopt;
+    return core::read_text_file(path);
+  };
+  const auto processor_config = read("processor_config.json", true);
+  const auto tokenizer_config = read("tokenizer_config.json", false);
+  const auto special_tokens_map = read("special_tokens_map.json", false);
+  const auto tokenizer = read("tokenizer.json", true);
+  auto view = [](const std::optional<std::string>& text) -> std::optional<std::string_view> {
+    if (!text) return std::nullopt;
+    return std::string_view(*text);
+  };
+  return parse_hf_directory(
+      {view(processor_config), view(tokenizer), view(tokenizer_config), view(special_tokens_map)},
+      directory);
 }
 
 /// Writes a FAST tokenizer directory (created if needed), each file atomically.
