@@ -39,7 +39,7 @@ endif()
 # each source by absolute path: these name it relative to the generated file, so that a batch's
 # text, and with CCACHE_BASEDIR its ccache hash, is the same in every clone of the repository.
 option(LRFT_UNITY "Build lrft's own targets as unity builds" OFF)
-set(LRFT_UNITY_BATCH 8 CACHE STRING "Source files per unity translation unit (LRFT_UNITY)")
+set(LRFT_UNITY_BATCH 16 CACHE STRING "Source files per unity translation unit (LRFT_UNITY)")
 
 # Writes `content` to `path` unless the file holds it already (no rebuild after a reconfigure).
 function(lrft_write_if_changed path content)

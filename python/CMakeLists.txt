@@ -24,10 +24,10 @@ set_target_properties(lrft_python PROPERTIES
   LIBRARY_OUTPUT_DIRECTORY "${CMAKE_CURRENT_BINARY_DIR}")
 target_include_directories(lrft_python PRIVATE "${CMAKE_CURRENT_SOURCE_DIR}/src")
 target_link_libraries(lrft_python PRIVATE lrft::lrft)
+# A unity build where LRFT_UNITY is on (the presets; scripts/test passes it on to the pip install,
+# whose batch is the same text in a build folder of the same depth, so ccache serves it):
+# one unit of the six files takes 40 % of their CPU apart (docs/building.md).
 lrft_project_target(lrft_python)
-# Not a unity build: per-file objects do not depend on the build folder, so ccache serves them to
-# the pip install that scripts/test runs (docs/building.md); a generated unity file would not.
-set_target_properties(lrft_python PROPERTIES UNITY_BUILD OFF)
 
 # The package lrft as pip installs it (python/lrft: __init__.py, the pure-Python parts such as
 # FastProcessor, the stubs), laid out in the build tree as <build>/python/lrft/ with links to the

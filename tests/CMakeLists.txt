@@ -20,7 +20,7 @@
 # they are built with the programs (LRFT_BUILD_EXAMPLES; not in the asan preset, which builds no
 # programs, so nothing there would be sanitized but the test's own process handling).
 #
-# The presets build each binary as a unity build (up to 8 test files per translation unit, LRFT_UNITY),
+# The presets build each binary as a unity build (up to 16 test files per translation unit, LRFT_UNITY),
 # so file-local helpers of two test files of one layer must not share a name, even inside
 # anonymous namespaces, and shared helpers live in lrft::testing_support alone (a second
 # testing_support namespace nested in a layer's namespace hides it there).
