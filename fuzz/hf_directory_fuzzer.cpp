@@ -6,11 +6,15 @@
 // tokenizer.json, tokenizer_config.json, special_tokens_map.json (a flag bit drops each of the
 // last two, another drops a required one). Invariants: loading either succeeds or throws
 // core::FileError, nothing else; a loaded tokenizer encodes a chunk of its declared shape (or
-// 4 x the scale's width) and the ids it gives decode strictly to a finite chunk of that shape.
+// 4 x the scale's width), and the ids it gives decode to a finite chunk of that shape (zeros
+// on a failure), strictly wherever the vocabulary has a token for every byte of the chunk's
+// code points.
 
 #include "fuzz_target.hpp"
 
 #include <lrft/core/errors.hpp>
+#include <lrft/tokenizer/byte_level.hpp>
+#include <lrft/tokenizer/detail/utf8.hpp>
 #include <lrft/tokenizer/fast.hpp>
 #include <lrft/tokenizer/hf_io.hpp>
 
@@ -62,9 +66,25 @@ LRFT_FUZZ_TARGET(hf_directory_fuzzer) {
   tk::FastTokenizer::Scratch scratch;
   core::TokenIds ids;
   if (auto r = tok->encode_into(chunk, ids, scratch); r) {
+    // encode drops, as Hugging Face does, a character whose byte the vocabulary has no token
+    // for (a directory found by this target: chr(0)'s token replaced by another). Where every
+    // byte of the chunk's code points (scratch.codes) has its token, nothing is dropped and the
+    // ids must decode strictly to the chunk's shape.
+    bool every_byte_has_a_token = true;
+    std::string utf8;
+    std::string token;
+    for (const char32_t code : scratch.codes) {
+      utf8.clear();
+      tk::detail::append_utf8(code, utf8);
+      for (const char byte : utf8) {
+        token.clear();
+        tk::detail::append_utf8(tk::byte_to_char(static_cast<std::uint8_t>(byte)), token);
+        if (!tok->bpe().token_to_id(token)) every_byte_has_a_token = false;
+      }
+    }
     core::ActionChunk back;
     const auto d = tok->decode_into(ids, shape, back, scratch);
-    LRFT_FUZZ_CHECK(d.has_value());
+    LRFT_FUZZ_CHECK(d.has_value() || !every_byte_has_a_token);
     LRFT_FUZZ_CHECK(back.rows() == shape.horizon && back.cols() == shape.dim && back.allFinite());
   }
   return 0;
