@@ -7,8 +7,8 @@
 // last two, another drops a required one). Invariants: loading either succeeds or throws
 // core::FileError, nothing else; a loaded tokenizer encodes a chunk of its declared shape (or
 // 4 x the scale's width), and the ids it gives decode to a finite chunk of that shape (zeros
-// on a failure), strictly wherever the vocabulary has a token for every byte of the chunk's
-// code points.
+// on a failure), strictly wherever the chunk's code points lie in the alphabet (up to
+// max_token) and the vocabulary has a token for every byte of them.
 
 #include "fuzz_target.hpp"
 
@@ -67,24 +67,29 @@ LRFT_FUZZ_TARGET(hf_directory_fuzzer) {
   core::TokenIds ids;
   if (auto r = tok->encode_into(chunk, ids, scratch); r) {
     // encode drops, as Hugging Face does, a character whose byte the vocabulary has no token
-    // for (a directory found by this target: chr(0)'s token replaced by another). Where every
-    // byte of the chunk's code points (scratch.codes) has its token, nothing is dropped and the
-    // ids must decode strictly to the chunk's shape.
-    bool every_byte_has_a_token = true;
+    // for (a directory found by this target: chr(0)'s token replaced by another), and encodes
+    // a coefficient above max_token, which a strict decode refuses (out_of_alphabet; found with
+    // a vocabulary whose run of single-character tokens is chr(0) alone, so that max_token =
+    // min_token). Where the chunk's code points (scratch.codes) lie in the alphabet and every
+    // byte of them has its token, the ids must decode strictly to the chunk's shape.
+    bool representable = true;
     std::string utf8;
     std::string token;
+    const auto top = tok->max_token();
     for (const char32_t code : scratch.codes) {
+      if (top && static_cast<std::int64_t>(code) > *top - tok->min_token())
+        representable = false;
       utf8.clear();
       tk::detail::append_utf8(code, utf8);
       for (const char byte : utf8) {
         token.clear();
         tk::detail::append_utf8(tk::byte_to_char(static_cast<std::uint8_t>(byte)), token);
-        if (!tok->bpe().token_to_id(token)) every_byte_has_a_token = false;
+        if (!tok->bpe().token_to_id(token)) representable = false;
       }
     }
     core::ActionChunk back;
     const auto d = tok->decode_into(ids, shape, back, scratch);
-    LRFT_FUZZ_CHECK(d.has_value() || !every_byte_has_a_token);
+    LRFT_FUZZ_CHECK(d.has_value() || !representable);
     LRFT_FUZZ_CHECK(back.rows() == shape.horizon && back.cols() == shape.dim && back.allFinite());
   }
   return 0;
