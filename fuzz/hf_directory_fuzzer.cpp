@@ -77,8 +77,7 @@ LRFT_FUZZ_TARGET(hf_directory_fuzzer) {
     std::string token;
     const auto top = tok->max_token();
     for (const char32_t code : scratch.codes) {
-      if (top && static_cast<std::int64_t>(code) > *top - tok->min_token())
-        representable = false;
+      if (top && static_cast<std::int64_t>(code) > *top - tok->min_token()) representable = false;
       utf8.clear();
       tk::detail::append_utf8(code, utf8);
       for (const char byte : utf8) {
