@@ -1,7 +1,10 @@
 // Fuzz target: .npy reading (core::parse_npy). Any input either parses or throws core::FileError,
-// nothing else. A parsed array holds as many values as its shape's product, names a supported
-// dtype, and round-trips through the writer: format_npy of its shape and values parses back to
-// the same shape and bit-identical values (float64), and to the float32 rounding of them.
+// nothing else. The header read from a stream (read_npy_header, what `lrft encode --actions`
+// streams from) is the header parse_npy_header reads from the bytes, the stream left at the
+// first element, and one throws where the other does. A parsed array holds as many values as its
+// shape's product, names a supported dtype, and round-trips through the writer: format_npy of its
+// shape and values parses back to the same shape and bit-identical values (float64), and to the
+// float32 rounding of them.
 
 #include "fuzz_target.hpp"
 
@@ -13,11 +16,29 @@
 #include <cstring>
 #include <functional>
 #include <numeric>
+#include <optional>
+#include <sstream>
 #include <string>
 
 LRFT_FUZZ_TARGET(npy_fuzzer) {
   namespace core = lrft::core;
   const auto bytes = lrft::fuzz::as_text(data, size);
+  std::optional<core::NpyHeader> parsed;
+  try {
+    parsed = core::parse_npy_header(bytes, "fuzz.npy");
+  } catch (const core::FileError&) {
+  }
+  try {
+    std::istringstream in{std::string(bytes)};
+    const core::NpyHeader streamed = core::read_npy_header(in, "fuzz.npy");
+    LRFT_FUZZ_CHECK(parsed.has_value());
+    LRFT_FUZZ_CHECK(streamed.shape == parsed->shape && streamed.dtype == parsed->dtype &&
+                    streamed.offset == parsed->offset && streamed.count == parsed->count &&
+                    streamed.item == parsed->item);
+    LRFT_FUZZ_CHECK(static_cast<std::size_t>(in.tellg()) == parsed->offset);
+  } catch (const core::FileError&) {
+    LRFT_FUZZ_CHECK(!parsed.has_value());
+  }
   core::NpyArray array;
   try {
     array = core::parse_npy(bytes, "fuzz.npy");

@@ -10,6 +10,7 @@
 #include "cli/tokenizer_option.hpp"
 
 #include <lrft/core/errors.hpp>
+#include <lrft/core/npy.hpp>
 #include <lrft/tokenizer/fast.hpp>
 
 #include <nlohmann/json.hpp>
@@ -17,6 +18,7 @@
 #include <cstdint>
 #include <fstream>
 #include <limits>
+#include <optional>
 #include <span>
 #include <sstream>
 #include <string>
@@ -52,38 +54,43 @@ inline tokenizer::DecodeMode parse_decode_mode(const std::string& text) {
                    text + "'");
 }
 
-/// Token ids from a .npy file of int32 or int64, N x L, trailing -1s of a row being padding.
+/// Token ids from a .npy file of int32 or int64, N x L, trailing -1s of a row being padding,
+/// read from the file row by row as they are asked for (core::NpyReader).
 class NpyIds {
  public:
-  explicit NpyIds(const std::string& path) : path_(path), array_(core::read_npy(path)) {
-    if (array_.dtype != "<i4" && array_.dtype != "<i8") {
-      throw core::FileError(path_, "descr", "expected int32 or int64, got " + array_.dtype);
+  explicit NpyIds(const std::string& path) : path_(path), file_(path) {
+    const auto& header = file_.header();
+    if (header.dtype != "<i4" && header.dtype != "<i8") {
+      throw core::FileError(path_, "descr", "expected int32 or int64, got " + header.dtype);
     }
-    if (array_.shape.size() != 2) throw core::FileError(path_, "shape", "expected N x L");
+    if (header.shape.size() != 2) throw core::FileError(path_, "shape", "expected N x L");
   }
+
   /// The number of rows, N.
-  [[nodiscard]] std::size_t size() const noexcept { return array_.shape[0]; }
+  [[nodiscard]] std::size_t size() const noexcept { return file_.rows(); }
+
   /// Row `i` without its trailing -1s into `ids`; throws FileError for a value beyond 32 bits.
-  void get(std::size_t i, core::TokenIds& ids) const {
-    const std::size_t width = array_.shape[1];
-    const double* row = array_.data.data() + i * width;
-    std::size_t length = width;
-    while (length > 0 && row[length - 1] == -1) --length;
+  void get(std::size_t i, core::TokenIds& ids) {
+    row_.resize(file_.row_size());
+    file_.read_row(i, row_);
+    std::size_t length = row_.size();
+    while (length > 0 && row_[length - 1] == -1) --length;
     ids.resize(length);
     for (std::size_t j = 0; j < length; ++j) {
-      if (row[j] < std::numeric_limits<core::TokenId>::min() ||
-          row[j] > std::numeric_limits<core::TokenId>::max()) {
+      if (row_[j] < std::numeric_limits<core::TokenId>::min() ||
+          row_[j] > std::numeric_limits<core::TokenId>::max()) {
         throw core::FileError(path_, "",
                               "row " + std::to_string(i) + ", column " + std::to_string(j) +
                                   " is not a 32-bit integer");
       }
-      ids[j] = static_cast<core::TokenId>(row[j]);
+      ids[j] = static_cast<core::TokenId>(row_[j]);
     }
   }
 
  private:
   std::string path_;
-  core::NpyArray array_;
+  core::NpyReader file_;
+  std::vector<double> row_;  // one row, widened
 };
 
 /// The ids of a JSON Lines record {"ids": [...]} into `ids`, as the full JSON reader checks them.
@@ -138,7 +145,15 @@ inline int decode_main(std::span<const std::string> argv, Io io,
   const core::ChunkShape shape{static_cast<core::Index>(h), static_cast<core::Index>(d)};
   std::ostringstream out_file;  // the text of --out chunks.jsonl
   std::ostream& out = out_path.empty() ? io.out : out_file;
-  std::vector<double> values;       // the chunks of --out chunks.npy, C order
+  // --out chunks.npy: the chunks, written as they decode.
+  std::optional<core::NpyWriter> chunks_out;
+  if (npy_out) {
+    chunks_out.emplace(
+        out_path,
+        std::vector<std::size_t>{static_cast<std::size_t>(h), static_cast<std::size_t>(d)},
+        args.flag("float32"));
+  }
+  std::vector<double> row;          // one chunk in C order
   std::vector<std::uint8_t> valid;  // which of them decoded
   std::size_t failures = 0;
   std::string first_failure;
@@ -150,9 +165,11 @@ inline int decode_main(std::span<const std::string> argv, Io io,
   auto decode = [&](std::string& text, auto&& where) {
     const auto r = tok.decode_into(ids, shape, chunk, scratch, options);
     if (npy_out) {
+      row.clear();
       for (core::Index t = 0; t < shape.horizon; ++t) {
-        for (core::Index k = 0; k < shape.dim; ++k) values.push_back(chunk(t, k));
+        for (core::Index k = 0; k < shape.dim; ++k) row.push_back(chunk(t, k));
       }
+      chunks_out->append(row);
       valid.push_back(r ? 1 : 0);
       if (!r && failures++ == 0) {
         first_failure = where() + ": " + std::string(core::to_string(r.error().code)) + ": " +
@@ -174,11 +191,8 @@ inline int decode_main(std::span<const std::string> argv, Io io,
   };
 
   if (!ids_path.empty() && is_npy(ids_path)) {
-    const NpyIds rows(ids_path);
-    if (npy_out) {
-      values.reserve(rows.size() * static_cast<std::size_t>(h * d));
-      valid.reserve(rows.size());
-    }
+    NpyIds rows(ids_path);
+    if (npy_out) valid.reserve(rows.size());
     std::string text;
     for (std::size_t i = 0; i < rows.size(); ++i) {
       rows.get(i, ids);
@@ -199,9 +213,7 @@ inline int decode_main(std::span<const std::string> argv, Io io,
     if (status != 0) return status;
   }
   if (npy_out) {
-    const std::vector<std::size_t> dims{valid.size(), static_cast<std::size_t>(h),
-                                        static_cast<std::size_t>(d)};
-    core::write_npy(out_path, dims, values, args.flag("float32"));
+    chunks_out->finish();
     if (args.has("valid")) {
       const std::vector<std::size_t> n{valid.size()};
       core::write_npy_bool(args.required("valid"), n, valid);

@@ -38,13 +38,27 @@ inline constexpr std::string_view kEncodeUsage =
     "array of shape N x L (L the longest chunk's id count) whose shorter rows are padded with -1\n"
     "(lrft decode --ids reads it back).\n";
 
+/// The ids of many chunks, one after the other, and where each chunk's start.
+struct IdRows {
+  std::vector<core::TokenId> ids;
+  std::vector<std::size_t> starts{0};  // row i is ids[starts[i], starts[i + 1])
+
+  void push_back(core::TokenSpan row) {
+    ids.insert(ids.end(), row.begin(), row.end());
+    starts.push_back(ids.size());
+  }
+  [[nodiscard]] std::size_t size() const noexcept { return starts.size() - 1; }
+};
+
 /// Writes ids as an int32 .npy of shape N x L, rows shorter than L padded with -1.
-inline void write_padded_ids(const std::string& path, const std::vector<core::TokenIds>& rows) {
+inline void write_padded_ids(const std::string& path, const IdRows& rows) {
   std::size_t width = 0;
-  for (const auto& ids : rows) width = std::max(width, ids.size());
+  for (std::size_t i = 0; i < rows.size(); ++i)
+    width = std::max(width, rows.starts[i + 1] - rows.starts[i]);
   std::vector<std::int32_t> values(rows.size() * width, -1);
   for (std::size_t i = 0; i < rows.size(); ++i) {
-    std::copy(rows[i].begin(), rows[i].end(),
+    std::copy(rows.ids.begin() + static_cast<std::ptrdiff_t>(rows.starts[i]),
+              rows.ids.begin() + static_cast<std::ptrdiff_t>(rows.starts[i + 1]),
               values.begin() + static_cast<std::ptrdiff_t>(i * width));
   }
   const std::vector<std::size_t> shape{rows.size(), width};
@@ -68,7 +82,7 @@ inline int encode_main(std::span<const std::string> argv, Io io,
   const bool npy_out = !out_path.empty() && is_npy(out_path);
   std::ostringstream out_file;  // the text of --out ids.jsonl
   std::ostream& out = out_path.empty() ? io.out : out_file;
-  std::vector<core::TokenIds> rows;  // the ids of --out ids.npy
+  IdRows rows;  // the ids of --out ids.npy
 
   tokenizer::FastTokenizer::Scratch scratch;
   core::TokenIds ids;
@@ -89,8 +103,8 @@ inline int encode_main(std::span<const std::string> argv, Io io,
   };
 
   if (!actions.empty() && is_npy(actions)) {
-    const NpyChunks chunks(actions);
-    if (npy_out) rows.reserve(chunks.size());
+    NpyChunks chunks(actions);
+    if (npy_out) rows.starts.reserve(chunks.size() + 1);
     std::string text;
     for (std::size_t i = 0; i < chunks.size(); ++i) {
       chunks.get(i, chunk);

@@ -87,34 +87,39 @@ inline nlohmann::json chunk_to_json(const core::ActionChunk& chunk) {
 }
 
 /// The action chunks of a .npy file (float32/float64, N x H x D; N x D reads as N chunks of
-/// H = 1), read at once and handed out one by one, so that a dataset is held once, not twice.
+/// H = 1), read from the file chunk by chunk as they are asked for (core::NpyReader), so that a
+/// dataset of any size takes the memory of one chunk.
 class NpyChunks {
  public:
-  /// Reads `path`; throws FileError for another dtype or rank, or a zero extent.
-  explicit NpyChunks(const std::filesystem::path& path)
-      : path_(path.string()), array_(core::read_npy(path)) {
-    if (array_.dtype != "<f4" && array_.dtype != "<f8") {
-      throw core::FileError(path_, "descr", "expected float32 or float64, got " + array_.dtype);
+  /// Opens `path` and reads its header; throws FileError for another dtype or rank, a zero
+  /// extent, or a file too short for its shape.
+  explicit NpyChunks(const std::filesystem::path& path) : path_(path.string()), file_(path) {
+    const auto& header = file_.header();
+    if (header.dtype != "<f4" && header.dtype != "<f8") {
+      throw core::FileError(path_, "descr", "expected float32 or float64, got " + header.dtype);
     }
-    if (array_.shape.size() != 3 && array_.shape.size() != 2) {
+    const auto& shape = header.shape;
+    if (shape.size() != 3 && shape.size() != 2) {
       throw core::FileError(path_, "shape", "expected N x H x D (or N x D)");
     }
-    n_ = array_.shape[0];
-    h_ = array_.shape.size() == 3 ? array_.shape[1] : 1;
-    d_ = array_.shape.back();
+    n_ = shape[0];
+    h_ = shape.size() == 3 ? shape[1] : 1;
+    d_ = shape.back();
     if (n_ == 0 || h_ == 0 || d_ == 0) throw core::FileError(path_, "shape", "has a zero extent");
   }
 
   /// The number of chunks, N.
   [[nodiscard]] std::size_t size() const noexcept { return n_; }
 
-  /// Chunk `i` into `chunk` (resized to H x D); throws FileError for a value that is not finite.
-  void get(std::size_t i, core::ActionChunk& chunk) const {
+  /// Chunk `i` into `chunk` (resized to H x D); throws FileError for a value that is not finite
+  /// or a file that ends before it.
+  void get(std::size_t i, core::ActionChunk& chunk) {
+    values_.resize(h_ * d_);
+    file_.read_row(i, values_);
     chunk.resize(static_cast<core::Index>(h_), static_cast<core::Index>(d_));
-    const double* values = array_.data.data() + i * h_ * d_;
     for (std::size_t t = 0; t < h_; ++t) {
       for (std::size_t k = 0; k < d_; ++k) {
-        const double v = values[t * d_ + k];
+        const double v = values_[t * d_ + k];
         if (!std::isfinite(v)) {
           throw core::FileError(path_, "",
                                 "chunk " + std::to_string(i) + ", step " + std::to_string(t) +
@@ -127,8 +132,9 @@ class NpyChunks {
 
  private:
   std::string path_;
-  core::NpyArray array_;
+  core::NpyReader file_;
   std::size_t n_ = 0, h_ = 0, d_ = 0;
+  std::vector<double> values_;  // one chunk, widened
 };
 
 /// Whether a path names a .npy file (by its extension).
@@ -141,7 +147,7 @@ inline bool is_npy(const std::filesystem::path& path) {
 inline std::vector<core::ActionChunk> read_action_chunks(const std::filesystem::path& path) {
   std::vector<core::ActionChunk> chunks;
   if (is_npy(path)) {
-    const NpyChunks npy(path);
+    NpyChunks npy(path);
     chunks.resize(npy.size());
     for (std::size_t i = 0; i < npy.size(); ++i) npy.get(i, chunks[i]);
     return chunks;

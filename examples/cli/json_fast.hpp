@@ -6,21 +6,25 @@
 // The reader accepts a line only when nlohmann::json would read it to the same values: the JSON
 // grammar exactly (no leading zeros, no "+1", ".5", "1.", NaN or Infinity), keys without
 // escapes, numbers that std::from_chars reads without a range error (libstdc++'s from_chars is
-// correctly rounded, as glibc's strtod, which nlohmann uses), "-0" read as the integer 0 (as
-// nlohmann reads it), no key twice. Anything else makes it answer false, and the caller then
-// reads the line with nlohmann::json as before, so that what is accepted and every error
-// message stay those of the full reader. The writers print what nlohmann::json::dump prints for
-// the same values, byte for byte: integers in decimal, doubles with nlohmann's own to_chars
-// (Grisu2, "1.0", "1e-05", "-0.0"), non-finite doubles as null, objects with their keys sorted.
+// correctly rounded, as glibc's strtod, which nlohmann uses; it reads first, and the few places
+// where its grammar is wider than JSON's are checked after it), integers read in one pass, "-0"
+// read as the integer 0 (as nlohmann reads it), no key twice. Anything else makes it answer false,
+// and the caller then reads the line with nlohmann::json as before, so that what is accepted and
+// every error message stay those of the full reader. The writers print what nlohmann::json::dump
+// prints for the same values, byte for byte: integers in decimal, doubles with nlohmann's own
+// to_chars (Grisu2, "1.0", "1e-05", "-0.0"), non-finite doubles as null, objects with their keys
+// sorted.
 
 #include <lrft/core/types.hpp>
 
 #include <nlohmann/json.hpp>
 
+#include <algorithm>
 #include <array>
 #include <charconv>
 #include <cmath>
 #include <cstdint>
+#include <limits>
 #include <string>
 #include <string_view>
 #include <system_error>
@@ -63,26 +67,51 @@ class Cursor {
   }
 
   /// Reads a JSON number as nlohmann::json::get<double>() would give it; false for a number
-  /// from_chars cannot read exactly (out of range) or one that is not finite.
+  /// from_chars cannot read exactly (out of range), one that is not finite, or text that is not
+  /// a JSON number. from_chars reads first, as far as it reads a number (it takes more than
+  /// JSON's numbers, never fewer), and where the two grammars differ is checked after it, for
+  /// a second look at a few characters instead of a lexer's pass over all of them: a digit
+  /// first (after the sign: no "inf", "nan", ".5", "+1"), no leading zero ("01"), a digit
+  /// after the point ("1.", "1.e5").
   bool number(double& value) {
     skip_space();
     const char* start = p_;
-    bool integer = true;
-    if (!lex_number(integer)) return false;
-    const auto [end, ec] = std::from_chars(start, p_, value);
-    if (ec != std::errc() || end != p_ || !std::isfinite(value)) return false;
-    if (integer && value == 0) value = 0;  // "-0" is the integer 0 to nlohmann, not -0.0
+    const char* digits = start != end_ && *start == '-' ? start + 1 : start;
+    if (digits == end_ || !is_digit(*digits)) return false;
+    if (*digits == '0' && digits + 1 != end_ && is_digit(digits[1])) return false;
+    const auto [end, ec] = std::from_chars(start, end_, value);
+    if (ec != std::errc() || !std::isfinite(value)) return false;
+    const char* point = digits;
+    while (point < end && is_digit(*point)) ++point;
+    if (point < end && *point == '.' && (point + 1 == end || !is_digit(point[1]))) return false;
+    p_ = end;
+    // "-0" is the integer 0 to nlohmann, not -0.0 ("-0.0" and "-0e0" are -0.0).
+    if (value == 0 && std::find_first_of(start, end, kFloatMarks.begin(), kFloatMarks.end()) == end)
+      value = 0;
     return true;
   }
 
-  /// Reads a JSON integer (no fraction, no exponent) that fits in 32 bits.
+  /// Reads a JSON integer (no fraction, no exponent) that fits in 32 bits, in one pass over
+  /// its digits; anything else (a fraction, an exponent, a leading zero, too many digits) is
+  /// false and left to the full reader.
   bool int32(std::int32_t& value) {
     skip_space();
-    const char* start = p_;
-    bool integer = true;
-    if (!lex_number(integer) || !integer) return false;
-    const auto [end, ec] = std::from_chars(start, p_, value);
-    return ec == std::errc() && end == p_;
+    const char* p = p_;
+    const bool negative = p < end_ && *p == '-';
+    if (negative) ++p;
+    const char* digits = p;
+    std::int64_t v = 0;
+    for (; p < end_ && is_digit(*p) && p - digits <= 10; ++p) v = v * 10 + (*p - '0');
+    const auto count = p - digits;
+    if (count == 0 || count > 10 || (*digits == '0' && count > 1)) return false;
+    if (p < end_ && (*p == '.' || *p == 'e' || *p == 'E')) return false;  // not an integer
+    if (negative) v = -v;
+    if (v < std::numeric_limits<std::int32_t>::min() ||
+        v > std::numeric_limits<std::int32_t>::max())
+      return false;
+    value = static_cast<std::int32_t>(v);
+    p_ = p;
+    return true;
   }
 
   /// Reads an array of 32-bit integers into `ids` (cleared first).
@@ -123,35 +152,8 @@ class Cursor {
   }
 
  private:
-  // -?(0|[1-9][0-9]*)(\.[0-9]+)?([eE][+-]?[0-9]+)?, clearing `integer` on a fraction or exponent.
-  bool lex_number(bool& integer) {
-    if (p_ < end_ && *p_ == '-') ++p_;
-    if (p_ == end_) return false;
-    if (*p_ == '0') {
-      ++p_;
-    } else if (*p_ >= '1' && *p_ <= '9') {
-      skip_digits();
-    } else {
-      return false;
-    }
-    if (p_ < end_ && *p_ == '.') {
-      ++p_;
-      integer = false;
-      if (!skip_digits()) return false;
-    }
-    if (p_ < end_ && (*p_ == 'e' || *p_ == 'E')) {
-      ++p_;
-      integer = false;
-      if (p_ < end_ && (*p_ == '+' || *p_ == '-')) ++p_;
-      if (!skip_digits()) return false;
-    }
-    return true;
-  }
-  bool skip_digits() {
-    const char* start = p_;
-    while (p_ < end_ && *p_ >= '0' && *p_ <= '9') ++p_;
-    return p_ != start;
-  }
+  static constexpr std::string_view kFloatMarks = ".eE";  // what makes a JSON number a float
+  static bool is_digit(char c) { return c >= '0' && c <= '9'; }
 
   const char* p_;
   const char* end_;

@@ -332,7 +332,7 @@ Checkpoint<Scalar> parse_checkpoint(std::string_view text, const std::string& fi
 template <typename Scalar>
 Checkpoint<Scalar> load_checkpoint(const std::filesystem::path& path,
                                    std::string_view expected_tokenizer_fingerprint = {}) {
-  return parse_checkpoint<Scalar>(core::read_text_file(path), path.string(),
+  return parse_checkpoint<Scalar>(core::read_file(path), path.string(),
                                   expected_tokenizer_fingerprint);
 }
 

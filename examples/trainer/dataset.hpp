@@ -191,7 +191,7 @@ inline void save_demos(const std::filesystem::path& path, std::span<const Demo> 
 [[nodiscard]] inline std::vector<Demo> load_demos(const std::filesystem::path& path) {
   if (!std::filesystem::exists(path))
     throw core::FileError(path.string(), "", "demonstration file not found");
-  return parse_demos(core::read_text_file(path), path.string());
+  return parse_demos(core::read_file(path), path.string());
 }
 
 /// The normalizers of a run: one for the observation state, one per robot for its actions.

@@ -189,7 +189,7 @@ class ExperimentData {
       dir.write_directory(dir.tokenizer(),
                           [&](const std::filesystem::path& folder) { tokenizer_->save(folder); });
     }
-    fingerprint_ = policy::fingerprint(core::read_text_file(dir.tokenizer() / "tokenizer.json"));
+    fingerprint_ = policy::fingerprint(core::read_file(dir.tokenizer() / "tokenizer.json"));
 
     std::vector<std::string> instructions;
     for (const auto* t : order) {

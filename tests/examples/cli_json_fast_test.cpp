@@ -99,6 +99,52 @@ TEST(CliJsonFast, NumbersReadAsTheFullReaderReadsThem) {
   }
 }
 
+// cli/decimal.hpp decides most numbers without from_chars; where it decides, it must give
+// strtod's double (nlohmann's) for the hard cases too: decimals within a hair of the midpoint
+// between two doubles, exact midpoints (ties to even), mantissas of 17 to 19 digits.
+TEST(CliJsonFast, DecimalsNearAndAtMidpointsRoundAsStrtod) {
+  auto expect_as_strtod = [](const std::string& text) {
+    const auto fast = fast_number(text);
+    ASSERT_TRUE(fast.has_value()) << text;
+    EXPECT_EQ(bits(*fast), bits(std::strtod(text.c_str(), nullptr))) << text;
+  };
+  std::mt19937_64 rng(11);
+  char buffer[64];
+  // The midpoint between a double and the next, printed to 19, 18 and 17 significant digits
+  // (long double holds it exactly), over the magnitudes of action values.
+  std::uniform_real_distribution<double> unit(0.5, 1.0);
+  std::uniform_int_distribution<int> exponent(-22, 3);
+  for (int i = 0; i < 100000; ++i) {
+    const double y = std::ldexp(unit(rng), exponent(rng) * 3);
+    const long double mid = (static_cast<long double>(y) + std::nextafter(y, 2 * y)) / 2;  // exact
+    for (int digits : {19, 18, 17}) {
+      std::snprintf(buffer, sizeof buffer, "%.*Le", digits - 1, (i % 2 ? -1 : 1) * mid);
+      expect_as_strtod(buffer);
+    }
+  }
+  // Exact midpoints with at most 19 digits: in [2^50, 2^51) doubles are 0.25 apart, so
+  // n + 0.125 + 0.25 j is a tie written with three decimals; in [2^52, 2^53), n + 0.5 with one.
+  std::uniform_int_distribution<std::uint64_t> offset(0, (std::uint64_t{1} << 50) - 1);
+  for (int i = 0; i < 20000; ++i) {
+    const std::uint64_t n = (std::uint64_t{1} << 50) + offset(rng);
+    std::snprintf(buffer, sizeof buffer, "%llu.%03d", static_cast<unsigned long long>(n),
+                  125 + 250 * (i % 4));
+    expect_as_strtod(buffer);
+    const std::uint64_t big = (std::uint64_t{1} << 52) + offset(rng);
+    std::snprintf(buffer, sizeof buffer, "%llu.5", static_cast<unsigned long long>(big));
+    expect_as_strtod(buffer);
+  }
+  // Random mantissas of 17 to 19 digits, up to 22 places after the point.
+  std::uniform_int_distribution<std::uint64_t> mantissa(std::uint64_t{10000000000000000},
+                                                        std::uint64_t{9999999999999999999u});
+  std::uniform_int_distribution<int> places(1, 22);
+  for (int i = 0; i < 100000; ++i) {
+    std::snprintf(buffer, sizeof buffer, "%llue-%d", static_cast<unsigned long long>(mantissa(rng)),
+                  places(rng));
+    expect_as_strtod(buffer);
+  }
+}
+
 TEST(CliJsonFast, Int32AsTheFullReaderChecksIt) {
   auto fast = [](const std::string& text) -> std::optional<std::int32_t> {
     json_fast::Cursor c(text);
@@ -452,6 +498,32 @@ TEST_F(CliFastPath, NpyInAndOut) {
       << nan.err;
   EXPECT_EQ(run_with(run_decode, with({"--ids", npy}), "").status, 1);  // float64 ids
   EXPECT_EQ(run_with(run_decode, with({"--float32"}), "").status, 2);
+
+  // The chunks are read from the file as they encode: a file cut short is named before any
+  // work, and so is one whose header is cut.
+  const std::string whole = testing_support::read_file(dir_ / "chunks.npy");
+  for (const std::size_t cut : {whole.size() - 1, std::size_t{40}}) {
+    testing_support::write_file(dir_ / "cut.npy", whole.substr(0, cut));
+    const auto cut_run =
+        run_with(run_encode, {"--tokenizer", tok(), "--actions", (dir_ / "cut.npy").string()}, "");
+    EXPECT_EQ(cut_run.status, 1);
+    EXPECT_EQ(cut_run.out, "");
+    EXPECT_NE(cut_run.err.find("cut.npy"), std::string::npos) << cut_run.err;
+    EXPECT_NE(cut_run.err.find("truncated"), std::string::npos) << cut_run.err;
+  }
+  // --out chunks.npy is written as the rows decode; a line that fails stops the command and
+  // leaves the file that was there.
+  testing_support::write_file(dir_ / "keep.npy", "old");
+  const auto stopped = run_with(run_decode, with({"--out", (dir_ / "keep.npy").string()}),
+                                jsonl.out + "{\"ids\": [1,\n");
+  EXPECT_EQ(stopped.status, 1);
+  EXPECT_EQ(testing_support::read_file(dir_ / "keep.npy"), "old");
+  EXPECT_FALSE(std::filesystem::exists(dir_ / "keep.npy.tmp"));
+  // An --out that cannot be written is an error naming it.
+  const auto unwritable = run_with(
+      run_decode, with({"--ids", ids_npy, "--out", (dir_ / "no" / "out.npy").string()}), "");
+  EXPECT_EQ(unwritable.status, 1);
+  EXPECT_NE(unwritable.err.find("out.npy"), std::string::npos) << unwritable.err;
 }
 
 }  // namespace

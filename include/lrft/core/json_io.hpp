@@ -8,8 +8,10 @@
 
 #include <nlohmann/json.hpp>
 
+#include <array>
 #include <cerrno>
 #include <cmath>
+#include <cstdint>
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
@@ -28,13 +30,29 @@
 
 namespace lrft::core {
 
-/// The whole content of a file; throws FileError when it cannot be read.
-[[nodiscard]] inline std::string read_text_file(const std::filesystem::path& path) {
+/// The bytes of a file, text or binary: a regular file is read at its size in one read (and
+/// to its end, should it have grown), anything else (a pipe) in blocks until its end; throws
+/// FileError naming the file when it cannot be opened or read.
+[[nodiscard]] inline std::string read_file(const std::filesystem::path& path) {
   std::ifstream in(path, std::ios::binary);
   if (!in) throw FileError(path.string(), "", "cannot open for reading");
-  std::string text((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  std::string bytes;
+  std::error_code ec;
+  const bool regular = std::filesystem::is_regular_file(path, ec);
+  const auto size = regular && !ec ? std::filesystem::file_size(path, ec) : std::uintmax_t{0};
+  if (!ec && size > 0) {
+    bytes.resize(static_cast<std::size_t>(size));
+    in.read(bytes.data(), static_cast<std::streamsize>(bytes.size()));
+    bytes.resize(static_cast<std::size_t>(in.gcount()));
+    if (in.bad()) throw FileError(path.string(), "", "read error");
+    if (!in) return bytes;  // shorter than it was: all there is
+  }
+  std::array<char, std::size_t{1} << 16> block;
+  while (in.read(block.data(), static_cast<std::streamsize>(block.size())) || in.gcount() > 0) {
+    bytes.append(block.data(), static_cast<std::size_t>(in.gcount()));
+  }
   if (in.bad()) throw FileError(path.string(), "", "read error");
-  return text;
+  return bytes;
 }
 
 /// Parses JSON text; `source` names the file in errors (a syntax error, or a number too large
@@ -49,31 +67,13 @@ namespace lrft::core {
 
 /// Reads and parses a JSON file; throws FileError naming the file when it cannot.
 [[nodiscard]] inline nlohmann::json read_json_file(const std::filesystem::path& path) {
-  return parse_json(read_text_file(path), path.string());
+  return parse_json(read_file(path), path.string());
 }
 
-/// Writes `content` to `path` atomically: to a temporary file beside it (`path` + ".tmp"),
-/// closed, then renamed over the target, so readers see the old file or the new one and never a
-/// torn one, even when the process is killed midway. A failed write (a full disk, a file size
-/// limit) throws FileError naming `path` and the system's reason, removes the temporary file and
-/// leaves the target as it was. (The data is not fsync'ed: this protects against a killed
-/// process, not against a machine that loses power.)
-inline void write_file_atomic(const std::filesystem::path& path, std::string_view content) {
-  const std::filesystem::path tmp = path.string() + ".tmp";
-  auto reason = [](int error) {
-    return error != 0 ? ": " + std::generic_category().message(error) : std::string();
-  };
-  errno = 0;
-  std::ofstream out(tmp, std::ios::binary | std::ios::trunc);
-  if (!out) throw FileError(path.string(), "", "cannot open for writing" + reason(errno));
-  out.write(content.data(), static_cast<std::streamsize>(content.size()));
-  out.close();
-  if (!out) {
-    const int error = errno;
-    std::error_code ignored;
-    std::filesystem::remove(tmp, ignored);
-    throw FileError(path.string(), "", "write error" + reason(error));
-  }
+namespace detail {
+
+// Renames `tmp` over `path`; when it cannot, removes `tmp` and throws FileError naming `path`.
+inline void replace_file(const std::filesystem::path& tmp, const std::filesystem::path& path) {
   std::error_code ec;
   std::filesystem::rename(tmp, path, ec);
   if (ec) {
@@ -81,6 +81,40 @@ inline void write_file_atomic(const std::filesystem::path& path, std::string_vie
     std::filesystem::remove(tmp, ignored);
     throw FileError(path.string(), "", "cannot replace the file: " + ec.message());
   }
+}
+
+}  // namespace detail
+
+/// Writes `parts`, one after the other, to `path` atomically: to a temporary file beside it
+/// (`path` + ".tmp"), closed, then renamed over the target, so readers see the old file or the
+/// new one and never a torn one, even when the process is killed midway. A failed write (a full
+/// disk, a file size limit) throws FileError naming `path` and the system's reason, removes the
+/// temporary file and leaves the target as it was. (The data is not fsync'ed: this protects
+/// against a killed process, not against a machine that loses power.)
+inline void write_file_atomic(const std::filesystem::path& path,
+                              std::initializer_list<std::string_view> parts) {
+  const std::filesystem::path tmp = path.string() + ".tmp";
+  auto reason = [](int error) {
+    return error != 0 ? ": " + std::generic_category().message(error) : std::string();
+  };
+  errno = 0;
+  std::ofstream out(tmp, std::ios::binary | std::ios::trunc);
+  if (!out) throw FileError(path.string(), "", "cannot open for writing" + reason(errno));
+  for (const std::string_view part : parts)
+    out.write(part.data(), static_cast<std::streamsize>(part.size()));
+  out.close();
+  if (!out) {
+    const int error = errno;
+    std::error_code ignored;
+    std::filesystem::remove(tmp, ignored);
+    throw FileError(path.string(), "", "write error" + reason(error));
+  }
+  detail::replace_file(tmp, path);
+}
+
+/// Writes `content` to `path` atomically (see the overload for parts).
+inline void write_file_atomic(const std::filesystem::path& path, std::string_view content) {
+  write_file_atomic(path, {content});
 }
 
 /// Writes JSON to `path` atomically, indented by `indent` spaces (-1: one line).

@@ -4,18 +4,25 @@
 /// int32, int64 and bool, C order), the format of recorded action datasets; written as float32,
 /// float64, int32 or bool.
 
+#include "lrft/core/assert.hpp"
 #include "lrft/core/errors.hpp"
 #include "lrft/core/json_io.hpp"
 
+#include <algorithm>
+#include <array>
 #include <bit>
+#include <cerrno>
 #include <cstdint>
 #include <cstring>
 #include <filesystem>
 #include <fstream>
+#include <istream>
 #include <numeric>
 #include <span>
 #include <string>
 #include <string_view>
+#include <system_error>
+#include <utility>
 #include <vector>
 
 namespace lrft::core {
@@ -55,8 +62,18 @@ inline std::string npy_header_value(std::string_view header, std::string_view ke
 
 }  // namespace detail
 
-/// Parses the bytes of a .npy file; `source` names the file in errors.
-[[nodiscard]] inline NpyArray parse_npy(std::string_view bytes, const std::string& source) {
+/// Where the values of a .npy file lie in its bytes and how they are stored (parse_npy_header).
+struct NpyHeader {
+  std::vector<std::size_t> shape;  ///< The array's shape, outermost first.
+  std::string dtype;               ///< The stored element type, e.g. "<f4".
+  std::size_t item = 0;            ///< Bytes per element.
+  std::size_t offset = 0;          ///< Where the first element starts.
+  std::size_t count = 0;           ///< The number of elements, the product of the shape.
+};
+
+/// Parses the header at the start of the bytes of a .npy file (`bytes` may end after the
+/// header: check_npy_size checks the elements are all there); `source` names the file in errors.
+[[nodiscard]] inline NpyHeader parse_npy_header(std::string_view bytes, const std::string& source) {
   static_assert(std::endian::native == std::endian::little,
                 "lrft's .npy reader assumes little-endian");
   if (bytes.size() < 10 || bytes.substr(0, 6) != "\x93NUMPY") {
@@ -80,12 +97,12 @@ inline std::string npy_header_value(std::string_view header, std::string_view ke
   }
   if (bytes.size() < offset + header_len) throw FileError(source, "", "truncated header");
   const std::string_view header = bytes.substr(offset, header_len);
-  offset += header_len;
 
-  NpyArray array;
+  NpyHeader result;
+  result.offset = offset + header_len;
   std::string descr = detail::npy_header_value(header, "descr", source);
   if (descr.size() < 2) throw FileError(source, "descr", "malformed");
-  array.dtype = descr.substr(1, descr.size() - 2);
+  result.dtype = descr.substr(1, descr.size() - 2);
   const std::string fortran = detail::npy_header_value(header, "fortran_order", source);
   if (fortran != "False") {
     throw FileError(source, "fortran_order", "only C-order arrays are supported, got " + fortran);
@@ -105,87 +122,120 @@ inline std::string npy_header_value(std::string_view header, std::string_view ke
         if (++digits > 15) throw FileError(source, "shape", "dimension too large: " + shape_text);
       }
       if (digits == 0) throw FileError(source, "shape", "malformed: " + shape_text);
-      array.shape.push_back(value);
+      result.shape.push_back(value);
       count *= value;
       if (count > (std::size_t{1} << 40)) throw FileError(source, "shape", "array too large");
     }
   }
+  result.count = count;
 
-  std::size_t item = 0;
-  if (array.dtype == "<f8" || array.dtype == "<i8" || array.dtype == "<u8") {
-    item = 8;
-  } else if (array.dtype == "<f4" || array.dtype == "<i4" || array.dtype == "<u4") {
-    item = 4;
-  } else if (array.dtype == "|b1" || array.dtype == "|u1" || array.dtype == "|i1") {
-    item = 1;
+  const std::string& dtype = result.dtype;
+  if (dtype == "<f8" || dtype == "<i8" || dtype == "<u8") {
+    result.item = 8;
+  } else if (dtype == "<f4" || dtype == "<i4" || dtype == "<u4") {
+    result.item = 4;
+  } else if (dtype == "|b1" || dtype == "|u1" || dtype == "|i1") {
+    result.item = 1;
   } else {
-    throw FileError(
-        source, "descr",
-        "unsupported dtype '" + array.dtype + "' (float32, float64, int32, int64, bool)");
+    throw FileError(source, "descr",
+                    "unsupported dtype '" + dtype + "' (float32, float64, int32, int64, bool)");
   }
-  if (bytes.size() - offset < count * item) {
+  return result;
+}
+
+/// Throws FileError unless a .npy file of `size` bytes holds every element `header` names.
+inline void check_npy_size(const NpyHeader& header, std::size_t size, const std::string& source) {
+  const std::size_t found = size > header.offset ? size - header.offset : 0;
+  if (found < header.count * header.item) {
     throw FileError(source, "",
-                    "truncated data: expected " + std::to_string(count * item) + " bytes, found " +
-                        std::to_string(bytes.size() - offset));
+                    "truncated data: expected " + std::to_string(header.count * header.item) +
+                        " bytes, found " + std::to_string(found));
   }
-  array.data.resize(count);
-  const char* p = bytes.data() + offset;
+}
+
+/// Reads the header of the .npy file open in `in` (at its start) and leaves `in` at the first
+/// element; `source` names the file in errors. The elements are not read: check_npy_size with
+/// the file's size says whether they are all there.
+inline NpyHeader read_npy_header(std::istream& in, const std::string& source) {
+  constexpr std::size_t kMaxHeader = std::size_t{1} << 20;  // numpy writes a few hundred bytes
+  std::string bytes(12, '\0');  // the magic, the version and the header's length
+  in.read(bytes.data(), static_cast<std::streamsize>(bytes.size()));
+  bytes.resize(static_cast<std::size_t>(in.gcount()));
+  const char version = bytes.size() >= 10 ? bytes[6] : '\0';
+  if (bytes.starts_with("\x93NUMPY") && version >= '\x01' && version <= '\x03') {
+    const std::size_t prefix = version == '\x01' ? 10 : 12;
+    std::size_t length = 0;
+    for (std::size_t i = 8; i < prefix && i < bytes.size(); ++i)
+      length |= static_cast<std::size_t>(static_cast<unsigned char>(bytes[i])) << (8 * (i - 8));
+    if (length > kMaxHeader) {
+      throw FileError(source, "", "header of " + std::to_string(length) + " bytes is too large");
+    }
+    const std::size_t read = bytes.size();
+    bytes.resize(std::max(read, prefix + length));
+    in.read(bytes.data() + read, static_cast<std::streamsize>(bytes.size() - read));
+    bytes.resize(read + static_cast<std::size_t>(in.gcount()));
+    bytes.resize(std::min(bytes.size(), prefix + length));
+  }
+  return parse_npy_header(bytes, source);  // throws for a bad magic, version or length
+}
+
+/// The elements stored in `data` (as many as `out` holds, `data` starting at an element of the
+/// array `header` describes) widened to double into `out`.
+inline void read_npy_values(const NpyHeader& header, std::string_view data, std::span<double> out) {
+  LRFT_ASSERT(data.size() >= out.size() * header.item, "read_npy_values: data too short");
+  const char* p = data.data();
   // One loop per dtype, the element type known in it.
   auto widen = [&]<typename T>(T) {
-    for (std::size_t i = 0; i < count; ++i) {
+    for (std::size_t i = 0; i < out.size(); ++i) {
       T v;
       std::memcpy(&v, p + i * sizeof(T), sizeof(T));
-      array.data[i] = static_cast<double>(v);
+      out[i] = static_cast<double>(v);
     }
   };
-  if (array.dtype == "<f8") {
+  const std::string& dtype = header.dtype;
+  if (dtype == "<f8") {
     widen(double{});
-  } else if (array.dtype == "<f4") {
+  } else if (dtype == "<f4") {
     widen(float{});
-  } else if (array.dtype == "<i8") {
+  } else if (dtype == "<i8") {
     widen(std::int64_t{});
-  } else if (array.dtype == "<u8") {
+  } else if (dtype == "<u8") {
     widen(std::uint64_t{});
-  } else if (array.dtype == "<i4") {
+  } else if (dtype == "<i4") {
     widen(std::int32_t{});
-  } else if (array.dtype == "<u4") {
+  } else if (dtype == "<u4") {
     widen(std::uint32_t{});
-  } else if (array.dtype == "|i1") {
+  } else if (dtype == "|i1") {
     widen(static_cast<signed char>(0));
   } else {
     widen(static_cast<unsigned char>(0));
   }
+}
+
+/// Parses the bytes of a .npy file; `source` names the file in errors.
+[[nodiscard]] inline NpyArray parse_npy(std::string_view bytes, const std::string& source) {
+  NpyHeader header = parse_npy_header(bytes, source);
+  check_npy_size(header, bytes.size(), source);
+  NpyArray array;
+  array.data.resize(header.count);
+  read_npy_values(header, bytes.substr(header.offset), array.data);
+  array.shape = std::move(header.shape);
+  array.dtype = std::move(header.dtype);
   return array;
 }
 
-namespace detail {
-
-// The bytes of a file, read in blocks; throws FileError as read_text_file does.
-inline std::string read_binary_file(const std::filesystem::path& path) {
-  std::ifstream in(path, std::ios::binary);
-  if (!in) throw FileError(path.string(), "", "cannot open for reading");
-  std::string bytes;
-  std::vector<char> block(std::size_t{1} << 16);
-  while (in.read(block.data(), static_cast<std::streamsize>(block.size())) || in.gcount() > 0) {
-    bytes.append(block.data(), static_cast<std::size_t>(in.gcount()));
-  }
-  if (in.bad()) throw FileError(path.string(), "", "read error");
-  return bytes;
-}
-
-}  // namespace detail
-
 /// Reads a .npy file; throws FileError naming the file on any problem.
 [[nodiscard]] inline NpyArray read_npy(const std::filesystem::path& path) {
-  return parse_npy(detail::read_binary_file(path), path.string());
+  return parse_npy(read_file(path), path.string());
 }
 
 namespace detail {
 
 // The header of a .npy file (version 1.0) of `descr` and `shape`, for `count` elements, padded
-// so that the data starts on a 64-byte boundary; throws unless the shape holds `count`.
+// so that the data starts on a 64-byte boundary, and no sooner than `min_size` bytes into the
+// file (a multiple of 64); throws unless the shape holds `count`.
 inline std::string npy_header(std::span<const std::size_t> shape, std::string_view descr,
-                              std::size_t count, const char* caller) {
+                              std::size_t count, const char* caller, std::size_t min_size = 0) {
   const std::size_t expected =
       std::accumulate(shape.begin(), shape.end(), std::size_t{1}, std::multiplies<>());
   if (expected != count) {
@@ -201,9 +251,11 @@ inline std::string npy_header(std::span<const std::size_t> shape, std::string_vi
   shape_text += ")";
   std::string header = "{'descr': '" + std::string(descr) +
                        "', 'fortran_order': False, 'shape': " + shape_text + ", }";
-  // Pad so that the data starts on a 64-byte boundary, ending the header with a newline.
+  // Pad so that the data starts on a 64-byte boundary (and at `min_size` at least), ending the
+  // header with a newline.
   const std::size_t unpadded = 10 + header.size() + 1;
-  header.append((64 - unpadded % 64) % 64, ' ');
+  header.append(std::max((64 - unpadded % 64) % 64, min_size > unpadded ? min_size - unpadded : 0),
+                ' ');
   header += '\n';
   std::string bytes = "\x93NUMPY";
   bytes += '\x01';
@@ -221,17 +273,16 @@ inline std::string npy_header(std::span<const std::size_t> shape, std::string_vi
                                             std::span<const double> data, bool as_float32 = false) {
   std::string bytes =
       detail::npy_header(shape, as_float32 ? "<f4" : "<f8", data.size(), "format_npy");
-  const std::size_t item = as_float32 ? 4 : 8;
-  const std::size_t start = bytes.size();
-  bytes.resize(start + data.size() * item);
-  char* p = bytes.data() + start;
-  for (std::size_t i = 0; i < data.size(); ++i, p += item) {
-    if (as_float32) {
-      const auto v = static_cast<float>(data[i]);
-      std::memcpy(p, &v, 4);
-    } else {
-      std::memcpy(p, &data[i], 8);
-    }
+  if (!as_float32) {
+    bytes.append(reinterpret_cast<const char*>(data.data()), data.size_bytes());
+    return bytes;
+  }
+  bytes.reserve(bytes.size() + data.size() * 4);
+  std::array<float, 1024> block;  // appended a block at a time: no zero-filled string first
+  for (std::size_t start = 0; start < data.size(); start += block.size()) {
+    const std::size_t n = std::min(block.size(), data.size() - start);
+    for (std::size_t i = 0; i < n; ++i) block[i] = static_cast<float>(data[start + i]);
+    bytes.append(reinterpret_cast<const char*>(block.data()), n * sizeof(float));
   }
   return bytes;
 }
@@ -240,9 +291,7 @@ inline std::string npy_header(std::span<const std::size_t> shape, std::string_vi
 [[nodiscard]] inline std::string format_npy_int32(std::span<const std::size_t> shape,
                                                   std::span<const std::int32_t> data) {
   std::string bytes = detail::npy_header(shape, "<i4", data.size(), "format_npy_int32");
-  const std::size_t start = bytes.size();
-  bytes.resize(start + data.size() * 4);
-  if (!data.empty()) std::memcpy(bytes.data() + start, data.data(), data.size() * 4);
+  bytes.append(reinterpret_cast<const char*>(data.data()), data.size_bytes());
   return bytes;
 }
 
@@ -255,17 +304,174 @@ inline std::string npy_header(std::span<const std::size_t> shape, std::string_vi
   return bytes;
 }
 
-/// Writes a .npy file atomically (see format_npy).
+/// Writes a .npy file atomically (see format_npy); float64 goes from `data` to the file as it
+/// is, without a copy of it in memory.
 inline void write_npy(const std::filesystem::path& path, std::span<const std::size_t> shape,
                       std::span<const double> data, bool as_float32 = false) {
-  write_file_atomic(path, format_npy(shape, data, as_float32));
+  if (as_float32) {
+    write_file_atomic(path, format_npy(shape, data, true));
+    return;
+  }
+  const std::string header = detail::npy_header(shape, "<f8", data.size(), "format_npy");
+  write_file_atomic(path, {header, std::string_view(reinterpret_cast<const char*>(data.data()),
+                                                    data.size_bytes())});
 }
 
-/// Writes an int32 .npy file atomically (see format_npy_int32).
+/// Writes an int32 .npy file atomically (see format_npy_int32), without a copy of `data`.
 inline void write_npy_int32(const std::filesystem::path& path, std::span<const std::size_t> shape,
                             std::span<const std::int32_t> data) {
-  write_file_atomic(path, format_npy_int32(shape, data));
+  const std::string header = detail::npy_header(shape, "<i4", data.size(), "format_npy_int32");
+  write_file_atomic(path, {header, std::string_view(reinterpret_cast<const char*>(data.data()),
+                                                    data.size_bytes())});
 }
+
+/// Reads a .npy file row after row without holding the array: a row is the array below its
+/// first dimension (an N x H x D array has N rows of H x D elements; a 1-D array N rows of one),
+/// read from the file as it is asked for and widened to double. The constructor reads the header
+/// and checks that the file holds every element (FileError naming the file otherwise); rows read
+/// in order read the file once, in order.
+class NpyReader {
+ public:
+  explicit NpyReader(const std::filesystem::path& path) : path_(path.string()) {
+    in_.open(path, std::ios::binary);
+    if (!in_) throw FileError(path_, "", "cannot open for reading");
+    header_ = read_npy_header(in_, path_);
+    std::error_code ec;
+    if (const auto size = std::filesystem::file_size(path, ec); !ec)
+      check_npy_size(header_, static_cast<std::size_t>(size), path_);
+    rows_ = header_.shape.empty() ? 1 : header_.shape[0];
+    row_size_ = rows_ == 0 ? 0 : header_.count / rows_;
+  }
+
+  /// The header: the shape, the stored dtype.
+  [[nodiscard]] const NpyHeader& header() const noexcept { return header_; }
+  /// The number of rows (the first dimension; 1 for a 0-d array).
+  [[nodiscard]] std::size_t rows() const noexcept { return rows_; }
+  /// The elements in a row.
+  [[nodiscard]] std::size_t row_size() const noexcept { return row_size_; }
+
+  /// Row `i` widened to double into `out` (row_size() elements); throws FileError when the
+  /// file ends before it (it was cut after it was opened).
+  void read_row(std::size_t i, std::span<double> out) {
+    LRFT_ASSERT(i < rows_ && out.size() == row_size_, "NpyReader::read_row: no such row");
+    const std::size_t bytes = row_size_ * header_.item;
+    if (i != next_) {
+      in_.clear();
+      in_.seekg(static_cast<std::streamoff>(header_.offset + i * bytes));
+    }
+    raw_.resize(bytes);
+    in_.read(raw_.data(), static_cast<std::streamsize>(bytes));
+    if (static_cast<std::size_t>(in_.gcount()) != bytes) {
+      next_ = rows_;  // unknown: seek before the next read
+      throw FileError(path_, "", "truncated data: row " + std::to_string(i) + " is cut");
+    }
+    next_ = i + 1;
+    read_npy_values(header_, raw_, out);
+  }
+
+ private:
+  std::string path_;
+  std::ifstream in_;
+  NpyHeader header_;
+  std::size_t rows_ = 0;
+  std::size_t row_size_ = 0;
+  std::size_t next_ = 0;  // the row the file is at
+  std::string raw_;       // one row as stored
+};
+
+/// Writes a .npy file (float64, or float32) row after row without holding the array: the rows,
+/// each of `row_shape`, go to a temporary file beside `path` (`path` + ".tmp"), and finish()
+/// puts the header with the number of rows in front and renames the file over `path`, so that
+/// readers see the old file or the whole new one (as write_file_atomic). A failed write throws
+/// FileError naming `path` and the system's reason; a writer destroyed before finish() (an
+/// error on the way) removes the temporary file and leaves `path` as it was.
+class NpyWriter {
+ public:
+  NpyWriter(std::filesystem::path path, std::vector<std::size_t> row_shape, bool as_float32 = false)
+      : path_(std::move(path)),
+        tmp_(path_.string() + ".tmp"),
+        row_shape_(std::move(row_shape)),
+        float32_(as_float32) {
+    row_size_ =
+        std::accumulate(row_shape_.begin(), row_shape_.end(), std::size_t{1}, std::multiplies<>());
+    errno = 0;
+    out_.open(tmp_, std::ios::binary | std::ios::trunc);
+    if (!out_) fail("cannot open for writing");
+    // Room for the header of as many rows as a shape can name; finish() pads to the same size.
+    header_size_ = header(kMaxRows).size();
+    out_.write(header(0).c_str(), static_cast<std::streamsize>(header_size_));
+    if (!out_) fail("write error");
+  }
+  NpyWriter(const NpyWriter&) = delete;
+  NpyWriter& operator=(const NpyWriter&) = delete;
+  ~NpyWriter() {
+    if (finished_) return;
+    out_.close();
+    std::error_code ignored;
+    std::filesystem::remove(tmp_, ignored);
+  }
+
+  /// Appends one row (row_shape's product of values).
+  void append(std::span<const double> row) {
+    if (row.size() != row_size_) {
+      throw InvalidArgument("NpyWriter::append: a row of " + std::to_string(row.size()) +
+                            " values, expected " + std::to_string(row_size_));
+    }
+    if (float32_) {
+      narrow_.resize(row.size());
+      for (std::size_t i = 0; i < row.size(); ++i) narrow_[i] = static_cast<float>(row[i]);
+      out_.write(reinterpret_cast<const char*>(narrow_.data()),
+                 static_cast<std::streamsize>(narrow_.size() * sizeof(float)));
+    } else {
+      out_.write(reinterpret_cast<const char*>(row.data()),
+                 static_cast<std::streamsize>(row.size_bytes()));
+    }
+    if (!out_) fail("write error");
+    ++rows_;
+  }
+
+  /// The rows appended so far.
+  [[nodiscard]] std::size_t rows() const noexcept { return rows_; }
+
+  /// Writes the header for rows() rows and renames the file over `path`.
+  void finish() {
+    if (rows_ > kMaxRows) throw InvalidArgument("NpyWriter: too many rows");
+    out_.seekp(0);
+    const std::string text = header(rows_);
+    out_.write(text.data(), static_cast<std::streamsize>(text.size()));
+    out_.close();
+    if (!out_) fail("write error");
+    finished_ = true;  // the temporary file is renamed, or removed by replace_file
+    detail::replace_file(tmp_, path_);
+  }
+
+ private:
+  static constexpr std::size_t kMaxRows = 999999999999999;  // 15 digits, as read_npy reads
+
+  std::string header(std::size_t rows) const {
+    std::vector<std::size_t> shape{rows};
+    shape.insert(shape.end(), row_shape_.begin(), row_shape_.end());
+    return detail::npy_header(shape, float32_ ? "<f4" : "<f8", rows * row_size_, "NpyWriter",
+                              header_size_);
+  }
+  [[noreturn]] void fail(const char* what) {
+    const int error = errno;
+    throw FileError(
+        path_.string(), "",
+        std::string(what) + (error != 0 ? ": " + std::generic_category().message(error) : ""));
+  }
+
+  std::filesystem::path path_;
+  std::filesystem::path tmp_;
+  std::vector<std::size_t> row_shape_;
+  bool float32_ = false;
+  std::size_t row_size_ = 0;
+  std::size_t header_size_ = 0;
+  std::size_t rows_ = 0;
+  bool finished_ = false;
+  std::ofstream out_;
+  std::vector<float> narrow_;
+};
 
 /// Writes a boolean .npy file atomically (see format_npy_bool).
 inline void write_npy_bool(const std::filesystem::path& path, std::span<const std::size_t> shape,

@@ -199,7 +199,7 @@ struct HfDirectoryTexts {
   auto read = [&](const char* name, bool required) -> std::optional<std::string> {
     const auto path = directory / name;
     if (!required && !std::filesystem::exists(path)) return std::nullopt;
-    return core::read_text_file(path);
+    return core::read_file(path);
   };
   const auto processor_config = read("processor_config.json", true);
   const auto tokenizer_config = read("tokenizer_config.json", false);
