@@ -38,7 +38,7 @@ inline constexpr std::string_view kEncodeUsage =
     "array of shape N x L (L the longest chunk's id count) whose shorter rows are padded with -1\n"
     "(lrft decode --ids reads it back).\n";
 
-/// The ids of many chunks, one after the other, and where each chunk's start.
+/// The ids of many chunks, one after the other, and where each chunk's ids start.
 struct IdRows {
   std::vector<core::TokenId> ids;
   std::vector<std::size_t> starts{0};  // row i is ids[starts[i], starts[i + 1])

@@ -454,8 +454,13 @@ class NpyWriter {
     return detail::npy_header(shape, float32_ ? "<f4" : "<f8", rows * row_size_, "NpyWriter",
                               header_size_);
   }
+  // Throws FileError for `what` and the system's reason, the temporary file removed (the
+  // destructor does not run for a constructor that throws).
   [[noreturn]] void fail(const char* what) {
     const int error = errno;
+    out_.close();
+    std::error_code ignored;
+    std::filesystem::remove(tmp_, ignored);
     throw FileError(
         path_.string(), "",
         std::string(what) + (error != 0 ? ": " + std::generic_category().message(error) : ""));
