@@ -63,6 +63,7 @@ LRFT_PYTHON=${LRFT_PYTHON}
 LRFT_NODE=${LRFT_NODE}
 LRFT_NODE_MODULES=${LRFT_NODE_DIR}/node_modules
 LRFT_BIN_DIR=${CMAKE_BINARY_DIR}/bin
+LRFT_WITH_CERES=${LRFT_WITH_CERES}
 ]])
 
 # The asan preset compiles at -O0, which halves the compile of most test units against -O1
@@ -145,6 +146,13 @@ foreach(layer IN LISTS layers)
     add_dependencies(lrft_${layer}_program_tests lrft_cli lrft_trainer)
   endif()
 endforeach()
+
+# Where Ceres is found, the tokenizer's tests compile `lrft fit` (tokenizer/cli_test.cpp) as
+# lrft-ceres does, scale tuning in the process (examples/cli/fit_command.hpp): the whole binary,
+# so that every file of it sees the command line's headers alike.
+if(TARGET lrft::ceres AND TARGET lrft_tokenizer_tests)
+  target_compile_definitions(lrft_tokenizer_tests PRIVATE LRFT_CLI_WITH_CERES=1)
+endif()
 
 # It checks what a translation unit that includes process_reward.hpp without fast_decoder.hpp
 # gets, so no unity batch may hand it another test file's includes.

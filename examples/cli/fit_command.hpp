@@ -1,6 +1,13 @@
 #pragma once
 // `lrft fit`: fits a FAST tokenizer to action chunks and writes it in the Hugging Face layout
 // (with --tune-scales, the per-dimension scales tuned first: cli/scale_tuning.hpp).
+//
+// Scale tuning needs Ceres, and how a program gets it is chosen by two macros:
+// LRFT_CLI_WITH_CERES (the program links Ceres: `lrft-ceres`) tunes in this process;
+// LRFT_CLI_CERES_COMPANION, the name of such a program (`lrft`, which links no Ceres, so that
+// it starts faster), hands a command line that asks for tuning to it (cli/companion.hpp);
+// with neither, asking for tuning is a usage error. Every `lrft fit` takes the options and
+// prints their usage.
 
 #include "cli/args.hpp"
 #include "cli/command.hpp"
@@ -10,8 +17,11 @@
 #include <lrft/tokenizer/fast.hpp>
 
 // --- scale tuning: `lrft fit --tune-scales`, logic in cli/scale_tuning.hpp ---
+#include "cli/scale_tuning_options.hpp"
 #if defined(LRFT_CLI_WITH_CERES)
 #include "cli/scale_tuning.hpp"
+#elif defined(LRFT_CLI_CERES_COMPANION)
+#include "cli/companion.hpp"
 #endif
 // --- end scale tuning ---
 
@@ -54,18 +64,14 @@ inline std::set<std::string, std::less<>> fit_valued_options() {
                                                 "vocab-size",       "scale",
                                                 "min-frequency",    "initial-alphabet",
                                                 "max-token-length", "alphabet-margin"};
-#if defined(LRFT_CLI_WITH_CERES)
   options.merge(scale_tuning_valued_options());  // scale tuning
-#endif
   return options;
 }
 
 /// The flags `lrft fit` accepts.
 inline std::set<std::string, std::less<>> fit_flag_options() {
   std::set<std::string, std::less<>> flags = {"help"};
-#if defined(LRFT_CLI_WITH_CERES)
   flags.merge(scale_tuning_flag_options());  // scale tuning
-#endif
   return flags;
 }
 
@@ -168,18 +174,27 @@ inline void print_fit_summary(const FitSummary& s, double seconds, std::ostream&
 inline int fit_main(std::span<const std::string> argv, Io io) {
   const Args args(argv, fit_valued_options(), fit_flag_options());
   if (args.flag("help")) {
-    io.out << kFitUsage;
-#if defined(LRFT_CLI_WITH_CERES)
-    io.out << kScaleTuningUsage;  // scale tuning
-#endif
+    io.out << kFitUsage << kScaleTuningUsage;
     return 0;
   }
+#if !defined(LRFT_CLI_WITH_CERES)
+  if (scale_tuning_requested(args)) {
+#if defined(LRFT_CLI_CERES_COMPANION)
+    exec_companion(LRFT_CLI_CERES_COMPANION, "fit", argv, io.out, "lrft fit --tune-scales");
+#else
+    throw UsageError("--tune-scales needs Ceres, and this program was built without it");
+#endif
+  }
+#endif
   const FitCommandOptions options = parse_fit_options(args);
+#if defined(LRFT_CLI_WITH_CERES)
+  const ScaleTuningOptions tuning = parse_scale_tuning_options(args);  // before any file is read
+#endif
   const auto start = std::chrono::steady_clock::now();
   const auto chunks = read_action_chunks(options.actions);
   // --- scale tuning: --tune-scales replaces --scale, see cli/scale_tuning.hpp ---
 #if defined(LRFT_CLI_WITH_CERES)
-  if (const ScaleTuningOptions tuning = parse_scale_tuning_options(args); tuning.tune) {
+  if (tuning.tune) {
     const auto tuned = tune_scales_for_fit(tuning, chunks, options.fit, io.out);
     tuned.save(options.out);
     const double tuned_seconds =

@@ -3,8 +3,12 @@
 // (lrft/tokenizer/scale_fit.hpp) instead of one scale, with a report of what they achieve and,
 // with --compare-scalar, of what scale 10 achieves on the same chunks. `lrft fit` parses these
 // options beside its own and hands over to tune_scales_for_fit when --tune-scales is given.
+// Needs Ceres: only the programs that link it include this file (see fit_command.hpp; the
+// option names and the usage text, which every `lrft fit` knows, are in
+// scale_tuning_options.hpp).
 
 #include "cli/args.hpp"
+#include "cli/scale_tuning_options.hpp"
 
 #include <lrft/tokenizer/fast.hpp>
 #include <lrft/tokenizer/scale_fit.hpp>
@@ -20,29 +24,6 @@
 #include <vector>
 
 namespace lrft::cli {
-
-/// The usage text of the scale-tuning options, appended to `lrft fit`'s.
-inline constexpr std::string_view kScaleTuningUsage =
-    "\n"
-    "Per-dimension scales (tuned with Ceres; only lrft reads a scale list, not the Python FAST):\n"
-    "  --tune-scales                  tune one scale per dimension instead of --scale, with\n"
-    "  --max-error E|E1,E2,...        the largest error per dimension (normalized units), or\n"
-    "  --token-budget T               the most tokens per chunk on average\n"
-    "  --error-metric rmse|max-abs    what --max-error bounds (default rmse)\n"
-    "  --state-dims i,j               dimensions (a gripper) whose state, the side of\n"
-    "  --state-threshold V            V (default 0), must be reproduced at every step\n"
-    "  --compare-scalar               also fit scale 10 and compare, and report the tuned tokens\n"
-    "                                 at the largest per-dimension RMSE that scale 10 reaches\n";
-
-/// The valued options of scale tuning.
-inline std::set<std::string, std::less<>> scale_tuning_valued_options() {
-  return {"max-error", "token-budget", "error-metric", "state-dims", "state-threshold"};
-}
-
-/// The flags of scale tuning.
-inline std::set<std::string, std::less<>> scale_tuning_flag_options() {
-  return {"tune-scales", "compare-scalar"};
-}
 
 /// The scale-tuning options of `lrft fit`, parsed.
 struct ScaleTuningOptions {

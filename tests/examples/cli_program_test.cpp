@@ -7,6 +7,7 @@
 #include "support/process.hpp"
 
 #include <lrft/core/npy.hpp>
+#include <lrft/tokenizer/fast.hpp>
 
 #include <gtest/gtest.h>
 
@@ -18,6 +19,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdint>
+#include <filesystem>
 #include <string>
 #include <vector>
 
@@ -186,6 +188,48 @@ TEST_F(CliProgram, RepliesBeforeTheInputEnds) {
   reaper.done = true;
   ::close(from_child[0]);
   EXPECT_TRUE(WIFEXITED(status) && WEXITSTATUS(status) == 0);
+}
+
+// `lrft` links no Ceres, so that it starts faster; `lrft fit --tune-scales` runs in lrft-ceres
+// beside it (examples/cli/companion.hpp), which replaces the process: its report on the
+// standard output, its tokenizer written, its usage error's message and status as lrft's.
+TEST_F(CliProgram, ScaleTuningRunsInTheProgramWithCeres) {
+  const auto elf = run_command("readelf -d " + lrft_program());
+  ASSERT_EQ(elf.exit_code, 0) << elf.err;
+  EXPECT_NE(elf.out.find("(NEEDED)"), std::string::npos) << elf.out;
+  EXPECT_EQ(elf.out.find("libceres"), std::string::npos) << elf.out;
+
+  const auto tuned = run_command(lrft_program() + " fit --actions '" + path("chunks.jsonl") +
+                                 "' --out '" + path("tuned") + "' --tune-scales --token-budget 30");
+  const auto bad = run_command(lrft_program() + " fit --actions x --out y --max-error 0.1");
+  EXPECT_EQ(bad.exit_code, 2);
+  if (lrft::testing_support::built_with_ceres()) {
+    ASSERT_EQ(tuned.exit_code, 0) << tuned.err;
+    EXPECT_NE(tuned.out.find("tuned scales (budget 30.00 tokens per chunk)"), std::string::npos)
+        << tuned.out;
+    EXPECT_EQ(lrft::tokenizer::FastTokenizer::load(dir_ / "tuned").scale().size(), 7U);
+    EXPECT_NE(bad.err.find("lrft fit: --max-error, --token-budget, --state-dims and "
+                           "--compare-scalar need --tune-scales"),
+              std::string::npos)
+        << bad.err;
+    EXPECT_NE(bad.err.find("usage: lrft fit"), std::string::npos) << bad.err;
+    // An lrft without its companion beside it says which program it needs, where.
+    std::filesystem::create_directories(dir_ / "alone");
+    std::filesystem::copy_file(lrft::testing_support::bin_dir() / "lrft", dir_ / "alone" / "lrft");
+    const auto alone =
+        run_command("'" + path("alone/lrft") + "' fit --actions '" + path("chunks.jsonl") +
+                    "' --out '" + path("t2") + "' --tune-scales --token-budget 30");
+    EXPECT_EQ(alone.exit_code, 1);
+    EXPECT_NE(alone.err.find("lrft fit: error: lrft fit --tune-scales runs in lrft-ceres, which "
+                             "cannot be run: " +
+                             path("alone/lrft-ceres") + ": No such file or directory"),
+              std::string::npos)
+        << alone.err;
+    EXPECT_FALSE(std::filesystem::exists(dir_ / "t2"));
+  } else {
+    EXPECT_EQ(tuned.exit_code, 2);
+    EXPECT_NE(tuned.err.find("--tune-scales needs Ceres"), std::string::npos) << tuned.err;
+  }
 }
 
 }  // namespace

@@ -17,7 +17,8 @@
 
 namespace lrft::testing_support {
 
-/// The value of `key` (LRFT_DATA_DIR, LRFT_PYTHON, LRFT_NODE, LRFT_NODE_MODULES, LRFT_BIN_DIR):
+/// The value of `key` (LRFT_DATA_DIR, LRFT_PYTHON, LRFT_NODE, LRFT_NODE_MODULES, LRFT_BIN_DIR,
+/// LRFT_WITH_CERES):
 /// the environment's, else lrft_test_paths.txt's in the running binary's folder. Throws,
 /// naming the file, when neither has it.
 inline std::string test_path(const std::string& key) {
@@ -53,6 +54,11 @@ inline std::filesystem::path data_dir() {
 /// The folder of the example programs built beside the tests (lrft, lrft_trainer).
 inline std::filesystem::path bin_dir() {
   return test_path("LRFT_BIN_DIR");
+}
+
+/// Whether the build found Ceres (LRFT_WITH_CERES): the example programs that need it were built.
+inline bool built_with_ceres() {
+  return test_path("LRFT_WITH_CERES") == "ON";
 }
 
 }  // namespace lrft::testing_support

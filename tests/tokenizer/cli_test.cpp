@@ -106,6 +106,26 @@ TEST_F(Cli, FitReadsNpyAndHonoursOptions) {
             lrft::tokenizer::FastTokenizer::load(dir_ / "t4").min_token() - 4);
 }
 
+// --tune-scales in the process (a program with Ceres: lrft-ceres, and these tests); `lrft`
+// hands it to lrft-ceres (tests/examples/cli_program_test.cpp).
+TEST_F(Cli, FitTunesScalesWhereCeresIs) {
+  const auto r =
+      run(lrft::cli::run_fit, {"--actions", (dir_ / "chunks.jsonl").string(), "--out",
+                               (dir_ / "tuned").string(), "--tune-scales", "--token-budget", "8"});
+#if defined(LRFT_CLI_WITH_CERES)
+  ASSERT_EQ(r.status, 0) << r.err;
+  EXPECT_NE(r.out.find("tuned scales (budget 8.00 tokens per chunk)"), std::string::npos) << r.out;
+  EXPECT_EQ(lrft::tokenizer::FastTokenizer::load(dir_ / "tuned").scale().size(), 3U);
+#else
+  EXPECT_EQ(r.status, 2);
+  EXPECT_NE(r.err.find("--tune-scales needs Ceres"), std::string::npos) << r.err;
+#endif
+  // The tuning options without --tune-scales, with or without Ceres: a usage error.
+  const auto bad = run(lrft::cli::run_fit, {"--actions", "x", "--out", "y", "--max-error", "0.1"});
+  EXPECT_EQ(bad.status, 2);
+  EXPECT_NE(bad.err.find("--tune-scales"), std::string::npos) << bad.err;
+}
+
 TEST_F(Cli, FitUsageAndDataErrors) {
   EXPECT_EQ(run(lrft::cli::run_fit, {}).status, 2);
   EXPECT_EQ(run(lrft::cli::run_fit, {"--actions", "x.npy"}).status, 2);
