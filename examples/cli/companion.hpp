@@ -47,10 +47,10 @@ inline std::filesystem::path companion_path(std::string_view name) {
   out.flush();
   ::execv(path.c_str(), argv.data());
   const int error = errno;
-  throw std::runtime_error(std::string(what) + " runs in " + std::string(name) +
-                           ", which cannot be run: " + path.string() + ": " +
-                           std::generic_category().message(error) +
-                           (error == ENOENT ? " (it is built beside lrft where Ceres is found)" : ""));
+  throw std::runtime_error(
+      std::string(what) + " runs in " + std::string(name) +
+      ", which cannot be run: " + path.string() + ": " + std::generic_category().message(error) +
+      (error == ENOENT ? " (it is built beside lrft where Ceres is found)" : ""));
 }
 
 }  // namespace lrft::cli

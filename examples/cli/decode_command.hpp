@@ -58,12 +58,12 @@ inline tokenizer::DecodeMode parse_decode_mode(const std::string& text) {
 /// read from the file row by row as they are asked for (core::NpyReader).
 class NpyIds {
  public:
-  explicit NpyIds(const std::string& path) : path_(path), file_(path) {
+  explicit NpyIds(const std::string& path) : file_(path) {
     const auto& header = file_.header();
     if (header.dtype != "<i4" && header.dtype != "<i8") {
-      throw core::FileError(path_, "descr", "expected int32 or int64, got " + header.dtype);
+      throw core::FileError(file_.path(), "descr", "expected int32 or int64, got " + header.dtype);
     }
-    if (header.shape.size() != 2) throw core::FileError(path_, "shape", "expected N x L");
+    if (header.shape.size() != 2) throw core::FileError(file_.path(), "shape", "expected N x L");
   }
 
   /// The number of rows, N.
@@ -79,7 +79,7 @@ class NpyIds {
     for (std::size_t j = 0; j < length; ++j) {
       if (row_[j] < std::numeric_limits<core::TokenId>::min() ||
           row_[j] > std::numeric_limits<core::TokenId>::max()) {
-        throw core::FileError(path_, "",
+        throw core::FileError(file_.path(), "",
                               "row " + std::to_string(i) + ", column " + std::to_string(j) +
                                   " is not a 32-bit integer");
       }
@@ -88,7 +88,6 @@ class NpyIds {
   }
 
  private:
-  std::string path_;
   core::NpyReader file_;
   std::vector<double> row_;  // one row, widened
 };

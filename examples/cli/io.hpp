@@ -93,19 +93,21 @@ class NpyChunks {
  public:
   /// Opens `path` and reads its header; throws FileError for another dtype or rank, a zero
   /// extent, or a file too short for its shape.
-  explicit NpyChunks(const std::filesystem::path& path) : path_(path.string()), file_(path) {
+  explicit NpyChunks(const std::filesystem::path& path) : file_(path) {
     const auto& header = file_.header();
     if (header.dtype != "<f4" && header.dtype != "<f8") {
-      throw core::FileError(path_, "descr", "expected float32 or float64, got " + header.dtype);
+      throw core::FileError(file_.path(), "descr",
+                            "expected float32 or float64, got " + header.dtype);
     }
     const auto& shape = header.shape;
     if (shape.size() != 3 && shape.size() != 2) {
-      throw core::FileError(path_, "shape", "expected N x H x D (or N x D)");
+      throw core::FileError(file_.path(), "shape", "expected N x H x D (or N x D)");
     }
     n_ = shape[0];
     h_ = shape.size() == 3 ? shape[1] : 1;
     d_ = shape.back();
-    if (n_ == 0 || h_ == 0 || d_ == 0) throw core::FileError(path_, "shape", "has a zero extent");
+    if (n_ == 0 || h_ == 0 || d_ == 0)
+      throw core::FileError(file_.path(), "shape", "has a zero extent");
   }
 
   /// The number of chunks, N.
@@ -121,7 +123,7 @@ class NpyChunks {
       for (std::size_t k = 0; k < d_; ++k) {
         const double v = values_[t * d_ + k];
         if (!std::isfinite(v)) {
-          throw core::FileError(path_, "",
+          throw core::FileError(file_.path(), "",
                                 "chunk " + std::to_string(i) + ", step " + std::to_string(t) +
                                     ", dimension " + std::to_string(k) + " is not finite");
         }
@@ -131,7 +133,6 @@ class NpyChunks {
   }
 
  private:
-  std::string path_;
   core::NpyReader file_;
   std::size_t n_ = 0, h_ = 0, d_ = 0;
   std::vector<double> values_;  // one chunk, widened

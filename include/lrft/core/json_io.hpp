@@ -83,6 +83,18 @@ inline void replace_file(const std::filesystem::path& tmp, const std::filesystem
   }
 }
 
+// Removes `tmp`, the temporary file of a write to `path` that failed, and throws FileError naming
+// `path` with `what` and the system's reason for `error` (an errno value; 0 when none is known).
+[[noreturn]] inline void abandon_write(const std::filesystem::path& path,
+                                       const std::filesystem::path& tmp, std::string_view what,
+                                       int error) {
+  std::error_code ignored;
+  std::filesystem::remove(tmp, ignored);
+  throw FileError(path.string(), "",
+                  std::string(what) +
+                      (error != 0 ? ": " + std::generic_category().message(error) : std::string()));
+}
+
 }  // namespace detail
 
 /// Writes `parts`, one after the other, to `path` atomically: to a temporary file beside it
@@ -94,21 +106,13 @@ inline void replace_file(const std::filesystem::path& tmp, const std::filesystem
 inline void write_file_atomic(const std::filesystem::path& path,
                               std::initializer_list<std::string_view> parts) {
   const std::filesystem::path tmp = path.string() + ".tmp";
-  auto reason = [](int error) {
-    return error != 0 ? ": " + std::generic_category().message(error) : std::string();
-  };
   errno = 0;
   std::ofstream out(tmp, std::ios::binary | std::ios::trunc);
-  if (!out) throw FileError(path.string(), "", "cannot open for writing" + reason(errno));
+  if (!out) detail::abandon_write(path, tmp, "cannot open for writing", errno);
   for (const std::string_view part : parts)
     out.write(part.data(), static_cast<std::streamsize>(part.size()));
   out.close();
-  if (!out) {
-    const int error = errno;
-    std::error_code ignored;
-    std::filesystem::remove(tmp, ignored);
-    throw FileError(path.string(), "", "write error" + reason(error));
-  }
+  if (!out) detail::abandon_write(path, tmp, "write error", errno);
   detail::replace_file(tmp, path);
 }
 

@@ -60,6 +60,23 @@ inline std::string npy_header_value(std::string_view header, std::string_view ke
   return std::string(header.substr(pos, end - pos));
 }
 
+// The bytes before a .npy file's header text, the magic, the version and the header's length:
+// 10 for version 1, 12 for versions 2 and 3; 0 when `bytes` does not start as a .npy file
+// of a version this reader knows.
+inline std::size_t npy_prefix_size(std::string_view bytes) {
+  if (bytes.size() < 10 || !bytes.starts_with("\x93NUMPY")) return 0;
+  const auto major = static_cast<unsigned char>(bytes[6]);
+  return major == 1 ? 10 : major == 2 || major == 3 ? 12 : 0;
+}
+
+// The length of the header text that the prefix (npy_prefix_size, all in `bytes`) gives.
+inline std::size_t npy_header_length(std::string_view bytes, std::size_t prefix) {
+  std::size_t length = 0;
+  for (std::size_t i = 8; i < prefix; ++i)
+    length |= static_cast<std::size_t>(static_cast<unsigned char>(bytes[i])) << (8 * (i - 8));
+  return length;
+}
+
 }  // namespace detail
 
 /// Where the values of a .npy file lie in its bytes and how they are stored (parse_npy_header).
@@ -76,25 +93,17 @@ struct NpyHeader {
 [[nodiscard]] inline NpyHeader parse_npy_header(std::string_view bytes, const std::string& source) {
   static_assert(std::endian::native == std::endian::little,
                 "lrft's .npy reader assumes little-endian");
-  if (bytes.size() < 10 || bytes.substr(0, 6) != "\x93NUMPY") {
+  if (bytes.size() < 10 || !bytes.starts_with("\x93NUMPY")) {
     throw FileError(source, "", "not a .npy file (bad magic)");
   }
-  const auto major = static_cast<unsigned char>(bytes[6]);
-  std::size_t header_len = 0;
-  std::size_t offset = 0;
-  if (major == 1) {
-    header_len = static_cast<unsigned char>(bytes[8]) |
-                 (static_cast<std::size_t>(static_cast<unsigned char>(bytes[9])) << 8);
-    offset = 10;
-  } else if (major == 2 || major == 3) {
-    if (bytes.size() < 12) throw FileError(source, "", "truncated header");
-    for (int i = 0; i < 4; ++i) {
-      header_len |= static_cast<std::size_t>(static_cast<unsigned char>(bytes[8 + i])) << (8 * i);
-    }
-    offset = 12;
-  } else {
-    throw FileError(source, "", "unsupported .npy format version " + std::to_string(major));
+  const std::size_t offset = detail::npy_prefix_size(bytes);
+  if (offset == 0) {
+    throw FileError(
+        source, "",
+        "unsupported .npy format version " + std::to_string(static_cast<unsigned char>(bytes[6])));
   }
+  if (bytes.size() < offset) throw FileError(source, "", "truncated header");
+  const std::size_t header_len = detail::npy_header_length(bytes, offset);
   if (bytes.size() < offset + header_len) throw FileError(source, "", "truncated header");
   const std::string_view header = bytes.substr(offset, header_len);
 
@@ -161,12 +170,9 @@ inline NpyHeader read_npy_header(std::istream& in, const std::string& source) {
   std::string bytes(12, '\0');  // the magic, the version and the header's length
   in.read(bytes.data(), static_cast<std::streamsize>(bytes.size()));
   bytes.resize(static_cast<std::size_t>(in.gcount()));
-  const char version = bytes.size() >= 10 ? bytes[6] : '\0';
-  if (bytes.starts_with("\x93NUMPY") && version >= '\x01' && version <= '\x03') {
-    const std::size_t prefix = version == '\x01' ? 10 : 12;
-    std::size_t length = 0;
-    for (std::size_t i = 8; i < prefix && i < bytes.size(); ++i)
-      length |= static_cast<std::size_t>(static_cast<unsigned char>(bytes[i])) << (8 * (i - 8));
+  const std::size_t prefix = detail::npy_prefix_size(bytes);
+  if (prefix != 0 && bytes.size() >= prefix) {  // else parse_npy_header says what is wrong
+    const std::size_t length = detail::npy_header_length(bytes, prefix);
     if (length > kMaxHeader) {
       throw FileError(source, "", "header of " + std::to_string(length) + " bytes is too large");
     }
@@ -343,6 +349,8 @@ class NpyReader {
     row_size_ = rows_ == 0 ? 0 : header_.count / rows_;
   }
 
+  /// The file's path, as errors name it.
+  [[nodiscard]] const std::string& path() const noexcept { return path_; }
   /// The header: the shape, the stored dtype.
   [[nodiscard]] const NpyHeader& header() const noexcept { return header_; }
   /// The number of rows (the first dimension; 1 for a 0-d array).
@@ -459,11 +467,7 @@ class NpyWriter {
   [[noreturn]] void fail(const char* what) {
     const int error = errno;
     out_.close();
-    std::error_code ignored;
-    std::filesystem::remove(tmp_, ignored);
-    throw FileError(
-        path_.string(), "",
-        std::string(what) + (error != 0 ? ": " + std::generic_category().message(error) : ""));
+    detail::abandon_write(path_, tmp_, what, error);
   }
 
   std::filesystem::path path_;
