@@ -226,8 +226,10 @@ struct BpeTables {
       first_as_left[merges[i].left] = static_cast<std::uint32_t>(i);
       first_as_right[merges[i].right] = static_cast<std::uint32_t>(i);
     }
-    std::vector<core::TokenId> ids(kCharTableEnd, -1);
-    std::size_t end = 0;
+    // Grown to the last code point with an entry as entries are found, not allocated for the
+    // whole plane: a FAST vocabulary's characters are a few hundred code points, and the pages
+    // of a 256 KiB table filled up front are most of what loading one touches.
+    std::vector<core::TokenId> ids;
     char buf[4];
     for (char32_t cp = 0; cp < kCharTableEnd; ++cp) {
       if (cp >= 0xD800 && cp <= 0xDFFF) continue;
@@ -262,10 +264,9 @@ struct BpeTables {
         --count;
       }
       if (!context_free) continue;
+      if (ids.size() <= cp) ids.resize(static_cast<std::size_t>(cp) + 1, -1);
       ids[cp] = static_cast<core::TokenId>(sym[0]);
-      end = static_cast<std::size_t>(cp) + 1;
     }
-    ids.resize(end);
     char_ids = std::move(ids);
     build_pair_chars();
   }
