@@ -260,21 +260,31 @@ Checkpoint<Scalar> parse_checkpoint(std::string_view text, const std::string& fi
   const std::size_t elem = dtype == "float32" ? 4 : 8;
   Checkpoint<Scalar> out;
   out.config = detail::config_from_json(r.at("config"), file);
-  const ParameterLayout layout(out.config);
+  // The payload first: it bounds the layout that the config may ask for.
   const auto count = r.required<Index>("parameter_count");
+  const nlohmann::json& opt = r.at("optimizer");
+  const std::size_t vectors = opt.is_null() ? 1 : 3;
+  const std::size_t payload = body.size() - header_end - 1;
+  if (count < 0 || static_cast<std::size_t>(count) > payload / (vectors * elem) ||
+      payload != vectors * static_cast<std::size_t>(count) * elem) {
+    throw core::FileError(file, "",
+                          "truncated or padded payload: " + std::to_string(payload) +
+                              " bytes for parameter_count " + std::to_string(count) + " (" +
+                              std::to_string(vectors) + " vector" + (vectors == 1 ? "" : "s") +
+                              " of " + std::to_string(elem) + "-byte values)");
+  }
+  const auto layout = [&] {
+    try {
+      return ParameterLayout(out.config, count);
+    } catch (const core::InvalidArgument&) {
+      throw core::FileError(file, "parameter_count",
+                            std::to_string(count) + " is fewer than the config needs");
+    }
+  }();
   if (count != layout.size) {
     throw core::FileError(file, "parameter_count",
                           std::to_string(count) + " does not match the " +
                               std::to_string(layout.size) + " of the config");
-  }
-  const nlohmann::json& opt = r.at("optimizer");
-  const std::size_t vectors = opt.is_null() ? 1 : 3;
-  const std::size_t payload = body.size() - header_end - 1;
-  const std::size_t expected = vectors * static_cast<std::size_t>(count) * elem;
-  if (payload != expected) {
-    throw core::FileError(file, "",
-                          "truncated or padded payload: " + std::to_string(payload) +
-                              " bytes where " + std::to_string(expected) + " are expected");
   }
   out.tokenizer_fingerprint = r.required<std::string>("tokenizer_fingerprint");
   if (!expected_tokenizer_fingerprint.empty() &&

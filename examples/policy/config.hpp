@@ -7,6 +7,7 @@
 #include <lrft/core/errors.hpp>
 #include <lrft/core/types.hpp>
 
+#include <limits>
 #include <string>
 #include <vector>
 
@@ -50,12 +51,16 @@ struct PolicyConfig {
   /// Width of one attention head.
   [[nodiscard]] Index head_dim() const noexcept { return heads > 0 ? d_model / heads : 0; }
 
+  /// The largest value of a size field (2^24): products of two sizes and the sums of the
+  /// parameter layout stay far inside Index.
+  static constexpr Index kMaxSize = Index{1} << 24;
+
   /// Throws core::InvalidArgument naming the first field that is out of range.
   void validate() const {
     auto positive = [](Index v, const char* name) {
-      if (v <= 0) {
-        throw core::InvalidArgument(std::string("PolicyConfig: ") + name +
-                                    " must be positive, got " + std::to_string(v));
+      if (v <= 0 || v > kMaxSize) {
+        throw core::InvalidArgument(std::string("PolicyConfig: ") + name + " must be in [1, " +
+                                    std::to_string(kMaxSize) + "], got " + std::to_string(v));
       }
     };
     positive(action_vocab, "action_vocab");
@@ -67,7 +72,10 @@ struct PolicyConfig {
     positive(layers, "layers");
     positive(heads, "heads");
     positive(d_ff, "d_ff");
-    if (max_words < 0) throw core::InvalidArgument("PolicyConfig: max_words must not be negative");
+    if (max_words < 0 || max_words > kMaxSize) {
+      throw core::InvalidArgument("PolicyConfig: max_words must be in [0, " +
+                                  std::to_string(kMaxSize) + "], got " + std::to_string(max_words));
+    }
     if (word_vocab < 2) {
       throw core::InvalidArgument("PolicyConfig: word_vocab must hold <pad> and <unk> (>= 2)");
     }
@@ -130,8 +138,12 @@ struct ParameterLayout {
   Index w_head = 0;                  ///< Output head (output_vocab x d).
   Index b_head = 0;                  ///< Its bias (output_vocab).
 
-  /// The layout of `config` (which must be valid).
-  explicit ParameterLayout(const PolicyConfig& config) {
+  /// The layout of `config` (which must be valid), of at most `max_size` scalars: a config that
+  /// needs more throws core::InvalidArgument as soon as its tensors pass that (a checkpoint
+  /// passes the count its payload holds, so that a header naming 10^10 layers costs nothing).
+  explicit ParameterLayout(const PolicyConfig& config,
+                           Index max_size = std::numeric_limits<Index>::max())
+      : max_size_(max_size) {
     const Index d = config.d_model;
     token_embedding = add("token_embedding", d, config.input_vocab(), false);
     position_embedding = add("position_embedding", d, config.context, false);
@@ -162,11 +174,18 @@ struct ParameterLayout {
   }
 
  private:
+  // Sizes are at most PolicyConfig::kMaxSize, so rows * cols cannot overflow.
   Index add(std::string name, Index rows, Index cols, bool decay) {
+    if (rows * cols > max_size_ - size) {
+      throw core::InvalidArgument("ParameterLayout: the config needs more than " +
+                                  std::to_string(max_size_) + " parameters");
+    }
     tensors.push_back(TensorInfo{std::move(name), rows, cols, size, decay});
     size += rows * cols;
     return static_cast<Index>(tensors.size()) - 1;
   }
+
+  Index max_size_;
 };
 
 }  // namespace lrft::examples::policy

@@ -626,6 +626,46 @@ TEST(Checkpoint, RefusesMissingTruncatedCorruptedAndMismatchedFiles) {
   EXPECT_EQ(lrft::testing_support::read_file(path), good);
 }
 
+// A header whose config asks for more than the payload holds is refused before any of it is built
+// (the policy checkpoint fuzzer found `"layers": 21111111111`: the layout was built first, 2 x
+// 10^10 tensors, before the parameter count was compared). The body is rewritten with its
+// checksum, so that the config is what is read.
+TEST(Checkpoint, RefusesAConfigLargerThanItsPayloadBeforeBuildingIt) {
+  CheckpointFixture a;
+  const std::string good = format_checkpoint(a.policy, &a.adam, "fp", a.words);
+  const std::string body = good.substr(good.find('\n', good.find('\n') + 1) + 1);
+  auto with_field = [&](const std::string& key, const std::string& value) {
+    const std::string field = "\"" + key + "\":";  // the header is compact JSON
+    std::string edited = body;
+    const std::size_t at = edited.find(field);
+    EXPECT_NE(at, std::string::npos) << key;
+    const std::size_t start = at + field.size();
+    edited.replace(start, edited.find_first_of(",}", start) - start, value);
+    return "lrft-policy-checkpoint 1\nfnv1a64 " + fingerprint(edited) + "\n" + edited;
+  };
+  auto error = [](const std::string& text) {
+    try {
+      (void)parse_checkpoint<float>(text, "edited.ckpt");
+    } catch (const FileError& e) {
+      return std::string(e.what());
+    }
+    ADD_FAILURE() << "an edited checkpoint loaded";
+    return std::string();
+  };
+  EXPECT_NO_THROW((void)parse_checkpoint<float>(with_field("layers", "2"), "edited.ckpt"));
+  EXPECT_THAT(error(with_field("layers", "21111111111")),
+              HasSubstr("field 'config': PolicyConfig: layers must be in [1, 16777216], got "
+                        "21111111111"));
+  EXPECT_THAT(error(with_field("d_model", "4611686018427387904")),
+              HasSubstr("d_model must be in [1, 16777216]"));
+  // Within the bounds but beyond the payload: the layout stops at the payload's count.
+  EXPECT_THAT(error(with_field("layers", "16777216")),
+              HasSubstr("field 'parameter_count': " + std::to_string(a.policy.parameter_count()) +
+                        " is fewer than the config needs"));
+  EXPECT_THAT(error(with_field("parameter_count", "1000000000000")),
+              HasSubstr("truncated or padded payload"));
+}
+
 // --- bad input ---------------------------------------------------------------------------------
 
 TEST(PolicyBadInput, NamesTheSequenceAndTheProblem) {
