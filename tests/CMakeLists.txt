@@ -54,6 +54,14 @@ if(NOT EXISTS "${LRFT_NODE_DIR}/node_modules/tokenizers/package.json")
   endif()
 endif()
 
+# Whether the programs that need Ceres were built (LRFT_WITH_CERES in the file below: ON or OFF,
+# whatever spelling configured the option).
+if(TARGET lrft::ceres)
+  set(lrft_tests_with_ceres ON)  # ON or OFF, whatever spelling configured LRFT_WITH_CERES
+else()
+  set(lrft_tests_with_ceres OFF)
+endif()
+
 # Where the tests find data/, Python, node and the example programs (lrft, lrft_trainer): read at run time from this file beside the test
 # binaries (tests/support/paths.hpp), not compiled in, so that no compile command names this
 # checkout's folders and ccache can serve one clone's objects to another.
@@ -63,7 +71,7 @@ LRFT_PYTHON=${LRFT_PYTHON}
 LRFT_NODE=${LRFT_NODE}
 LRFT_NODE_MODULES=${LRFT_NODE_DIR}/node_modules
 LRFT_BIN_DIR=${CMAKE_BINARY_DIR}/bin
-LRFT_WITH_CERES=${LRFT_WITH_CERES}
+LRFT_WITH_CERES=${lrft_tests_with_ceres}
 ]])
 
 # The asan preset compiles at -O0, which halves the compile of most test units against -O1
