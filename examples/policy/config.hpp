@@ -51,8 +51,8 @@ struct PolicyConfig {
   /// Width of one attention head.
   [[nodiscard]] Index head_dim() const noexcept { return heads > 0 ? d_model / heads : 0; }
 
-  /// The largest value of a size field (2^24): products of two sizes and the sums of the
-  /// parameter layout stay far inside Index.
+  /// The largest value of a size field (2^24): the sizes of the layout's tensors (products of
+  /// two fields, or a field and a product of two) are computed without overflow.
   static constexpr Index kMaxSize = Index{1} << 24;
 
   /// Throws core::InvalidArgument naming the first field that is out of range.
@@ -174,9 +174,9 @@ struct ParameterLayout {
   }
 
  private:
-  // Sizes are at most PolicyConfig::kMaxSize, so rows * cols cannot overflow.
+  // rows > 0 (a valid config's); the test divides, so that no product of sizes can overflow.
   Index add(std::string name, Index rows, Index cols, bool decay) {
-    if (rows * cols > max_size_ - size) {
+    if (cols > (max_size_ - size) / rows) {
       throw core::InvalidArgument("ParameterLayout: the config needs more than " +
                                   std::to_string(max_size_) + " parameters");
     }

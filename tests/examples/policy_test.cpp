@@ -664,6 +664,17 @@ TEST(Checkpoint, RefusesAConfigLargerThanItsPayloadBeforeBuildingIt) {
                         " is fewer than the config needs"));
   EXPECT_THAT(error(with_field("parameter_count", "1000000000000")),
               HasSubstr("truncated or padded payload"));
+
+  // A config within the bounds whose layout passes Index (w_state: 2^24 x 2^23 rows of 2^24
+  // columns) is refused, not overflowed (UBSan would report it in the asan preset).
+  PolicyConfig huge = tiny_policy_config();
+  huge.d_model = PolicyConfig::kMaxSize;
+  huge.state_tokens = PolicyConfig::kMaxSize / 2;
+  huge.state_dim = PolicyConfig::kMaxSize;
+  huge.max_words = 0;
+  huge.context = PolicyConfig::kMaxSize;
+  huge.validate();
+  EXPECT_THROW(ParameterLayout{huge}, InvalidArgument);
 }
 
 // --- bad input ---------------------------------------------------------------------------------
