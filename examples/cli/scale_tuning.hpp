@@ -38,10 +38,8 @@ inline ScaleTuningOptions parse_scale_tuning_options(const Args& args) {
   ScaleTuningOptions o;
   o.tune = args.flag("tune-scales");
   o.compare_scalar = args.flag("compare-scalar");
-  const bool any = args.has("max-error") || args.has("token-budget") || args.has("error-metric") ||
-                   args.has("state-dims") || args.has("state-threshold") || o.compare_scalar;
   if (!o.tune) {
-    if (any)
+    if (scale_tuning_requested(args))  // an option of tuning without --tune-scales
       throw UsageError(
           "--max-error, --token-budget, --state-dims and --compare-scalar need --tune-scales");
     return o;
