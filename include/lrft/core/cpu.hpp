@@ -38,6 +38,15 @@
       target("avx512f,avx512bw,avx512dq,avx512vl,avx512vbmi2,avx2,fma,bmi,bmi2,popcnt,lzcnt")))
 #endif
 
+#if defined(__GNUC__) || defined(__clang__)
+/// Unrolls the loop that follows it completely: a loop of constant count over an array of
+/// vector registers (accumulators, broadcast values), which GCC's -O2 otherwise keeps as a
+/// loop, with the array on the stack (a store and a load around every multiply-add).
+#define LRFT_UNROLL _Pragma("GCC unroll 16")
+#else
+#define LRFT_UNROLL
+#endif
+
 namespace lrft::core {
 
 /// The instruction sets of lrft's kernels, each a superset of the one before.

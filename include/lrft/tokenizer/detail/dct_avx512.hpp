@@ -4,7 +4,9 @@
 /// H = kDctKernelHorizon: the symmetric DCT-II (dct_split_kernel) and DCT-III
 /// (idct_split_kernel) from kDctSplitHorizon, and below it the product with the basis's padded
 /// columns (product_kernel). dct_avx512 picks one for a chunk. Compiled with LRFT_TARGET_AVX512
-/// whatever the program's flags (lrft/core/cpu.hpp), on x86-64 only.
+/// whatever the program's flags (lrft/core/cpu.hpp), on x86-64 only. Every loop over an array of
+/// registers (P of them per column, C columns) is LRFT_UNROLL: a loop GCC kept at -O2 spilled
+/// the accumulators to the stack, and the kernel ran slower than the AVX2 one.
 
 #include "lrft/core/cpu.hpp"
 #include "lrft/tokenizer/detail/dct_bases.hpp"
@@ -29,12 +31,15 @@ LRFT_TARGET_AVX512 inline __mmask8 first_lanes(Eigen::Index n) noexcept {
 /// The accumulation both split kernels share: for m < terms, even[q][j] += column m of
 /// `even_basis` times even_value(j, m) and odd[q][j] += column m of `odd_basis` times
 /// odd_value(j, m), each column P registers of 8 rows (the padded layouts of DctBases).
-/// Always inlined, so that the accumulators stay in registers (docs/tokenizer.md).
+/// Always inlined and its loops over registers unrolled (LRFT_UNROLL), so that the accumulators
+/// stay in registers at -O2 too (docs/tokenizer.md).
 template <int P, int C, typename EvenValue, typename OddValue>
 [[gnu::always_inline]] LRFT_TARGET_AVX512 inline void accumulate_halves(
     const double* even_basis, const double* odd_basis, Eigen::Index terms, EvenValue even_value,
     OddValue odd_value, __m512d (&even)[P][C], __m512d (&odd)[P][C]) {
+  LRFT_UNROLL
   for (int q = 0; q < P; ++q) {
+    LRFT_UNROLL
     for (int j = 0; j < C; ++j) even[q][j] = odd[q][j] = _mm512_setzero_pd();
   }
   for (Eigen::Index m = 0; m < terms; ++m) {
@@ -42,13 +47,16 @@ template <int P, int C, typename EvenValue, typename OddValue>
     const double* o = odd_basis + m * 8 * P;
     __m512d s[C];
     __m512d d[C];
+    LRFT_UNROLL
     for (int j = 0; j < C; ++j) {
       s[j] = _mm512_set1_pd(even_value(j, m));
       d[j] = _mm512_set1_pd(odd_value(j, m));
     }
+    LRFT_UNROLL
     for (int q = 0; q < P; ++q) {
       const __m512d ev = _mm512_loadu_pd(e + 8 * q);
       const __m512d od = _mm512_loadu_pd(o + 8 * q);
+      LRFT_UNROLL
       for (int j = 0; j < C; ++j) {
         even[q][j] = _mm512_fmadd_pd(ev, s[j], even[q][j]);
         odd[q][j] = _mm512_fmadd_pd(od, d[j], odd[q][j]);
@@ -79,7 +87,9 @@ LRFT_TARGET_AVX512 void dct_split_kernel(const DctBases<double>& b, Eigen::Index
   // Rows 16q .. 16q+15 of a column are even[q] and odd[q] interleaved.
   const __m512i low = _mm512_set_epi64(11, 3, 10, 2, 9, 1, 8, 0);
   const __m512i high = _mm512_set_epi64(15, 7, 14, 6, 13, 5, 12, 4);
+  LRFT_UNROLL
   for (int j = 0; j < C; ++j) {
+    LRFT_UNROLL
     for (int q = 0; q < P; ++q) {
       const Eigen::Index at = 16 * q;
       if (at >= h) break;
@@ -111,7 +121,9 @@ LRFT_TARGET_AVX512 void idct_split_kernel(const DctBases<double>& b, Eigen::Inde
       },  // odd H: no frequency H
       even, odd);
   const __m512i reverse = _mm512_set_epi64(0, 1, 2, 3, 4, 5, 6, 7);
+  LRFT_UNROLL
   for (int j = 0; j < C; ++j) {
+    LRFT_UNROLL
     for (int q = 0; q < P; ++q) {
       const Eigen::Index at = 8 * q;
       if (at >= terms) break;
@@ -138,19 +150,26 @@ template <int P, int C>
 LRFT_TARGET_AVX512 void product_kernel(const double* padded, Eigen::Index h, const double* const* x,
                                        double* const* y) {
   __m512d sum[P][C];
+  LRFT_UNROLL
   for (int q = 0; q < P; ++q) {
+    LRFT_UNROLL
     for (int j = 0; j < C; ++j) sum[q][j] = _mm512_setzero_pd();
   }
   for (Eigen::Index m = 0; m < h; ++m) {
     const double* column = padded + m * 8 * P;
     __m512d v[C];
+    LRFT_UNROLL
     for (int j = 0; j < C; ++j) v[j] = _mm512_set1_pd(x[j][m]);
+    LRFT_UNROLL
     for (int q = 0; q < P; ++q) {
       const __m512d c = _mm512_loadu_pd(column + 8 * q);
+      LRFT_UNROLL
       for (int j = 0; j < C; ++j) sum[q][j] = _mm512_fmadd_pd(c, v[j], sum[q][j]);
     }
   }
+  LRFT_UNROLL
   for (int j = 0; j < C; ++j) {
+    LRFT_UNROLL
     for (int q = 0; q < P; ++q) {
       _mm512_mask_storeu_pd(y[j] + 8 * q, first_lanes(h - 8 * q), sum[q][j]);
     }
