@@ -39,9 +39,11 @@
 #endif
 
 #if defined(__GNUC__) || defined(__clang__)
-/// Unrolls the loop that follows it completely: a loop of constant count over an array of
-/// vector registers (accumulators, broadcast values), which GCC's -O2 otherwise keeps as a
-/// loop, with the array on the stack (a store and a load around every multiply-add).
+/// Unrolls the loop that follows it completely (up to 16 steps), for the kernels' loops of
+/// constant count that GCC's -O2 otherwise keeps as loops: over an array of vector registers
+/// (accumulators, broadcast values), which would live on the stack with a store and a load
+/// around every multiply-add, and over a polynomial's Horner steps, whose coefficients become
+/// operands of their instructions instead of a load and a broadcast each.
 #define LRFT_UNROLL _Pragma("GCC unroll 16")
 #else
 #define LRFT_UNROLL

@@ -37,14 +37,6 @@
 #include <cstdint>
 #include <cstring>
 
-// The Horner loops unrolled, so that each coefficient is an operand of its instruction rather
-// than a load and a broadcast per step (undefined again at the end of the file).
-#if defined(__GNUC__) || defined(__clang__)
-#define LRFT_UNROLL_HORNER _Pragma("GCC unroll 12")
-#else
-#define LRFT_UNROLL_HORNER
-#endif
-
 namespace lrft::core::detail {
 
 namespace exp_kernels {
@@ -101,7 +93,7 @@ inline double exp_one(double x) noexcept {
   double r = rounded(n * -kC1) + xc;
   r = rounded(n * -kC2) + r;
   double p = kPoly[0];
-  LRFT_UNROLL_HORNER
+  LRFT_UNROLL
   for (int k = 1; k < 12; ++k) p = rounded(p * r) + kPoly[k];
   const double h = (rounded(n * 0.5) + kRoundShifter) - kRoundShifter;
   return (p * pow2(h)) * pow2(n - h);
@@ -156,7 +148,7 @@ inline void sse2(const double* x, double* y, std::size_t n) noexcept {
     __m128d r = _mm_add_pd(rounded(_mm_mul_pd(nn, neg_c1)), xc);
     r = _mm_add_pd(rounded(_mm_mul_pd(nn, neg_c2)), r);
     __m128d p = _mm_set1_pd(kPoly[0]);
-    LRFT_UNROLL_HORNER
+    LRFT_UNROLL
     for (int k = 1; k < 12; ++k) p = _mm_add_pd(rounded(_mm_mul_pd(p, r)), _mm_set1_pd(kPoly[k]));
     const __m128d h = _mm_sub_pd(_mm_add_pd(rounded(_mm_mul_pd(nn, half)), shifter), shifter);
     _mm_storeu_pd(y + i, _mm_mul_pd(_mm_mul_pd(p, pow2(h)), pow2(_mm_sub_pd(nn, h))));
@@ -178,7 +170,7 @@ LRFT_TARGET_AVX2 inline void avx2(const double* x, double* y, std::size_t n) noe
     __m256d r = _mm256_add_pd(rounded(_mm256_mul_pd(nn, neg_c1)), xc);
     r = _mm256_add_pd(rounded(_mm256_mul_pd(nn, neg_c2)), r);
     __m256d p = _mm256_set1_pd(kPoly[0]);
-    LRFT_UNROLL_HORNER
+    LRFT_UNROLL
     for (int k = 1; k < 12; ++k)
       p = _mm256_add_pd(rounded(_mm256_mul_pd(p, r)), _mm256_set1_pd(kPoly[k]));
     const __m256d h =
@@ -204,7 +196,7 @@ LRFT_TARGET_AVX512 inline void avx512(const double* x, double* y, std::size_t n)
     __m512d r = _mm512_add_pd(rounded(_mm512_mul_pd(nn, neg_c1)), xc);
     r = _mm512_add_pd(rounded(_mm512_mul_pd(nn, neg_c2)), r);
     __m512d p = _mm512_set1_pd(kPoly[0]);
-    LRFT_UNROLL_HORNER
+    LRFT_UNROLL
     for (int k = 1; k < 12; ++k)
       p = _mm512_add_pd(rounded(_mm512_mul_pd(p, r)), _mm512_set1_pd(kPoly[k]));
     const __m512d h =
@@ -238,5 +230,3 @@ inline void exp_into(const double* x, double* y, std::size_t n) noexcept {
 }
 
 }  // namespace lrft::core::detail
-
-#undef LRFT_UNROLL_HORNER
