@@ -122,10 +122,18 @@ void fold(const double* basis, Eigen::Index rows, Eigen::Index terms, const doub
   fold_portable<C>(basis, rows, terms, x, y, limit);
 }
 
+/// The inputs of the split form's two folds for two columns (the even and odd halves).
+struct SplitInputs {
+  double even[2][kMaxPaddedRows];
+  double odd[2][kMaxPaddedRows];
+};
+
 /// The transform (the DCT-III when Inverse) of C columns x[j] into y[j], H = h, with the fold
-/// of `Avx2` (see the file comment for the three forms).
+/// of `Avx2` (see the file comment for the three forms); `split` holds the split form's inputs
+/// (from kDctSplitHorizon; null below it).
 template <bool Inverse, bool Avx2, int C>
-void columns(const DctBases<double>& b, Eigen::Index h, const double* const* x, double* const* y) {
+void columns(const DctBases<double>& b, Eigen::Index h, const double* const* x, double* const* y,
+             SplitInputs* split) {
   const Eigen::Index rows = b.padded_rows;
   if (h < kDctSplitHorizon) {
     const double* basis = Inverse ? b.padded_inverse_columns.data() : b.padded_columns.data();
@@ -134,9 +142,8 @@ void columns(const DctBases<double>& b, Eigen::Index h, const double* const* x, 
   }
   const Eigen::Index half = h / 2;
   const Eigen::Index terms = h - half;
-  // (Zeroed: GCC 12 cannot tell that the folds read only the first `terms`, written below.)
-  double even_in[C][kMaxPaddedRows] = {};
-  double odd_in[C][kMaxPaddedRows] = {};
+  auto& even_in = split->even;
+  auto& odd_in = split->odd;
   const double* even_values[C];
   const double* odd_values[C];
   for (int j = 0; j < C; ++j) {
@@ -179,17 +186,27 @@ template <bool Inverse, bool Avx2>
 void transform(const DctBases<double>& b, const Eigen::Ref<const core::Chunk<double>>& in,
                Eigen::Ref<core::Chunk<double>> out) {
   const Eigen::Index h = in.rows();
-  Eigen::Index c = 0;
-  for (; c + 2 <= in.cols(); c += 2) {
-    const double* x[2] = {in.col(c).data(), in.col(c + 1).data()};
-    double* y[2] = {out.col(c).data(), out.col(c + 1).data()};
-    columns<Inverse, Avx2, 2>(b, h, x, y);
+  const auto all_columns = [&](SplitInputs* split) {
+    Eigen::Index c = 0;
+    for (; c + 2 <= in.cols(); c += 2) {
+      const double* x[2] = {in.col(c).data(), in.col(c + 1).data()};
+      double* y[2] = {out.col(c).data(), out.col(c + 1).data()};
+      columns<Inverse, Avx2, 2>(b, h, x, y, split);
+    }
+    if (c < in.cols()) {
+      const double* x[1] = {in.col(c).data()};
+      double* y[1] = {out.col(c).data()};
+      columns<Inverse, Avx2, 1>(b, h, x, y, split);
+    }
+  };
+  if (h < kDctSplitHorizon) {
+    all_columns(nullptr);
+    return;
   }
-  if (c < in.cols()) {
-    const double* x[1] = {in.col(c).data()};
-    double* y[1] = {out.col(c).data()};
-    columns<Inverse, Avx2, 1>(b, h, x, y);
-  }
+  // Zeroed once a call: GCC 12 cannot tell that the folds read only the first `terms` of each
+  // input, which `columns` writes.
+  SplitInputs split{};
+  all_columns(&split);
 }
 
 }  // namespace dct_kernels
