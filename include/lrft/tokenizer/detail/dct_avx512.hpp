@@ -9,6 +9,7 @@
 /// the accumulators to the stack, and the kernel ran slower than the AVX2 one.
 
 #include "lrft/core/cpu.hpp"
+#include "lrft/core/detail/lane_masks.hpp"
 #include "lrft/tokenizer/detail/dct_bases.hpp"
 
 #include <Eigen/Core>
@@ -23,10 +24,7 @@ namespace lrft::tokenizer::detail {
 
 #if defined(LRFT_X86_KERNELS)
 
-/// The mask of a register's first n doubles: none for n <= 0, all eight from n = 8.
-LRFT_TARGET_AVX512 inline __mmask8 first_lanes(Eigen::Index n) noexcept {
-  return static_cast<__mmask8>(n >= 8 ? 0xFF : n <= 0 ? 0 : (1u << n) - 1);
-}
+using core::detail::first_doubles_avx512;
 
 /// The accumulation both split kernels share: for m < terms, even[q][j] += column m of
 /// `even_basis` times even_value(j, m) and odd[q][j] += column m of `odd_basis` times
@@ -93,9 +91,9 @@ LRFT_TARGET_AVX512 void dct_split_kernel(const DctBases<double>& b, Eigen::Index
     for (int q = 0; q < P; ++q) {
       const Eigen::Index at = 16 * q;
       if (at >= h) break;
-      _mm512_mask_storeu_pd(y[j] + at, first_lanes(h - at),
+      _mm512_mask_storeu_pd(y[j] + at, first_doubles_avx512(h - at),
                             _mm512_permutex2var_pd(even[q][j], low, odd[q][j]));
-      _mm512_mask_storeu_pd(y[j] + at + 8, first_lanes(h - at - 8),
+      _mm512_mask_storeu_pd(y[j] + at + 8, first_doubles_avx512(h - at - 8),
                             _mm512_permutex2var_pd(even[q][j], high, odd[q][j]));
     }
   }
@@ -127,14 +125,14 @@ LRFT_TARGET_AVX512 void idct_split_kernel(const DctBases<double>& b, Eigen::Inde
     for (int q = 0; q < P; ++q) {
       const Eigen::Index at = 8 * q;
       if (at >= terms) break;
-      _mm512_mask_storeu_pd(y[j] + at, first_lanes(terms - at),
+      _mm512_mask_storeu_pd(y[j] + at, first_doubles_avx512(terms - at),
                             _mm512_add_pd(even[q][j], odd[q][j]));
       if (at >= half) continue;
       // Lane m of the reversed difference (the zero-masked permutation under a full mask: GCC 12
       // warns of the unmasked form's undefined source when compiled through a target attribute) is
       // time step h-8-at+m, mirror of n = at+7-m; only n < half is stored. (h-8-at >= 0: at < half
       // and h >= kDctSplitHorizon.)
-      const auto second = static_cast<__mmask8>(~first_lanes(at + 8 - half));
+      const auto second = static_cast<__mmask8>(~first_doubles_avx512(at + 8 - half));
       _mm512_mask_storeu_pd(
           y[j] + (h - 8 - at), second,
           _mm512_maskz_permutexvar_pd(0xFF, reverse, _mm512_sub_pd(even[q][j], odd[q][j])));
@@ -171,7 +169,7 @@ LRFT_TARGET_AVX512 void product_kernel(const double* padded, Eigen::Index h, con
   for (int j = 0; j < C; ++j) {
     LRFT_UNROLL
     for (int q = 0; q < P; ++q) {
-      _mm512_mask_storeu_pd(y[j] + 8 * q, first_lanes(h - 8 * q), sum[q][j]);
+      _mm512_mask_storeu_pd(y[j] + 8 * q, first_doubles_avx512(h - 8 * q), sum[q][j]);
     }
   }
 }

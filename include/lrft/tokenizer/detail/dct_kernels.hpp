@@ -17,6 +17,7 @@
 /// other kernels need it anyway), a correctly rounded software routine where it has not.
 
 #include "lrft/core/cpu.hpp"
+#include "lrft/core/detail/lane_masks.hpp"
 #include "lrft/core/types.hpp"
 #include "lrft/tokenizer/detail/dct_avx512.hpp"
 #include "lrft/tokenizer/detail/dct_bases.hpp"
@@ -54,10 +55,7 @@ void fold_portable(const double* basis, Eigen::Index rows, Eigen::Index terms,
 
 #if defined(LRFT_X86_KERNELS)
 
-/// The mask of a register's first n doubles (n from 0 to 4 and more).
-LRFT_TARGET_AVX2 inline __m256i first_doubles_avx2(Eigen::Index n) noexcept {
-  return _mm256_cmpgt_epi64(_mm256_set1_epi64x(n), _mm256_setr_epi64x(0, 1, 2, 3));
-}
+using core::detail::first_doubles_avx2;
 
 /// fold_portable with AVX2 for one or two columns (x1, y1 null for one), rows (a multiple of
 /// 8) in blocks of 16, four to a register: out[r] for r < limit only (masked stores), so that

@@ -15,6 +15,7 @@
 /// And the decoder's inverse, dequantize_codes (AVX2 or portable).
 
 #include "lrft/core/cpu.hpp"
+#include "lrft/core/detail/lane_masks.hpp"
 #include "lrft/core/types.hpp"
 
 #include <Eigen/Core>
@@ -88,8 +89,7 @@ LRFT_TARGET_AVX2 inline bool avx2(const Eigen::Ref<const core::Chunk<double>>& c
     const double* column = coeff.col(d).data();
     for (core::Index k = 0; k < h; k += 4) {
       const core::Index lanes = std::min<core::Index>(4, h - k);
-      const __m256i valid =
-          _mm256_cmpgt_epi64(_mm256_set1_epi64x(lanes), _mm256_setr_epi64x(0, 1, 2, 3));
+      const __m256i valid = core::detail::first_doubles_avx2(lanes);
       const __m256d x = _mm256_maskload_pd(column + k, valid);
       const __m256d q = _mm256_round_pd(_mm256_mul_pd(x, s), _MM_FROUND_CUR_DIRECTION);
       const __m256d in_range =
@@ -105,11 +105,6 @@ LRFT_TARGET_AVX2 inline bool avx2(const Eigen::Ref<const core::Chunk<double>>& c
     }
   }
   return _mm256_movemask_pd(good) == 0xF;
-}
-
-/// The mask of a register's first n doubles: none for n <= 0, all eight from n = 8.
-LRFT_TARGET_AVX512 inline __mmask8 first_doubles(core::Index n) noexcept {
-  return static_cast<__mmask8>(n >= 8 ? 0xFF : n <= 0 ? 0 : (1u << n) - 1);
 }
 
 /// The AVX-512 kernel (its gather offsets are 32-bit: the caller checks stride * D). Its
@@ -129,7 +124,7 @@ LRFT_TARGET_AVX512 inline bool avx512(const Eigen::Ref<const core::Chunk<double>
   __mmask8 bad = 0;
   for (core::Index d0 = 0; d0 < dim; d0 += 8) {
     const core::Index lanes = std::min<core::Index>(8, dim - d0);
-    const __mmask8 valid = first_doubles(lanes);
+    const __mmask8 valid = core::detail::first_doubles_avx512(lanes);
     alignas(64) double lane_scale[8] = {};
     alignas(32) std::int32_t offsets[8] = {};
     for (core::Index l = 0; l < lanes; ++l) {
