@@ -163,27 +163,28 @@ struct HfDirectoryTexts {
 /// parsed when present. Throws FileError.
 [[nodiscard]] inline HfDirectory parse_hf_directory(const HfDirectoryTexts& texts,
                                                     const std::filesystem::path& directory) {
-  auto required = [&](const std::optional<std::string_view>& text, const char* name) {
-    const std::string path = (directory / name).string();
+  const auto path_of = [&](const char* name) { return (directory / name).string(); };
+  const auto parse = [](const std::optional<std::string_view>& text, const std::string& path) {
     if (!text) throw core::FileError(path, "", "not found");
     return core::parse_json(*text, path);
   };
-  const std::string processor_path = (directory / "processor_config.json").string();
-  ProcessorConfig processor = parse_processor_config(
-      required(texts.processor_config, "processor_config.json"), processor_path);
+  const std::string processor_path = path_of("processor_config.json");
+  ProcessorConfig processor =
+      parse_processor_config(parse(texts.processor_config, processor_path), processor_path);
   TokenizerConfig tokenizer_config;
   if (texts.tokenizer_config) {
-    const std::string config_path = (directory / "tokenizer_config.json").string();
+    const std::string config_path = path_of("tokenizer_config.json");
     tokenizer_config =
-        parse_tokenizer_config(core::parse_json(*texts.tokenizer_config, config_path), config_path);
+        parse_tokenizer_config(parse(texts.tokenizer_config, config_path), config_path);
   }
   if (texts.special_tokens_map) {
-    const std::string special_path = (directory / "special_tokens_map.json").string();
-    if (!core::parse_json(*texts.special_tokens_map, special_path).is_object())
+    const std::string special_path = path_of("special_tokens_map.json");
+    if (!parse(texts.special_tokens_map, special_path).is_object())
       throw core::FileError(special_path, "", "expected a JSON object");
   }
-  BpeTokenizer tokenizer = BpeTokenizer::from_json(required(texts.tokenizer, "tokenizer.json"),
-                                                   (directory / "tokenizer.json").string());
+  const std::string tokenizer_path = path_of("tokenizer.json");
+  BpeTokenizer tokenizer =
+      BpeTokenizer::from_json(parse(texts.tokenizer, tokenizer_path), tokenizer_path);
   return HfDirectory{std::move(processor), tokenizer_config, std::move(tokenizer)};
 }
 
