@@ -14,16 +14,25 @@
 
 namespace {
 
+#if defined(LRFT_CLI_WITH_CERES)
+// lrft-ceres: the commands that need Ceres (fit --tune-scales), which lrft runs in its place.
+constexpr const char* kProgram = "lrft-ceres";
+constexpr const char* kPurpose =
+    "the commands of lrft that need Ceres (lrft fit --tune-scales runs here)";
+#else
+constexpr const char* kProgram = "lrft";
+constexpr const char* kPurpose = "reinforcement fine-tuning of VLA policies (LifeLong-RFT)";
+#endif
+
 void print_help(std::ostream& out) {
-  out << "lrft " << lrft::kVersion
-      << ": reinforcement fine-tuning of VLA policies (LifeLong-RFT)\n\n"
-         "usage: lrft <command> [options]\n\ncommands:\n";
+  out << kProgram << " " << lrft::kVersion << ": " << kPurpose << "\n\nusage: " << kProgram
+      << " <command> [options]\n\ncommands:\n";
   for (const auto& command : lrft::cli::registry()) {
     out << "  " << command.name
         << std::string(12 - std::min<std::size_t>(command.name.size(), 11), ' ') << command.summary
         << "\n";
   }
-  out << "\n`lrft <command> --help` describes a command's options.\n";
+  out << "\n`" << kProgram << " <command> --help` describes a command's options.\n";
 }
 
 }  // namespace
@@ -47,7 +56,7 @@ int main(int argc, char** argv) {
     return lrft::cli::run_command(command, std::span<const std::string>(args).subspan(1),
                                   lrft::cli::Io{std::cin, std::cout, std::cerr});
   }
-  std::cerr << "lrft: unknown command '" << args[0] << "'\n";
+  std::cerr << kProgram << ": unknown command '" << args[0] << "'\n";
   print_help(std::cerr);
   return 2;
 }

@@ -226,6 +226,13 @@ TEST_F(CliProgram, ScaleTuningRunsInTheProgramWithCeres) {
               std::string::npos)
         << alone.err;
     EXPECT_FALSE(std::filesystem::exists(dir_ / "t2"));
+    // The companion's help names it and the one command it has.
+    const auto help =
+        run_command("'" + (lrft::testing_support::bin_dir() / "lrft-ceres").string() + "' --help");
+    EXPECT_EQ(help.exit_code, 0) << help.err;
+    EXPECT_NE(help.out.find("usage: lrft-ceres <command>"), std::string::npos) << help.out;
+    EXPECT_NE(help.out.find("  fit "), std::string::npos) << help.out;
+    EXPECT_EQ(help.out.find("  encode "), std::string::npos) << help.out;
   } else {
     EXPECT_EQ(tuned.exit_code, 2);
     EXPECT_NE(tuned.err.find("--tune-scales needs Ceres"), std::string::npos) << tuned.err;
