@@ -94,9 +94,10 @@ LRFT_TARGET_AVX2 inline void fold_avx2(const double* basis, Eigen::Index rows, E
     }
     const __m256d a[4] = {a0, a1, a2, a3};
     const __m256d b[4] = {b0, b1, b2, b3};
-    for (int q = 0; q < (full ? 4 : 2); ++q) {
+    LRFT_UNROLL
+    for (int q = 0; q < 4; ++q) {
       const Eigen::Index at = r0 + 4 * q;
-      if (at >= limit) break;
+      if ((q >= 2 && !full) || at >= limit) break;
       const __m256i mask = first_doubles_avx2(limit - at);
       _mm256_maskstore_pd(y0 + at, mask, a[q]);
       if (x1 != nullptr) _mm256_maskstore_pd(y1 + at, mask, b[q]);
