@@ -5,6 +5,7 @@
 
 #include <benchmark/benchmark.h>
 
+#include <utility>
 #include <vector>
 
 namespace {
@@ -12,6 +13,24 @@ namespace {
 std::vector<Eigen::MatrixXd> dct_pool(long h, long d) {
   return lrft::testing_support::uniform_chunks(64, h, d, 1,
                                                lrft::testing_support::FillOrder::by_column);
+}
+
+// The paper's shapes (10 x 7, 50 x 14), a long one (100 x 7), and one shape of each kernel
+// form and register count besides (H 4 to 128: the product below kDctSplitHorizon = 48, the
+// split form from it; one to four registers a column), for comparing the instruction sets'
+// kernels shape by shape (LRFT_ISA=avx2 and avx512, docs/performance.md).
+void dct_shapes(benchmark::internal::Benchmark* b) {
+  for (const auto& [h, d] : {std::pair{10, 7},
+                             {50, 14},
+                             {100, 7},
+                             {4, 7},
+                             {16, 2},
+                             {30, 7},
+                             {47, 14},
+                             {64, 7},
+                             {128, 14}}) {
+    b->Args({h, d});
+  }
 }
 
 void BM_DctOrtho(benchmark::State& state) {
@@ -25,7 +44,7 @@ void BM_DctOrtho(benchmark::State& state) {
   }
   state.SetItemsProcessed(static_cast<std::int64_t>(state.iterations()));
 }
-BENCHMARK(BM_DctOrtho)->Args({10, 7})->Args({50, 14})->Args({100, 7});
+BENCHMARK(BM_DctOrtho)->Apply(dct_shapes);
 
 void BM_IdctOrtho(benchmark::State& state) {
   const auto pool = dct_pool(state.range(0), state.range(1));
@@ -38,6 +57,6 @@ void BM_IdctOrtho(benchmark::State& state) {
   }
   state.SetItemsProcessed(static_cast<std::int64_t>(state.iterations()));
 }
-BENCHMARK(BM_IdctOrtho)->Args({10, 7})->Args({50, 14})->Args({100, 7});
+BENCHMARK(BM_IdctOrtho)->Apply(dct_shapes);
 
 }  // namespace
