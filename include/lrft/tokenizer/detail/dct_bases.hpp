@@ -5,6 +5,7 @@
 /// built once per H and scalar type and shared by all threads; and the symmetric DCT-II's
 /// per-thread buffer.
 
+#include "lrft/core/detail/cache_aligned.hpp"
 #include "lrft/core/types.hpp"
 
 #include <Eigen/Core>
@@ -56,20 +57,20 @@ struct DctBases {
   /// kDctKernelHorizon, else empty): the even
   /// rows as ceil(H/2) columns, the middle column last for odd H, each of padded_rows entries
   /// (ceil(H/2) rounded up to 8, the rest zero) ...
-  std::vector<Scalar, Eigen::aligned_allocator<Scalar>> padded_even;
-  std::vector<Scalar, Eigen::aligned_allocator<Scalar>>
+  core::detail::CacheAlignedVector<Scalar> padded_even;
+  core::detail::CacheAlignedVector<Scalar>
       padded_odd;  ///< ... and the odd rows alike (a zero last column for odd H).
   /// For the AVX-512 DCT-III kernel (idct_split_kernel), the transposes: even row 2i as column
   /// i over the ceil(H/2) first time steps (the middle one included for odd H), padded alike ...
-  std::vector<Scalar, Eigen::aligned_allocator<Scalar>> padded_inverse_even;
+  core::detail::CacheAlignedVector<Scalar> padded_inverse_even;
   /// ... and odd row 2i+1 as column i over the floor(H/2) first time steps (zero past them,
   /// and a zero last column for odd H).
-  std::vector<Scalar, Eigen::aligned_allocator<Scalar>> padded_inverse_odd;
+  core::detail::CacheAlignedVector<Scalar> padded_inverse_odd;
   /// For the AVX-512 product kernel below kDctSplitHorizon (product_kernel; double only, else
   /// empty): C's columns, each of padded_rows entries (H rounded up to 8, the rest zero) ...
-  std::vector<Scalar, Eigen::aligned_allocator<Scalar>> padded_columns;
+  core::detail::CacheAlignedVector<Scalar> padded_columns;
   /// ... and C's rows alike (the columns of C^T, for the DCT-III).
-  std::vector<Scalar, Eigen::aligned_allocator<Scalar>> padded_inverse_columns;
+  core::detail::CacheAlignedVector<Scalar> padded_inverse_columns;
   std::int64_t padded_rows = 0;
 
   explicit DctBases(std::int64_t h) : full(h, h) {
