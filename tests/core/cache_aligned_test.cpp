@@ -53,7 +53,8 @@ TEST(CacheAligned, GrowthCopiesAndMovesKeepTheAlignmentAndTheValues) {
 
 TEST(CacheAligned, RefusesASizePastTheAddressSpace) {
   CacheAlignedAllocator<double> allocator;
-  EXPECT_THROW((void)allocator.allocate(static_cast<std::size_t>(-1) / 4), std::bad_array_new_length);
+  EXPECT_THROW((void)allocator.allocate(static_cast<std::size_t>(-1) / 4),
+               std::bad_array_new_length);
 }
 
 }  // namespace
