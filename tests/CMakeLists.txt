@@ -57,7 +57,7 @@ endif()
 # Whether the programs that need Ceres were built (LRFT_WITH_CERES in the file below: ON or OFF,
 # whatever spelling configured the option).
 if(TARGET lrft::ceres)
-  set(lrft_tests_with_ceres ON)  # ON or OFF, whatever spelling configured LRFT_WITH_CERES
+  set(lrft_tests_with_ceres ON)
 else()
   set(lrft_tests_with_ceres OFF)
 endif()

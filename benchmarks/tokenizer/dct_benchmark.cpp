@@ -17,7 +17,7 @@ std::vector<Eigen::MatrixXd> dct_pool(long h, long d) {
 
 // The paper's shapes (10 x 7, 50 x 14), a long one (100 x 7), and one shape of each kernel
 // form and register count besides (H 4 to 128: the product below kDctSplitHorizon = 48, the
-// split form from it; one to four registers a column), for comparing the instruction sets'
+// split form from it; one to eight registers a column), for comparing the instruction sets'
 // kernels shape by shape (LRFT_ISA=avx2 and avx512, docs/performance.md).
 void dct_shapes(benchmark::internal::Benchmark* b) {
   for (const auto& [h, d] : {std::pair{10, 7},
