@@ -82,6 +82,13 @@ if(LRFT_WITH_CERES)
   set_target_properties(lrft_ceres PROPERTIES EXPORT_NAME ceres INTERFACE_HEADER_SETS_TO_VERIFY HEADERS)
 endif()
 
+# The code under examples/ (the programs, and the tests, benchmarks and fuzz targets that include
+# it) prints doubles with fmt's Dragonbox, header-only (examples/cli/json_double.hpp); the
+# library itself needs no fmt.
+if(LRFT_BUILD_EXAMPLES OR LRFT_BUILD_TESTS OR LRFT_BUILD_BENCHMARKS)
+  find_package(fmt 9 REQUIRED)
+endif()
+
 if(LRFT_IS_TOP_LEVEL)
   include(LrftProjectOptions)
   include(CTest)

@@ -15,7 +15,8 @@ foreach(layer IN LISTS layers)
   target_include_directories(lrft_${layer}_benchmarks PRIVATE "${PROJECT_SOURCE_DIR}/examples")
   # tests/support: the chunk generators, toy rewards and policy views the tests share.
   target_include_directories(lrft_${layer}_benchmarks PRIVATE "${PROJECT_SOURCE_DIR}/tests")
-  target_link_libraries(lrft_${layer}_benchmarks PRIVATE lrft::lrft benchmark::benchmark benchmark::benchmark_main)
+  target_link_libraries(lrft_${layer}_benchmarks PRIVATE lrft::lrft fmt::fmt-header-only
+                        benchmark::benchmark benchmark::benchmark_main)
   if(TARGET lrft::ceres)
     target_link_libraries(lrft_${layer}_benchmarks PRIVATE lrft::ceres)
   endif()

@@ -14,7 +14,7 @@ target_compile_definitions(lrft_fuzz_replay PRIVATE LRFT_FUZZ_REPLAY=1)
 # The command line's, the trainer's and the policy's readers are included from examples/.
 target_include_directories(lrft_fuzz_replay PRIVATE "${CMAKE_CURRENT_SOURCE_DIR}"
                                                    "${PROJECT_SOURCE_DIR}/examples")
-target_link_libraries(lrft_fuzz_replay PRIVATE lrft::lrft)
+target_link_libraries(lrft_fuzz_replay PRIVATE lrft::lrft fmt::fmt-header-only)
 lrft_project_target(lrft_fuzz_replay)
 add_test(NAME lrft_fuzz_replay
          COMMAND lrft_fuzz_replay "${CMAKE_CURRENT_SOURCE_DIR}/corpus")

@@ -86,7 +86,8 @@ set(LRFT_SANITIZE_O1_LAYERS examples sim tokenizer CACHE STRING
 
 function(lrft_add_test_binary name layer kind sources)
   add_executable(${name} ${sources})
-  target_link_libraries(${name} PRIVATE lrft::lrft GTest::gtest GTest::gmock GTest::gtest_main)
+  target_link_libraries(${name} PRIVATE lrft::lrft fmt::fmt-header-only GTest::gtest GTest::gmock
+                                        GTest::gtest_main)
   if(TARGET lrft::ceres)
     target_link_libraries(${name} PRIVATE lrft::ceres)
   endif()

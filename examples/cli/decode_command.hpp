@@ -182,22 +182,29 @@ inline int decode_main(std::span<const std::string> argv, Io io,
       text += ",\"valid\":true}";
       return;
     }
-    nlohmann::json reply = {
-        {"valid", false},
-        {"error", std::string(core::to_string(r.error().code)) + ": " + r.error().message}};
-    if (options.mode == tokenizer::DecodeMode::reference) reply["actions"] = chunk_to_json(chunk);
-    text += reply.dump();
+    // {"actions" (in --mode reference), "error", "valid"}: the keys sorted, as dump() prints them
+    text += '{';
+    if (options.mode == tokenizer::DecodeMode::reference) {
+      text += "\"actions\":";
+      json_fast::append_chunk(text, chunk);
+      text += ',';
+    }
+    text += "\"error\":";
+    text += nlohmann::json(std::string(core::to_string(r.error().code)) + ": " + r.error().message)
+                .dump();
+    text += ",\"valid\":false}";
   };
 
   if (!ids_path.empty() && is_npy(ids_path)) {
     NpyIds rows(ids_path);
     if (npy_out) valid.reserve(rows.size());
     std::string text;
+    LineWriter lines(out);
     for (std::size_t i = 0; i < rows.size(); ++i) {
       rows.get(i, ids);
       text.clear();
       decode(text, [&] { return "row " + std::to_string(i); });
-      print_line(out, text);
+      lines.line(text);
     }
   } else {
     std::ifstream file;

@@ -106,13 +106,14 @@ inline int encode_main(std::span<const std::string> argv, Io io,
     NpyChunks chunks(actions);
     if (npy_out) rows.starts.reserve(chunks.size() + 1);
     std::string text;
+    LineWriter lines(out);
     for (std::size_t i = 0; i < chunks.size(); ++i) {
       chunks.get(i, chunk);
       text.clear();
       encode(chunk, text, [&](const std::string& message) {
         return core::FileError(actions, "", "chunk " + std::to_string(i) + ": " + message);
       });
-      print_line(out, text);
+      lines.line(text);
     }
   } else {
     std::ifstream file;

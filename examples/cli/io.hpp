@@ -177,6 +177,44 @@ inline std::vector<core::ActionChunk> read_action_chunks(const std::filesystem::
   return chunks;
 }
 
+/// Writes lines to a stream in blocks of 64 KiB. libstdc++'s file buffer hands a write of 1 KiB
+/// or more straight to the system, so a decoded chunk's reply line (1.4 KiB) written alone cost
+/// a system call each; gathered here they cost one a block. What is gathered is written by
+/// flush() and by the destructor, so that the lines before an error are not lost.
+class LineWriter {
+ public:
+  explicit LineWriter(std::ostream& out) : out_(out) {}
+  LineWriter(const LineWriter&) = delete;
+  LineWriter& operator=(const LineWriter&) = delete;
+  ~LineWriter() { write_gathered(); }
+
+  /// Writes `text` and a newline, unless `text` is empty.
+  void line(std::string_view text) {
+    if (text.empty()) return;
+    gathered_ += text;
+    gathered_ += '\n';
+    if (gathered_.size() >= kBlock) write_gathered();
+  }
+
+  /// Writes what is gathered and flushes the stream.
+  void flush() {
+    write_gathered();
+    out_.flush();
+  }
+
+ private:
+  static constexpr std::size_t kBlock = 1 << 16;
+
+  void write_gathered() {
+    if (gathered_.empty()) return;
+    out_.write(gathered_.data(), static_cast<std::streamsize>(gathered_.size()));
+    gathered_.clear();
+  }
+
+  std::ostream& out_;
+  std::string gathered_;
+};
+
 /// Reads the lines of a stream in blocks, as std::getline splits them (the last one may lack
 /// its newline), without a copy or an allocation per line once warm. Before it waits for more
 /// input than the stream holds it flushes `flush_before_wait`, so that a program that writes a
@@ -184,7 +222,7 @@ inline std::vector<core::ActionChunk> read_action_chunks(const std::filesystem::
 /// std::cout, flushed it before every line.
 class LineReader {
  public:
-  explicit LineReader(std::istream& in, std::ostream* flush_before_wait = nullptr)
+  explicit LineReader(std::istream& in, LineWriter* flush_before_wait = nullptr)
       : in_(*in.rdbuf()), flush_(flush_before_wait) {}
 
   /// The next line, without its newline; false at the end of the input. The view lasts until
@@ -243,7 +281,7 @@ class LineReader {
   }
 
   std::streambuf& in_;
-  std::ostream* flush_;
+  LineWriter* flush_;
   std::string buffer_;
   std::size_t start_ = 0;  // where the next line starts
   std::size_t scan_ = 0;   // how far from start_ no newline was found
@@ -257,13 +295,6 @@ inline std::istream& input_stream(const std::string& path, std::ifstream& file,
   file.open(path, std::ios::binary);
   if (!file) throw core::FileError(path, "", "cannot open for reading");
   return file;
-}
-
-/// Prints `text` and a newline, unless `text` is empty.
-inline void print_line(std::ostream& out, std::string& text) {
-  if (text.empty()) return;
-  text += '\n';
-  out.write(text.data(), static_cast<std::streamsize>(text.size()));
 }
 
 /// Whether a line holds only blanks (spaces, tabs, carriage returns): it is skipped.
@@ -288,7 +319,8 @@ inline nlohmann::json parse_json_line(std::string_view text, std::size_t number)
 /// returns the exit status.
 template <typename Handler>
 int for_each_line(Io io, Handler&& handle) {
-  LineReader reader(io.in, &io.out);
+  LineWriter writer(io.out);
+  LineReader reader(io.in, &writer);
   std::string_view text;
   std::string reply;
   std::size_t number = 0;
@@ -305,9 +337,9 @@ int for_each_line(Io io, Handler&& handle) {
       io.err << "line " << number << ": " << e.what() << "\n";
       return 1;
     }
-    print_line(io.out, reply);
+    writer.line(reply);
   }
-  io.out.flush();
+  writer.flush();
   return 0;
 }
 

@@ -11,9 +11,12 @@
 // read as the integer 0 (as nlohmann reads it), no key twice. Anything else makes it answer false,
 // and the caller then reads the line with nlohmann::json as before, so that what is accepted and
 // every error message stay those of the full reader. The writers print what nlohmann::json::dump
-// prints for the same values, byte for byte: integers in decimal, doubles with nlohmann's own
-// to_chars (Grisu2, "1.0", "1e-05", "-0.0"), non-finite doubles as null, objects with their keys
-// sorted.
+// prints for the same values but for the digits of some doubles: integers in decimal, doubles
+// with the fewest digits that read back to them in dump's layout (cli/json_double.hpp: "1.0",
+// "1e-05", "-0.0"; dump's Grisu2 has a digit more for about one double in 1,700), non-finite
+// doubles as null, objects with their keys sorted.
+
+#include "cli/json_double.hpp"
 
 #include <lrft/core/types.hpp>
 
@@ -24,6 +27,7 @@
 #include <charconv>
 #include <cmath>
 #include <cstdint>
+#include <cstring>
 #include <limits>
 #include <string>
 #include <string_view>
@@ -193,14 +197,15 @@ void append_int(std::string& out, Int value) {
   out.append(buffer.data(), static_cast<std::size_t>(end - buffer.data()));
 }
 
-/// Appends a double as nlohmann::json::dump prints it (its own to_chars; null when not finite).
+/// Appends a double with the fewest digits that read back to it, in nlohmann::json::dump's
+/// layout (cli/json_double.hpp); null when it is not finite, as dump prints it.
 inline void append_double(std::string& out, double value) {
   if (!std::isfinite(value)) {
     out += "null";
     return;
   }
-  std::array<char, 64> buffer{};  // the size of nlohmann's serializer's number buffer
-  const char* end = nlohmann::detail::to_chars(buffer.data(), buffer.data() + buffer.size(), value);
+  std::array<char, json_double::kBufferChars> buffer;
+  const char* end = json_double::write(buffer.data(), value);
   out.append(buffer.data(), static_cast<std::size_t>(end - buffer.data()));
 }
 
@@ -214,19 +219,34 @@ inline void append_ids(std::string& out, core::TokenSpan ids) {
   out += ']';
 }
 
-/// Appends a chunk as a JSON array of rows (what chunk_to_json(chunk).dump() prints).
+/// Appends a chunk as a JSON array of rows (chunk_to_json(chunk).dump()'s layout, its doubles
+/// as append_double writes them), written in place in `out` grown to what the longest text
+/// would take, then cut to what it took.
 inline void append_chunk(std::string& out, const core::ActionChunk& chunk) {
-  out += '[';
+  const std::size_t start = out.size();
+  const auto count = static_cast<std::size_t>(chunk.size());
+  // each double, its comma or bracket; two brackets a row; the slack of the last write
+  out.resize(start + count * (json_double::kMaxChars + 1) +
+             2 * static_cast<std::size_t>(chunk.rows()) + 2 + json_double::kBufferChars);
+  char* p = out.data() + start;
+  *p++ = '[';
   for (core::Index t = 0; t < chunk.rows(); ++t) {
-    if (t != 0) out += ',';
-    out += '[';
+    if (t != 0) *p++ = ',';
+    *p++ = '[';
     for (core::Index k = 0; k < chunk.cols(); ++k) {
-      if (k != 0) out += ',';
-      append_double(out, chunk(t, k));
+      if (k != 0) *p++ = ',';
+      const double v = chunk(t, k);
+      if (std::isfinite(v)) {
+        p = json_double::write(p, v);
+      } else {
+        std::memcpy(p, "null", 4);  // as dump prints it
+        p += 4;
+      }
     }
-    out += ']';
+    *p++ = ']';
   }
-  out += ']';
+  *p++ = ']';
+  out.resize(static_cast<std::size_t>(p - out.data()));
 }
 
 }  // namespace lrft::cli::json_fast

@@ -1,4 +1,5 @@
-// The `lrft` command line's JSON Lines loop: every bad line is reported with its number.
+// The `lrft` command line's JSON Lines loop: every bad line is reported with its number, and
+// the replies are written in blocks, none lost.
 #include "cli/io.hpp"
 
 #include <gtest/gtest.h>
@@ -44,6 +45,25 @@ TEST(CliJsonLines, ABadLineStopsTheLoopAndIsNamed) {
     EXPECT_EQ(r.out, "{\"a\":1}\n") << input;
     EXPECT_NE(r.err.find(expected), std::string::npos) << input << "\n" << r.err;
   }
+}
+
+TEST(CliLineWriter, GathersLinesUntilABlockOrAFlushAndWritesTheRestAtTheEnd) {
+  std::ostringstream out;
+  const std::string block(70000, 'x');  // past the 64 KiB of a block
+  {
+    LineWriter lines(out);
+    lines.line("a");
+    lines.line("");  // nothing, not even the newline
+    lines.line("b");
+    EXPECT_EQ(out.str(), "");
+    lines.flush();
+    EXPECT_EQ(out.str(), "a\nb\n");
+    lines.line(block);
+    EXPECT_EQ(out.str(), "a\nb\n" + block + "\n");
+    lines.line("c");
+    EXPECT_EQ(out.str(), "a\nb\n" + block + "\n");
+  }
+  EXPECT_EQ(out.str(), "a\nb\n" + block + "\nc\n");
 }
 
 }  // namespace

@@ -1,6 +1,7 @@
 // The fast path of the `lrft` JSON Lines (cli/json_fast.hpp): it reads numbers to the same
 // doubles as nlohmann::json, rejects what the JSON grammar rejects (so that the full reader
-// reports it), and its writers print nlohmann::json::dump's bytes. End to end, `lrft encode`,
+// reports it), and its writers print nlohmann::json::dump's bytes but for the digits of some
+// doubles (the shortest that read back: cli/json_double.hpp). End to end, `lrft encode`,
 // `decode` and `score` print the same bytes for a line read by the fast path as for its twin
 // that only the full reader reads (a UTF-8 byte order mark in front), and the same message as
 // before for a bad line.
@@ -161,7 +162,7 @@ TEST(CliJsonFast, Int32AsTheFullReaderChecksIt) {
   }
 }
 
-TEST(CliJsonFast, WritersPrintWhatDumpPrints) {
+TEST(CliJsonFast, WritersPrintWhatDumpPrintsInTheShortestDigits) {
   std::vector<double> values = {0.0,
                                 -0.0,
                                 1.0,
@@ -188,7 +189,14 @@ TEST(CliJsonFast, WritersPrintWhatDumpPrints) {
   for (const double v : values) {
     std::string out;
     json_fast::append_double(out, v);
-    EXPECT_EQ(out, nlohmann::json(v).dump()) << v;
+    if (!std::isfinite(v)) {
+      EXPECT_EQ(out, "null");  // as dump prints it
+      continue;
+    }
+    // cli_json_double_test.cpp checks the digits and the layout against dump's
+    char buffer[json_double::kBufferChars];
+    EXPECT_EQ(out, std::string(buffer, json_double::write(buffer, v)));
+    EXPECT_EQ(nlohmann::json::parse(out).get<double>(), v) << out;
   }
   for (const std::int64_t v :
        {std::int64_t{0}, std::int64_t{-1}, std::int64_t{70},
@@ -206,6 +214,24 @@ TEST(CliJsonFast, WritersPrintWhatDumpPrints) {
   out.clear();
   json_fast::append_chunk(out, chunk);
   EXPECT_EQ(out, chunk_to_json(chunk).dump());
+  // Written in place after what `out` holds, the longest texts and a NaN (null) included.
+  core::ActionChunk longest(10, 7);
+  longest.setConstant(-1.2345678901234568e-300);
+  longest(4, 5) = std::numeric_limits<double>::quiet_NaN();
+  std::string expected = "{\"actions\":[";
+  for (core::Index t = 0; t < longest.rows(); ++t) {
+    expected += t == 0 ? "[" : ",[";
+    for (core::Index k = 0; k < longest.cols(); ++k) {
+      if (k != 0) expected += ',';
+      json_fast::append_double(expected, longest(t, k));
+    }
+    expected += ']';
+  }
+  expected += ']';
+  out = "{\"actions\":";
+  json_fast::append_chunk(out, longest);
+  EXPECT_EQ(out, expected);
+  EXPECT_EQ(out.substr(out.find("null") - 25, 30), "-1.2345678901234568e-300,null,");
 }
 
 TEST(CliJsonFast, LinesOfOtherShapesAreLeftToTheFullReader) {
