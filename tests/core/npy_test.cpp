@@ -135,15 +135,16 @@ TEST(Npy, StreamedHeaderIsTheParsedOne) {
 }
 
 // NpyWriter writes, row by row, the bytes write_npy writes for the whole array, in float64 and
-// float32, for no rows too; until finish() the target keeps its old content and a writer
-// destroyed early leaves no temporary file.
+// float32, for no rows too and for more than its 256 KiB buffer holds; until finish() the target
+// keeps its old content and a writer destroyed early leaves no temporary file.
 TEST(Npy, WriterWritesWhatWriteNpyWrites) {
   TempDir dir;
   const std::vector<std::size_t> row_shape = {2, 3};
-  std::vector<double> data(4 * 6);
+  std::vector<double> data(12000 * 6);  // 12,000 rows: 576,000 bytes in float64
   for (std::size_t i = 0; i < data.size(); ++i) data[i] = 0.37 * static_cast<double>(i) - 3;
   for (const bool float32 : {false, true}) {
-    for (const std::size_t rows : {std::size_t{0}, std::size_t{1}, std::size_t{4}}) {
+    for (const std::size_t rows :
+         {std::size_t{0}, std::size_t{1}, std::size_t{4}, std::size_t{12000}}) {
       const std::vector<std::size_t> shape = {rows, 2, 3};
       const std::span<const double> part(data.data(), rows * 6);
       write_npy(dir / "whole.npy", shape, part, float32);
@@ -166,7 +167,7 @@ TEST(Npy, WriterWritesWhatWriteNpyWrites) {
     EXPECT_THROW(writer.append(std::span<const double>(data.data(), 5)), InvalidArgument);
   }
   EXPECT_FALSE(std::filesystem::exists(dir / "rows.npy.tmp"));
-  EXPECT_EQ(read_npy(dir / "rows.npy").shape, (std::vector<std::size_t>{4, 2, 3}));
+  EXPECT_EQ(read_npy(dir / "rows.npy").shape, (std::vector<std::size_t>{12000, 2, 3}));
   EXPECT_THROW(NpyWriter(dir / "no" / "such" / "dir.npy", row_shape), FileError);
 }
 

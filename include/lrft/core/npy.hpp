@@ -17,6 +17,7 @@
 #include <filesystem>
 #include <fstream>
 #include <istream>
+#include <memory>
 #include <numeric>
 #include <span>
 #include <string>
@@ -403,6 +404,7 @@ class NpyWriter {
     row_size_ =
         std::accumulate(row_shape_.begin(), row_shape_.end(), std::size_t{1}, std::multiplies<>());
     errno = 0;
+    out_.rdbuf()->pubsetbuf(buffer_.get(), static_cast<std::streamsize>(kBufferBytes));
     out_.open(tmp_, std::ios::binary | std::ios::trunc);
     if (!out_) fail("cannot open for writing");
     // Room for the header of as many rows as a shape can name; finish() pads to the same size.
@@ -455,6 +457,11 @@ class NpyWriter {
 
  private:
   static constexpr std::size_t kMaxRows = 999999999999999;  // 15 digits, as read_npy reads
+  // The file's buffer: rows of a few hundred bytes reach the system in blocks of 256 KiB, not
+  // of libstdc++'s 8 KiB (a 10 x 7 float64 row written 0.36 -> 0.10 us on a 2-vCPU VM whose
+  // system calls are dear). The rows are appended in order, so a larger block costs nothing
+  // but its memory.
+  static constexpr std::size_t kBufferBytes = std::size_t{1} << 18;
 
   std::string header(std::size_t rows) const {
     std::vector<std::size_t> shape{rows};
@@ -478,6 +485,7 @@ class NpyWriter {
   std::size_t header_size_ = 0;
   std::size_t rows_ = 0;
   bool finished_ = false;
+  std::unique_ptr<char[]> buffer_{new char[kBufferBytes]};  // before out_: it outlives the stream
   std::ofstream out_;
   std::vector<float> narrow_;
 };
