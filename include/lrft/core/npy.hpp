@@ -458,7 +458,7 @@ class NpyWriter {
  private:
   static constexpr std::size_t kMaxRows = 999999999999999;  // 15 digits, as read_npy reads
   // The file's buffer: rows of a few hundred bytes reach the system in blocks of 256 KiB, not
-  // of libstdc++'s 8 KiB (a 10 x 7 float64 row written 0.36 -> 0.10 us on a 2-vCPU VM whose
+  // of libstdc++'s 8 KiB (a 10 x 7 float64 row written 0.47 -> 0.14 us on a 2-vCPU VM whose
   // system calls are dear). The rows are appended in order, so a larger block costs nothing
   // but its memory.
   static constexpr std::size_t kBufferBytes = std::size_t{1} << 18;
