@@ -12,6 +12,8 @@
 
 #include <gtest/gtest.h>
 
+#include <bit>
+#include <cstdint>
 #include <sstream>
 #include <string>
 #include <vector>
@@ -205,6 +207,27 @@ TEST_F(Cli, EncodeThenDecodeRoundTrips) {
   EXPECT_EQ(dec_loaded.out, dec.out);
   EXPECT_THROW((void)decode_loaded({"--tokenizer", tok(), "--horizon", "4", "--dim", "3"}),
                lrft::cli::UsageError);
+
+  // The printed doubles read back to the library's decode of the same ids, bit for bit.
+  std::istringstream ids_lines(enc.out);
+  std::istringstream chunk_lines(dec.out);
+  lrft::tokenizer::FastTokenizer::Scratch scratch;
+  lrft::core::ActionChunk chunk;
+  int compared = 0;
+  while (std::getline(ids_lines, a) && std::getline(chunk_lines, b)) {
+    const auto ids = nlohmann::json::parse(a)["ids"].get<lrft::core::TokenIds>();
+    ASSERT_TRUE(loaded.decode_into(ids, {4, 3}, chunk, scratch));
+    const auto printed = nlohmann::json::parse(b)["actions"];
+    for (int t = 0; t < 4; ++t) {
+      for (int k = 0; k < 3; ++k) {
+        EXPECT_EQ(std::bit_cast<std::uint64_t>(printed[t][k].get<double>()),
+                  std::bit_cast<std::uint64_t>(chunk(t, k)))
+            << b;
+      }
+    }
+    ++compared;
+  }
+  EXPECT_EQ(compared, 20);
 }
 
 TEST_F(Cli, DecodeReportsInvalidIdsPerLine) {
