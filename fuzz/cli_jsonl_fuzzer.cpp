@@ -9,7 +9,9 @@
 //  - score, encode, decode: no exception escapes (a bad line is reported, status 1); status 0
 //    means one output line per non-blank input line; every output line is a JSON object:
 //    score's terms finite with FCR in {0, 1}, QACR and CTAR in [0, 1]; decode's actions H x D
-//    finite numbers when valid; encode's ids within the vocabulary;
+//    finite numbers when valid (or in --mode reference), which read back bit for bit to the
+//    library's decode of the line's ids in the same mode (and it succeeds exactly when the
+//    line is valid); encode's ids within the vocabulary;
 //  - grpo, metrics: status 0 with one JSON object, or core::FileError, nothing else; grpo gives
 //    one advantage per reward.
 
@@ -25,6 +27,7 @@
 #include <lrft/core/errors.hpp>
 #include <lrft/core/json_io.hpp>
 
+#include <bit>
 #include <cmath>
 #include <cstdint>
 #include <sstream>
@@ -50,13 +53,17 @@ std::vector<nlohmann::json> output_lines(const std::string& text) {
   return lines;
 }
 
-std::size_t non_blank_lines(const std::string& text) {
+std::vector<std::string> non_blank(const std::string& text) {
   std::istringstream in(text);
   std::string line;
-  std::size_t n = 0;
+  std::vector<std::string> lines;
   while (std::getline(in, line))
-    if (line.find_first_not_of(" \t\r") != std::string::npos) ++n;
-  return n;
+    if (line.find_first_not_of(" \t\r") != std::string::npos) lines.push_back(line);
+  return lines;
+}
+
+std::size_t non_blank_lines(const std::string& text) {
+  return non_blank(text).size();
 }
 
 bool finite_number(const nlohmann::json& v) {
@@ -122,8 +129,11 @@ LRFT_FUZZ_TARGET(cli_jsonl_fuzzer) {
       }
       LRFT_FUZZ_CHECK(status == 0 || status == 1);
       const auto lines = output_lines(out.str());
-      if (status == 0) LRFT_FUZZ_CHECK(lines.size() == non_blank_lines(input));
-      for (const auto& j : lines) {
+      const auto inputs = non_blank(input);
+      if (status == 0) LRFT_FUZZ_CHECK(lines.size() == inputs.size());
+      LRFT_FUZZ_CHECK(lines.size() <= inputs.size());
+      for (std::size_t i = 0; i < lines.size(); ++i) {
+        const auto& j = lines[i];
         if (encode) {
           LRFT_FUZZ_CHECK(j.at("ids").is_array());
           for (const auto& id : j.at("ids"))
@@ -133,11 +143,26 @@ LRFT_FUZZ_TARGET(cli_jsonl_fuzzer) {
         }
         const bool valid = j.at("valid").get<bool>();
         if (valid || j.contains("actions")) {
+          // The line's ids, decoded by the library in the same mode: the printed doubles read
+          // back to its chunk bit for bit.
+          const auto ids = nlohmann::json::parse(inputs[i]).at("ids").get<lrft::core::TokenIds>();
+          static lrft::tokenizer::FastTokenizer::Scratch scratch;
+          lrft::core::ActionChunk chunk;
+          const lrft::tokenizer::DecodeOptions options{cli::parse_decode_mode(argv[5])};
+          const bool decoded =
+              static_cast<bool>(tokenizer.decode_into(ids, {h, d}, chunk, scratch, options));
+          LRFT_FUZZ_CHECK(decoded == valid);
           const auto& rows = j.at("actions");
           LRFT_FUZZ_CHECK(rows.is_array() && static_cast<long long>(rows.size()) == h);
-          for (const auto& row : rows) {
+          for (long long t = 0; t < h; ++t) {
+            const auto& row = rows[static_cast<std::size_t>(t)];
             LRFT_FUZZ_CHECK(row.is_array() && static_cast<long long>(row.size()) == d);
-            for (const auto& v : row) LRFT_FUZZ_CHECK(finite_number(v));
+            for (long long k = 0; k < d; ++k) {
+              const auto& v = row[static_cast<std::size_t>(k)];
+              LRFT_FUZZ_CHECK(finite_number(v));
+              LRFT_FUZZ_CHECK(std::bit_cast<std::uint64_t>(v.get<double>()) ==
+                              std::bit_cast<std::uint64_t>(chunk(t, k)));
+            }
           }
         }
         if (!valid) LRFT_FUZZ_CHECK(j.at("error").is_string());
