@@ -62,10 +62,6 @@ std::vector<std::string> non_blank(const std::string& text) {
   return lines;
 }
 
-std::size_t non_blank_lines(const std::string& text) {
-  return non_blank(text).size();
-}
-
 bool finite_number(const nlohmann::json& v) {
   return v.is_number() && std::isfinite(v.get<double>());
 }
@@ -96,7 +92,7 @@ LRFT_FUZZ_TARGET(cli_jsonl_fuzzer) {
       }
       LRFT_FUZZ_CHECK(status == 0 || status == 1);
       const auto lines = output_lines(out.str());
-      if (status == 0) LRFT_FUZZ_CHECK(lines.size() == non_blank_lines(input));
+      if (status == 0) LRFT_FUZZ_CHECK(lines.size() == non_blank(input).size());
       for (const auto& j : lines) {
         LRFT_FUZZ_CHECK(j.at("valid").is_boolean());
         for (const char* key : {"fcr", "qacr", "ctar", "reward"})
@@ -115,11 +111,11 @@ LRFT_FUZZ_TARGET(cli_jsonl_fuzzer) {
       const char* modes[] = {"strict", "reference", "pad-or-truncate", "prefix-rows"};
       const long long h = 1 + (selector >> 3) % 8;
       const long long d = 1 + (selector >> 6);
+      const char* mode = modes[(selector >> 3) % 4];
       const std::vector<std::string> argv =
           encode ? std::vector<std::string>{}
-                 : std::vector<std::string>{"--horizon", std::to_string(h),
-                                            "--dim",     std::to_string(d),
-                                            "--mode",    modes[(selector >> 3) % 4]};
+                 : std::vector<std::string>{"--horizon",       std::to_string(h), "--dim",
+                                            std::to_string(d), "--mode",          mode};
       int status = -1;
       try {
         status = encode ? cli::encode_main(argv, io, &tokenizer)
@@ -148,7 +144,7 @@ LRFT_FUZZ_TARGET(cli_jsonl_fuzzer) {
           const auto ids = nlohmann::json::parse(inputs[i]).at("ids").get<lrft::core::TokenIds>();
           static lrft::tokenizer::FastTokenizer::Scratch scratch;
           lrft::core::ActionChunk chunk;
-          const lrft::tokenizer::DecodeOptions options{cli::parse_decode_mode(argv[5])};
+          const lrft::tokenizer::DecodeOptions options{cli::parse_decode_mode(mode)};
           const bool decoded =
               static_cast<bool>(tokenizer.decode_into(ids, {h, d}, chunk, scratch, options));
           LRFT_FUZZ_CHECK(decoded == valid);

@@ -197,15 +197,19 @@ void append_int(std::string& out, Int value) {
   out.append(buffer.data(), static_cast<std::size_t>(end - buffer.data()));
 }
 
-/// Appends a double with the fewest digits that read back to it, in nlohmann::json::dump's
-/// layout (cli/json_double.hpp); null when it is not finite, as dump prints it.
+/// Writes a double as a JSON value to `p` and returns the end: the fewest digits that read back
+/// to it, in nlohmann::json::dump's layout (cli/json_double.hpp), or null when it is not
+/// finite, as dump prints it. [p, p + json_double::kBufferChars) must be writable.
+inline char* write_double(char* p, double value) {
+  if (std::isfinite(value)) return json_double::write(p, value);
+  std::memcpy(p, "null", 4);
+  return p + 4;
+}
+
+/// Appends a double as write_double writes it.
 inline void append_double(std::string& out, double value) {
-  if (!std::isfinite(value)) {
-    out += "null";
-    return;
-  }
   std::array<char, json_double::kBufferChars> buffer;
-  const char* end = json_double::write(buffer.data(), value);
+  const char* end = write_double(buffer.data(), value);
   out.append(buffer.data(), static_cast<std::size_t>(end - buffer.data()));
 }
 
@@ -235,13 +239,7 @@ inline void append_chunk(std::string& out, const core::ActionChunk& chunk) {
     *p++ = '[';
     for (core::Index k = 0; k < chunk.cols(); ++k) {
       if (k != 0) *p++ = ',';
-      const double v = chunk(t, k);
-      if (std::isfinite(v)) {
-        p = json_double::write(p, v);
-      } else {
-        std::memcpy(p, "null", 4);  // as dump prints it
-        p += 4;
-      }
+      p = write_double(p, chunk(t, k));
     }
     *p++ = ']';
   }
