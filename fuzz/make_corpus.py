@@ -88,6 +88,16 @@ tokenizer_json = json.dumps({"version": "1.0", "truncation": None, "padding": No
                              "added_tokens": [], "normalizer": None, "pre_tokenizer": bl,
                              "post_processor": None, "decoder": bl, "model": model})
 write("tokenizer_json_fuzzer", "valid.json", tokenizer_json)
+# the scanner's cases (tokenizer/hf_tokenizer_json.hpp): keys sorted as lrft writes them (the
+# merges before the vocabulary) in raw UTF-8; escapes of every kind, a surrogate pair, a
+# "#version" line
+write("tokenizer_json_fuzzer", "sorted_raw.json",
+      json.dumps(json.loads(tokenizer_json), sort_keys=True, ensure_ascii=False, indent=2))
+escapes = dict(model, vocab={"a": 0, "b": 1, "ab": 2, '"': 3, "\\": 4, "\U0001F600": 5, 'a"': 6,
+                             "/\b\f\n\r\t": 7},
+               merges=["#version: 0.2", "a b", ["a", '"']])
+write("tokenizer_json_fuzzer", "escapes.json", json.dumps(
+    {"pre_tokenizer": bl, "decoder": bl, "model": escapes}).replace("/", "\\/", 1))
 write("tokenizer_json_fuzzer", "sequence.json", json.dumps(
     {"pre_tokenizer": {"type": "Sequence", "pretokenizers": [bl]}, "decoder": bl,
      "model": {"type": "BPE", "unk_token": "a", "fuse_unk": True, "vocab": {"a": 0, "b": 1},

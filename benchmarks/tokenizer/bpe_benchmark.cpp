@@ -1,10 +1,11 @@
 // Byte-level BPE: encode and decode of FAST-like strings for (H, D) in {(10, 7), (50, 14)},
-// and training on 10k chunk-like strings with FAST's trainer options.
+// training on 10k chunk-like strings with FAST's trainer options, and loading tokenizer.json.
 //
 // With LRFT_BPE_CORPUS (a file, one text a line) and LRFT_BPE_TOKENIZER (a tokenizer.json), the
 // BM_Corpus* benchmarks encode, decode and train (BpeTrainer defaults) on exactly that data;
 // benchmarks/compare/bpe_compare.js uses them to time lrft against Hugging Face.
 
+#include <lrft/core/json_io.hpp>
 #include <lrft/tokenizer/bpe.hpp>
 #include <lrft/tokenizer/bpe_trainer.hpp>
 #include <lrft/tokenizer/detail/utf8.hpp>
@@ -151,6 +152,43 @@ void BM_BpeTrainFast10k(benchmark::State& state) {
   state.SetItemsProcessed(state.iterations() * 10000);
 }
 BENCHMARK(BM_BpeTrainFast10k)->Unit(benchmark::kMillisecond)->Iterations(3);
+
+// The tokenizer.json text (as save() writes it: keys sorted, indented) of a FAST-like
+// tokenizer of `vocab_size` tokens, trained on 10k chunks of 10 x 7.
+const std::string& tokenizer_json_text(std::size_t vocab_size) {
+  static std::map<std::size_t, std::string> cache;
+  auto& text = cache[vocab_size];
+  if (text.empty()) {
+    auto options = fast_options();
+    options.vocab_size = vocab_size;
+    text = lrft::tokenizer::train_bpe(fast_like_corpus(10000, 70, 5), options).to_json().dump(2);
+  }
+  return text;
+}
+
+// Loading a tokenizer.json text as BpeTokenizer::load does once the file is read: the scan that
+// builds no document for the vocabulary and merges (from_json_text), or (BM_BpeLoadDocument)
+// the whole text parsed into a document first, as before it.
+void BM_BpeLoadText(benchmark::State& state) {
+  const std::string& text = tokenizer_json_text(static_cast<std::size_t>(state.range(0)));
+  for (auto _ : state) {
+    auto tok = BpeTokenizer::from_json_text(text, "tokenizer.json");
+    benchmark::DoNotOptimize(tok.vocab_size());
+  }
+  state.SetBytesProcessed(state.iterations() * static_cast<std::int64_t>(text.size()));
+}
+BENCHMARK(BM_BpeLoadText)->Arg(1024)->Arg(2048)->Unit(benchmark::kMicrosecond);
+
+void BM_BpeLoadDocument(benchmark::State& state) {
+  const std::string& text = tokenizer_json_text(static_cast<std::size_t>(state.range(0)));
+  for (auto _ : state) {
+    auto tok =
+        BpeTokenizer::from_json(lrft::core::parse_json(text, "tokenizer.json"), "tokenizer.json");
+    benchmark::DoNotOptimize(tok.vocab_size());
+  }
+  state.SetBytesProcessed(state.iterations() * static_cast<std::int64_t>(text.size()));
+}
+BENCHMARK(BM_BpeLoadDocument)->Arg(1024)->Arg(2048)->Unit(benchmark::kMicrosecond);
 
 // --- the same data as benchmarks/compare/bpe_compare.js ------------------------------------
 

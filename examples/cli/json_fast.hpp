@@ -18,150 +18,24 @@
 
 #include "cli/json_double.hpp"
 
+#include <lrft/core/detail/json_cursor.hpp>
 #include <lrft/core/types.hpp>
 
 #include <nlohmann/json.hpp>
 
-#include <algorithm>
 #include <array>
 #include <charconv>
 #include <cmath>
 #include <cstdint>
 #include <cstring>
-#include <limits>
 #include <string>
 #include <string_view>
-#include <system_error>
 #include <vector>
 
 namespace lrft::cli::json_fast {
 
-/// A position in one line of JSON.
-class Cursor {
- public:
-  explicit Cursor(std::string_view text) : p_(text.data()), end_(text.data() + text.size()) {}
-
-  /// Skips JSON whitespace.
-  void skip_space() {
-    while (p_ < end_ && (*p_ == ' ' || *p_ == '\t' || *p_ == '\n' || *p_ == '\r')) ++p_;
-  }
-  /// Consumes `c` after whitespace; false (nothing consumed but the whitespace) if it is not next.
-  bool eat(char c) {
-    skip_space();
-    if (p_ < end_ && *p_ == c) {
-      ++p_;
-      return true;
-    }
-    return false;
-  }
-  /// Whether only whitespace is left.
-  bool at_end() {
-    skip_space();
-    return p_ == end_;
-  }
-  /// Reads a key without escapes and the colon after it into `key`.
-  bool key(std::string_view& key) {
-    if (!eat('"')) return false;
-    const char* start = p_;
-    while (p_ < end_ && *p_ != '"' && *p_ != '\\' && static_cast<unsigned char>(*p_) >= 0x20) ++p_;
-    if (p_ == end_ || *p_ != '"') return false;
-    key = std::string_view(start, static_cast<std::size_t>(p_ - start));
-    ++p_;
-    return eat(':');
-  }
-
-  /// Reads a JSON number as nlohmann::json::get<double>() would give it; false for a number
-  /// from_chars cannot read exactly (out of range), one that is not finite, or text that is not
-  /// a JSON number. from_chars reads first, as far as it reads a number (it takes more than
-  /// JSON's numbers, never fewer), and where the two grammars differ is checked after it, for
-  /// a second look at a few characters instead of a lexer's pass over all of them: a digit
-  /// first (after the sign: no "inf", "nan", ".5", "+1"), no leading zero ("01"), a digit
-  /// after the point ("1.", "1.e5").
-  bool number(double& value) {
-    skip_space();
-    const char* start = p_;
-    const char* digits = start != end_ && *start == '-' ? start + 1 : start;
-    if (digits == end_ || !is_digit(*digits)) return false;
-    if (*digits == '0' && digits + 1 != end_ && is_digit(digits[1])) return false;
-    const auto [end, ec] = std::from_chars(start, end_, value);
-    if (ec != std::errc() || !std::isfinite(value)) return false;
-    const char* point = digits;
-    while (point < end && is_digit(*point)) ++point;
-    if (point < end && *point == '.' && (point + 1 == end || !is_digit(point[1]))) return false;
-    p_ = end;
-    // "-0" is the integer 0 to nlohmann, not -0.0 ("-0.0" and "-0e0" are -0.0).
-    if (value == 0 && std::find_first_of(start, end, kFloatMarks.begin(), kFloatMarks.end()) == end)
-      value = 0;
-    return true;
-  }
-
-  /// Reads a JSON integer (no fraction, no exponent) that fits in 32 bits, in one pass over
-  /// its digits; anything else (a fraction, an exponent, a leading zero, too many digits) is
-  /// false and left to the full reader.
-  bool int32(std::int32_t& value) {
-    skip_space();
-    const char* p = p_;
-    const bool negative = p < end_ && *p == '-';
-    if (negative) ++p;
-    const char* digits = p;
-    std::int64_t v = 0;
-    for (; p < end_ && is_digit(*p) && p - digits <= 10; ++p) v = v * 10 + (*p - '0');
-    const auto count = p - digits;
-    if (count == 0 || count > 10 || (*digits == '0' && count > 1)) return false;
-    if (p < end_ && (*p == '.' || *p == 'e' || *p == 'E')) return false;  // not an integer
-    if (negative) v = -v;
-    if (v < std::numeric_limits<std::int32_t>::min() ||
-        v > std::numeric_limits<std::int32_t>::max())
-      return false;
-    value = static_cast<std::int32_t>(v);
-    p_ = p;
-    return true;
-  }
-
-  /// Reads an array of 32-bit integers into `ids` (cleared first).
-  bool int32_array(core::TokenIds& ids) {
-    ids.clear();
-    if (!eat('[')) return false;
-    if (eat(']')) return true;
-    do {
-      std::int32_t v = 0;
-      if (!int32(v)) return false;
-      ids.push_back(v);
-    } while (eat(','));
-    return eat(']');
-  }
-
-  /// Reads a non-empty array of non-empty rows of equally many finite numbers into `values`
-  /// (row after row, cleared first), their count into `rows` and `cols`.
-  bool number_rows(std::vector<double>& values, core::Index& rows, core::Index& cols) {
-    values.clear();
-    rows = 0;
-    cols = -1;
-    if (!eat('[')) return false;
-    do {
-      if (!eat('[')) return false;
-      core::Index count = 0;
-      do {
-        double v = 0;
-        if (!number(v)) return false;
-        values.push_back(v);
-        ++count;
-      } while (eat(','));
-      if (!eat(']')) return false;
-      if (cols >= 0 && count != cols) return false;
-      cols = count;
-      ++rows;
-    } while (eat(','));
-    return eat(']');
-  }
-
- private:
-  static constexpr std::string_view kFloatMarks = ".eE";  // what makes a JSON number a float
-  static bool is_digit(char c) { return c >= '0' && c <= '9'; }
-
-  const char* p_;
-  const char* end_;
-};
+/// The cursor the line readers below read with (core/detail/json_cursor.hpp).
+using Cursor = core::detail::JsonCursor;
 
 /// A line {"actions": [[D numbers] x H]} and nothing else: its numbers row after row.
 inline bool read_actions_line(std::string_view text, std::vector<double>& values, core::Index& rows,

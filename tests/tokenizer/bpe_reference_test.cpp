@@ -151,6 +151,12 @@ void expect_same_encoding(const std::vector<std::filesystem::path>& files,
   for (std::size_t f = 0; f < files.size(); ++f) {
     SCOPED_TRACE(files[f].filename().string());
     const BpeTokenizer tok = BpeTokenizer::load(files[f]);
+    // Loaded by the scan, not by the full reader that would stand in for it.
+    const std::string text = lrft::core::read_file(files[f]);
+    const auto scanned = lrft::tokenizer::detail::scan_tokenizer_json(text, "t.json");
+    ASSERT_TRUE(scanned.has_value());
+    EXPECT_EQ(BpeTokenizer::from_json(lrft::core::parse_json(text, "t.json"), "t.json").to_json(),
+              tok.to_json());
     const auto ids = all[f].at("ids").get<std::vector<std::vector<lrft::core::TokenId>>>();
     const auto decoded = all[f].at("decoded").get<std::vector<std::string>>();
     ASSERT_EQ(ids.size(), texts.size());

@@ -211,14 +211,25 @@ TEST(Bpe, CharacterStartsAsItsTokenOnlyWhenNoNeighbourCanTakeItsBytesFirst) {
   EXPECT_EQ(tok.character_token(U'\U0001F600'), std::nullopt);
 }
 
-// Expects from_json to throw a FileError naming `field`.
+// Expects from_json to throw a FileError naming `field`, and from_json_text of the document's
+// text, on one line or indented, the same error.
 void expect_file_error(const json& doc, const std::string& field) {
+  std::string message;
   try {
     (void)BpeTokenizer::from_json(doc, "bad.json");
     ADD_FAILURE() << "no error for field " << field;
   } catch (const FileError& e) {
     EXPECT_EQ(e.file(), "bad.json");
     EXPECT_EQ(e.field(), field) << e.what();
+    message = e.what();
+  }
+  for (const int indent : {-1, 2}) {
+    try {
+      (void)BpeTokenizer::from_json_text(doc.dump(indent), "bad.json");
+      ADD_FAILURE() << "no error from the text for field " << field;
+    } catch (const FileError& e) {
+      EXPECT_EQ(e.what(), message);
+    }
   }
 }
 

@@ -89,9 +89,17 @@ class BpeTokenizer {
     return BpeTokenizer(detail::read_tokenizer_json(tokenizer_json, source));
   }
 
+  /// Builds a tokenizer from tokenizer.json's text: the tokenizer from_json builds from the
+  /// parsed text, with the same errors, read without a JSON document for the vocabulary and the
+  /// merges where the text allows (detail::scan_tokenizer_json).
+  [[nodiscard]] static BpeTokenizer from_json_text(std::string_view text,
+                                                   const std::string& source) {
+    return BpeTokenizer(detail::read_tokenizer_json_text(text, source));
+  }
+
   /// Loads a tokenizer.json file; throws core::FileError naming the file and field.
   [[nodiscard]] static BpeTokenizer load(const std::filesystem::path& tokenizer_json_file) {
-    return from_json(core::read_json_file(tokenizer_json_file), tokenizer_json_file.string());
+    return from_json_text(core::read_file(tokenizer_json_file), tokenizer_json_file.string());
   }
 
   /// Builds a tokenizer from a vocabulary (token of id i at index i) and merges in rank order.

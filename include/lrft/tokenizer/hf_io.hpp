@@ -183,8 +183,8 @@ struct HfDirectoryTexts {
       throw core::FileError(special_path, "", "expected a JSON object");
   }
   const std::string tokenizer_path = path_of("tokenizer.json");
-  BpeTokenizer tokenizer =
-      BpeTokenizer::from_json(parse(texts.tokenizer, tokenizer_path), tokenizer_path);
+  if (!texts.tokenizer) throw core::FileError(tokenizer_path, "", "not found");
+  BpeTokenizer tokenizer = BpeTokenizer::from_json_text(*texts.tokenizer, tokenizer_path);
   return HfDirectory{std::move(processor), tokenizer_config, std::move(tokenizer)};
 }
 

@@ -80,14 +80,17 @@ struct BpeTables {
   }
 
   // Adds one merge (rank = number of merges so far, as model.rs enumerates them).
-  void add_merge(const std::string& left, const std::string& right, const ErrorFn& error,
+  void add_merge(std::string_view left, std::string_view right, const ErrorFn& error,
                  const std::string& field) {
     const auto a = token_to_id(left);
-    if (!a) error(field, "merge part \"" + left + "\" is not in the vocabulary");
+    if (!a) error(field, "merge part \"" + std::string(left) + "\" is not in the vocabulary");
     const auto b = token_to_id(right);
-    if (!b) error(field, "merge part \"" + right + "\" is not in the vocabulary");
-    const auto c = token_to_id(left + right);
-    if (!c) error(field, "merge result \"" + left + right + "\" is not in the vocabulary");
+    if (!b) error(field, "merge part \"" + std::string(right) + "\" is not in the vocabulary");
+    std::string joined;
+    joined.reserve(left.size() + right.size());
+    joined.append(left).append(right);
+    const auto c = token_to_id(joined);
+    if (!c) error(field, "merge result \"" + joined + "\" is not in the vocabulary");
     raw_merges.push_back(MergeRule{static_cast<std::uint32_t>(*a), static_cast<std::uint32_t>(*b),
                                    static_cast<std::uint32_t>(*c)});
   }
@@ -242,6 +245,15 @@ struct BpeTables {
         sym[count++] = static_cast<std::uint32_t>(id);
       }
       if (count != n) continue;
+      if (n > 1 && first_as_left[sym[0]] == kNever) {
+        // The lead byte's token is the left part of no merge: no character with this lead
+        // byte becomes one token. Go on after the last of them (64 two-byte characters a
+        // lead byte, 4,096 three-byte ones): a vocabulary trained on few characters has merges
+        // for a few lead bytes only, and the rest of the plane is skipped.
+        const int shift = n == 2 ? 6 : 12;
+        cp = (((cp >> shift) + 1) << shift) - 1;
+        continue;
+      }
       bool context_free = true;
       while (count > 1 && context_free) {
         std::size_t at = count;
