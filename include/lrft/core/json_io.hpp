@@ -18,6 +18,7 @@
 #include <initializer_list>
 #include <iterator>
 #include <limits>
+#include <memory>
 #include <optional>
 #include <set>
 #include <sstream>
@@ -32,26 +33,32 @@ namespace lrft::core {
 
 /// The bytes of a file, text or binary: a regular file is read at its size in one read (and
 /// to its end, should it have grown), anything else (a pipe) in blocks until its end; throws
-/// FileError naming the file when it cannot be opened or read.
+/// FileError naming the file when it cannot be opened or read. (C stdio, not a file stream: a
+/// stream's buffer and locale cost a process's first read about 0.3 ms of first-touch pages.)
 [[nodiscard]] inline std::string read_file(const std::filesystem::path& path) {
-  std::ifstream in(path, std::ios::binary);
-  if (!in) throw FileError(path.string(), "", "cannot open for reading");
+  errno = 0;
+  std::FILE* file = std::fopen(path.c_str(), "rb");
+  if (file == nullptr) {
+    throw FileError(
+        path.string(), "",
+        std::string("cannot open for reading") +
+            (errno != 0 ? ": " + std::generic_category().message(errno) : std::string()));
+  }
+  const std::unique_ptr<std::FILE, int (*)(std::FILE*)> closer(file, &std::fclose);
   std::string bytes;
   std::error_code ec;
   const bool regular = std::filesystem::is_regular_file(path, ec);
   const auto size = regular && !ec ? std::filesystem::file_size(path, ec) : std::uintmax_t{0};
   if (!ec && size > 0) {
     bytes.resize(static_cast<std::size_t>(size));
-    in.read(bytes.data(), static_cast<std::streamsize>(bytes.size()));
-    bytes.resize(static_cast<std::size_t>(in.gcount()));
-    if (in.bad()) throw FileError(path.string(), "", "read error");
-    if (!in) return bytes;  // shorter than it was: all there is
+    bytes.resize(std::fread(bytes.data(), 1, bytes.size(), file));
   }
   std::array<char, std::size_t{1} << 16> block;
-  while (in.read(block.data(), static_cast<std::streamsize>(block.size())) || in.gcount() > 0) {
-    bytes.append(block.data(), static_cast<std::size_t>(in.gcount()));
+  while (!std::ferror(file) && !std::feof(file)) {
+    const std::size_t n = std::fread(block.data(), 1, block.size(), file);
+    bytes.append(block.data(), n);
   }
-  if (in.bad()) throw FileError(path.string(), "", "read error");
+  if (std::ferror(file)) throw FileError(path.string(), "", "read error");
   return bytes;
 }
 

@@ -277,8 +277,8 @@ inline void merge_word(const BpeTables& t, std::span<const char32_t> cps, core::
   if (t.options.ignore_merges) {
     scratch.word.clear();
     append_byte_level(cps, scratch.word);
-    if (const auto it = t.vocab.find(std::string_view(scratch.word)); it != t.vocab.end()) {
-      out.push_back(it->second);
+    if (const auto id = t.token_to_id(scratch.word)) {
+      out.push_back(*id);
       return;
     }
   }

@@ -13,6 +13,7 @@
 #include "lrft/tokenizer/byte_level.hpp"
 #include "lrft/tokenizer/detail/pair_map.hpp"
 #include "lrft/tokenizer/detail/utf8.hpp"
+#include "lrft/tokenizer/detail/vocab_index.hpp"
 #include "lrft/tokenizer/detail/word_cache.hpp"
 
 #include <algorithm>
@@ -24,7 +25,6 @@
 #include <optional>
 #include <string>
 #include <string_view>
-#include <unordered_map>
 #include <utility>
 #include <vector>
 
@@ -35,14 +35,6 @@ struct MergeRule {
   std::uint32_t left;
   std::uint32_t right;
   std::uint32_t result;
-};
-
-/// A transparent string hash: the vocabulary is searched with string_views.
-struct StringHash {
-  using is_transparent = void;
-  std::size_t operator()(std::string_view s) const noexcept {
-    return std::hash<std::string_view>{}(s);
-  }
 };
 
 /// A BpeTokenizer's content. Built in this order: tokens and options filled, index_vocab(),
@@ -60,9 +52,9 @@ struct BpeTables {
 
   /// The id of a token, or nullopt.
   [[nodiscard]] std::optional<core::TokenId> token_to_id(std::string_view token) const {
-    const auto it = vocab.find(token);
-    if (it == vocab.end()) return std::nullopt;
-    return it->second;
+    const core::TokenId id = vocab.find(token, tokens);
+    if (id < 0) return std::nullopt;
+    return id;
   }
 
   // Indexes tokens into vocab; duplicate tokens are an error.
@@ -70,13 +62,8 @@ struct BpeTables {
     if (tokens.size() > static_cast<std::size_t>(std::numeric_limits<core::TokenId>::max())) {
       error(field, "too many tokens");
     }
-    vocab.clear();
-    vocab.reserve(tokens.size());
-    for (std::size_t i = 0; i < tokens.size(); ++i) {
-      if (!vocab.emplace(tokens[i], static_cast<core::TokenId>(i)).second) {
-        error(field, "token \"" + tokens[i] + "\" appears twice");
-      }
-    }
+    if (const core::TokenId twice = vocab.build(tokens); twice >= 0)
+      error(field, "token \"" + tokens[static_cast<std::size_t>(twice)] + "\" appears twice");
   }
 
   // Adds one merge (rank = number of merges so far, as model.rs enumerates them).
@@ -86,9 +73,8 @@ struct BpeTables {
     if (!a) error(field, "merge part \"" + std::string(left) + "\" is not in the vocabulary");
     const auto b = token_to_id(right);
     if (!b) error(field, "merge part \"" + std::string(right) + "\" is not in the vocabulary");
-    std::string joined;
-    joined.reserve(left.size() + right.size());
-    joined.append(left).append(right);
+    thread_local std::string joined;  // the result's text, in a buffer kept warm across merges
+    joined.assign(left).append(right);
     const auto c = token_to_id(joined);
     if (!c) error(field, "merge result \"" + joined + "\" is not in the vocabulary");
     raw_merges.push_back(MergeRule{static_cast<std::uint32_t>(*a), static_cast<std::uint32_t>(*b),
@@ -339,8 +325,8 @@ struct BpeTables {
       }
     }
   }
-  std::vector<std::string> tokens;  // index = id
-  std::unordered_map<std::string, core::TokenId, StringHash, std::equal_to<>> vocab;
+  std::vector<std::string> tokens;    // index = id
+  VocabIndex vocab;                   // token -> id (index_vocab)
   std::vector<MergeRule> raw_merges;  // as added (finish() leaves it equal to merges)
   std::vector<MergeRule> merges;      // rank order, each pair once
   detail::PairMap pairs;              // (left, right) -> (rank, result)
