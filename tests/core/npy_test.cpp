@@ -221,7 +221,15 @@ TEST(Npy, FilesReadWholeAndWriteInParts) {
   EXPECT_EQ(read_file(dir / "empty.bin"), "");
   const std::string status = read_file("/proc/self/status");
   EXPECT_NE(status.find("Name:"), std::string::npos);
-  EXPECT_THROW((void)read_file(dir / "missing.bin"), FileError);
+  // A file that cannot be opened is named with the system's reason; a folder cannot be read.
+  try {
+    (void)read_file(dir / "missing.bin");
+    ADD_FAILURE() << "a missing file read";
+  } catch (const FileError& e) {
+    EXPECT_NE(std::string(e.what()).find("missing.bin"), std::string::npos) << e.what();
+    EXPECT_NE(std::string(e.what()).find("No such file"), std::string::npos) << e.what();
+  }
+  EXPECT_THROW((void)read_file(dir.path()), FileError);
 }
 
 }  // namespace

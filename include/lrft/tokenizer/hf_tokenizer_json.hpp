@@ -201,23 +201,27 @@ struct ScanDeclined {};
 
 // Scans the "vocab" object at `c` into t.tokens and indexes them: false unless every entry is a
 // string (as JsonCursor::string reads it) and an integer id, the ids dense from 0, no token twice.
+// Each token goes straight to its id; an id past the entries the rest of the text could hold
+// (`"":0` takes 4 bytes) declines, so that the tokens take at most 8 bytes of memory for a byte
+// of text (a JSON document of the same text takes more).
 inline bool scan_vocab(core::detail::JsonCursor& c, std::size_t text_size, BpeTables& t,
                        const BpeTables::ErrorFn& error) {
   if (!c.eat('{')) return false;
   std::vector<bool> seen;
   std::size_t count = 0;
+  t.tokens.clear();
   if (!c.eat('}')) {
     std::string token;
     do {
       std::int32_t id = 0;
       if (!c.string(token) || !c.eat(':') || !c.int32(id) || id < 0) return false;
       const auto i = static_cast<std::size_t>(id);
-      if (i >= text_size) return false;  // past any dense vocabulary the text could hold
+      if (i > text_size / 4) return false;
       if (i >= t.tokens.size()) {
         t.tokens.resize(i + 1);
         seen.resize(i + 1, false);
       }
-      if (seen[i]) return false;
+      if (seen[i]) return false;  // an id twice
       seen[i] = true;
       t.tokens[i].assign(token);
       ++count;
