@@ -37,7 +37,11 @@ namespace lrft::core {
 /// stream's buffer and locale cost a process's first read about 0.3 ms of first-touch pages.)
 [[nodiscard]] inline std::string read_file(const std::filesystem::path& path) {
   errno = 0;
+#if defined(_WIN32)
+  std::FILE* file = _wfopen(path.c_str(), L"rb");  // the path's own (wide) characters
+#else
   std::FILE* file = std::fopen(path.c_str(), "rb");
+#endif
   if (file == nullptr) {
     throw FileError(
         path.string(), "",

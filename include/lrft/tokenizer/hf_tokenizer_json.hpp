@@ -201,7 +201,7 @@ struct ScanDeclined {};
 
 // Scans the "vocab" object at `c` into t.tokens and indexes them: false unless every entry is a
 // string (as JsonCursor::string reads it) and an integer id, the ids dense from 0, no token twice.
-// Each token goes straight to its id; an id past the entries the rest of the text could hold
+// Each token goes straight to its id; an id past the entries the text could hold
 // (`"":0` takes 4 bytes) declines, so that the tokens take at most 8 bytes of memory for a byte
 // of text (a JSON document of the same text takes more).
 inline bool scan_vocab(core::detail::JsonCursor& c, std::size_t text_size, BpeTables& t,

@@ -4,8 +4,8 @@
 /// build no JSON document. Each read answers false (and may have consumed input) for anything
 /// it does not read exactly as nlohmann::json reads it; the caller then reads the whole text
 /// with nlohmann::json, so that what is accepted and every error message stay the full
-/// reader's. Used by tokenizer.json's reader (tokenizer/detail/hf_tokenizer_json_scan.hpp) and
-/// the `lrft` command line's JSON Lines (examples/cli/json_fast.hpp).
+/// reader's. Used by tokenizer.json's scan (tokenizer/hf_tokenizer_json.hpp) and the `lrft`
+/// command line's JSON Lines (examples/cli/json_fast.hpp).
 
 #include "lrft/core/types.hpp"
 
