@@ -34,7 +34,7 @@ namespace lrft::core {
 /// The bytes of a file, text or binary: a regular file is read at its size in one read (and
 /// to its end, should it have grown), anything else (a pipe) in blocks until its end; throws
 /// FileError naming the file when it cannot be opened or read. (C stdio, not a file stream: a
-/// stream's buffer and locale cost a process's first read about 0.3 ms of first-touch pages.)
+/// stream's buffer and locale cost a process's first read about 0.2 ms of first-touch pages.)
 [[nodiscard]] inline std::string read_file(const std::filesystem::path& path) {
   errno = 0;
 #if defined(_WIN32)

@@ -164,9 +164,12 @@ struct HfDirectoryTexts {
 [[nodiscard]] inline HfDirectory parse_hf_directory(const HfDirectoryTexts& texts,
                                                     const std::filesystem::path& directory) {
   const auto path_of = [&](const char* name) { return (directory / name).string(); };
-  const auto parse = [](const std::optional<std::string_view>& text, const std::string& path) {
+  const auto required = [](const std::optional<std::string_view>& text, const std::string& path) {
     if (!text) throw core::FileError(path, "", "not found");
-    return core::parse_json(*text, path);
+    return *text;
+  };
+  const auto parse = [&](const std::optional<std::string_view>& text, const std::string& path) {
+    return core::parse_json(required(text, path), path);
   };
   const std::string processor_path = path_of("processor_config.json");
   ProcessorConfig processor =
@@ -183,8 +186,8 @@ struct HfDirectoryTexts {
       throw core::FileError(special_path, "", "expected a JSON object");
   }
   const std::string tokenizer_path = path_of("tokenizer.json");
-  if (!texts.tokenizer) throw core::FileError(tokenizer_path, "", "not found");
-  BpeTokenizer tokenizer = BpeTokenizer::from_json_text(*texts.tokenizer, tokenizer_path);
+  BpeTokenizer tokenizer =
+      BpeTokenizer::from_json_text(required(texts.tokenizer, tokenizer_path), tokenizer_path);
   return HfDirectory{std::move(processor), tokenizer_config, std::move(tokenizer)};
 }
 
